@@ -1,0 +1,11 @@
+"""sb3-ct: continuous-time reinforcement learning for Stable-Baselines3."""
+
+import os
+
+from sb3_ct.common.buffers import SequenceReplayBuffer
+from sb3_ct.ctddpg import CTDDPG
+
+with open(os.path.join(os.path.dirname(__file__), "version.txt")) as file_handler:
+    __version__ = file_handler.read().strip()
+
+__all__ = ["CTDDPG", "SequenceReplayBuffer", "__version__"]

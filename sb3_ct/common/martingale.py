@@ -1,0 +1,48 @@
+"""The windowed martingale target shared by every algorithm of the package."""
+
+from __future__ import annotations
+
+import torch as th
+
+
+def windowed_martingale_target(
+    reward_rates: th.Tensor,
+    advantage_rates: th.Tensor,
+    mask: th.Tensor,
+    bootstrap_values: th.Tensor,
+    terminated: th.Tensor,
+    terminal_rewards: th.Tensor,
+    dt: float,
+    discount_rate: float,
+) -> th.Tensor:
+    """
+    Target of the martingale loss (eq. 4.3 / the loss of Algorithm 1) over windows of transitions.
+
+    For a window of ``n <= L`` valid steps starting at ``x_k``::
+
+        target = sum_{l<n} exp(-beta l h) [r_{k+l} - q(x_{k+l}, a_{k+l})] h + exp(-beta n h) Y
+
+    where ``Y`` is the terminal payoff ``g`` if the window ends on a termination and the
+    (target) value network at the bootstrap state otherwise (truncation at ``T``, or a full window).
+    With ``L = 1`` this is DAU's one-step target ``(r - A) h + exp(-beta h) V(x')``.
+
+    Gradients flow through ``advantage_rates`` (the paper's loss does not detach ``q``) and
+    through ``bootstrap_values`` if the caller passes a tensor that requires them.
+
+    :param reward_rates: ``(B, L)`` reward rates ``r``
+    :param advantage_rates: ``(B, L)`` advantage rates ``q`` of the taken actions
+    :param mask: ``(B, L)`` 1.0 for valid steps; each row is a run of ones then zeros
+    :param bootstrap_values: ``(B,)`` value of the state after the last valid step
+    :param terminated: ``(B,)`` 1.0 where the last valid step is a termination
+    :param terminal_rewards: ``(B,)`` terminal payoff ``g`` at a termination
+    :param dt: step size ``h`` in seconds
+    :param discount_rate: discount rate ``beta`` (per second)
+    :return: ``(B,)`` targets for ``V(x_k)``
+    """
+    window_length = reward_rates.shape[1]
+    steps = th.arange(window_length, device=reward_rates.device, dtype=reward_rates.dtype)
+    discounts = th.exp(-discount_rate * dt * steps)
+    running_reward = (discounts * (reward_rates - advantage_rates) * mask).sum(dim=1) * dt
+    n_valid = mask.sum(dim=1)
+    bootstrap = th.where(terminated > 0.5, terminal_rewards, bootstrap_values)
+    return running_reward + th.exp(-discount_rate * dt * n_valid) * bootstrap

@@ -1,0 +1,242 @@
+"""Base class of the continuous-time off-policy algorithms (CT-DDPG, DAU, CT-SPG)."""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from typing import Any
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.buffers import ReplayBuffer
+from stable_baselines3.common.noise import ActionNoise
+from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.type_aliases import GymEnv, Schedule
+from stable_baselines3.common.utils import safe_mean
+from stable_baselines3.common.vec_env import VecEnv
+
+from sb3_ct.common.buffers import TERMINAL_REWARD_KEY, SequenceReplayBuffer
+
+WindowLength = int | tuple[int, int]
+
+
+def resolve_dt(env: VecEnv | None, dt: float | None, algorithm: str) -> float | None:
+    """
+    The step size ``h`` in seconds: ``dt`` if given, else the env's ``dt`` attribute.
+
+    :param env: the (vectorized) training env, or ``None`` when loading without one
+    :param dt: explicit step size, overrides the env's
+    :param algorithm: name used in error messages
+    :return: the step size, or ``None`` when neither is known yet (loading)
+    """
+    if dt is None and env is not None:
+        try:
+            dt = env.get_attr("dt")[0]
+        except AttributeError:
+            raise ValueError(
+                f"{algorithm} needs the env's step size h in seconds, but the env has no `dt` attribute "
+                f"(env.unwrapped.dt). Pass it explicitly, e.g. {algorithm}('MlpPolicy', env, dt=0.05), "
+                "or use an env of sb3_ct.envs."
+            ) from None
+    if dt is None:
+        return None
+    dt = float(dt)
+    if not math.isfinite(dt) or dt <= 0:
+        raise ValueError(f"{algorithm} needs a positive, finite step size dt (seconds per env step), got {dt}.")
+    return dt
+
+
+class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
+    """
+    Shared machinery of the continuous-time algorithms on top of SB3's ``OffPolicyAlgorithm``.
+
+    It resolves the step size ``h`` (``dt``), turns the discount rate ``beta`` into SB3's per-step
+    ``gamma = exp(-beta h)``, defaults to :class:`SequenceReplayBuffer`, draws window lengths,
+    checks the spaces, and logs the integral return of each episode::
+
+        sum_k exp(-beta t_k) r_k h + exp(-beta T) g(x_T)      (rollout/ep_integral_return_mean)
+        sum_k r_k h + g(x_T)                                   (rollout/ep_undiscounted_return_mean)
+
+    Subclasses implement ``train``. Parameters are documented on the subclasses.
+    """
+
+    replay_buffer: SequenceReplayBuffer  # type: ignore[assignment]
+
+    def __init__(
+        self,
+        policy: str | type[BasePolicy],
+        env: GymEnv | str,
+        learning_rate: float | Schedule,
+        buffer_size: int,
+        learning_starts: int,
+        batch_size: int,
+        tau: float,
+        train_freq: int | tuple[int, str],
+        gradient_steps: int,
+        action_noise: ActionNoise | None,
+        replay_buffer_class: type[ReplayBuffer] | None,
+        replay_buffer_kwargs: dict[str, Any] | None,
+        window_length: WindowLength,
+        window_time: float | None,
+        discount_rate: float,
+        terminal_weight: float,
+        dt: float | None,
+        policy_kwargs: dict[str, Any] | None,
+        stats_window_size: int,
+        tensorboard_log: str | None,
+        verbose: int,
+        seed: int | None,
+        device: th.device | str,
+        sde_support: bool = False,
+    ):
+        name = type(self).__name__
+        if not (isinstance(discount_rate, (int, float)) and math.isfinite(discount_rate) and discount_rate >= 0):
+            raise ValueError(
+                f"discount_rate is the discount rate beta per second and must be >= 0 (paper: 0.8), got {discount_rate}."
+            )
+        if terminal_weight < 0:
+            raise ValueError(f"terminal_weight (alpha) must be >= 0 (paper: 0.002), got {terminal_weight}.")
+        super().__init__(
+            policy,
+            env,
+            learning_rate,
+            buffer_size,
+            learning_starts,
+            batch_size,
+            tau,
+            1.0,  # gamma, set from discount_rate and dt below
+            train_freq,
+            gradient_steps,
+            action_noise=action_noise,
+            replay_buffer_class=replay_buffer_class,
+            replay_buffer_kwargs=replay_buffer_kwargs,
+            optimize_memory_usage=False,
+            policy_kwargs=policy_kwargs,
+            stats_window_size=stats_window_size,
+            tensorboard_log=tensorboard_log,
+            verbose=verbose,
+            device=device,
+            seed=seed,
+            sde_support=sde_support,
+            supported_action_spaces=None,  # checked below, with a message that says what to do
+            support_multi_env=True,
+        )
+        self._check_spaces()
+        self.discount_rate = float(discount_rate)
+        self.terminal_weight = float(terminal_weight)
+        self.dt = resolve_dt(self.env, dt, name)
+        self.window_length = window_length
+        self.window_time = window_time
+        self._window_range: tuple[int, int] | None = None
+        if self.dt is not None:
+            self._window_range = self._resolve_window_range()
+        self._episode_integral: np.ndarray | None = None
+        self.ep_integral_buffer: deque[tuple[float, float]] = deque(maxlen=stats_window_size)
+
+    def _check_spaces(self) -> None:
+        name = type(self).__name__
+        if self.action_space is not None and not isinstance(self.action_space, spaces.Box):
+            raise ValueError(
+                f"{name} needs a continuous (Box) action space, got {self.action_space}. "
+                "For discrete actions use an algorithm such as DQN or PPO."
+            )
+        if isinstance(self.action_space, spaces.Box) and not (
+            np.all(np.isfinite(self.action_space.low)) and np.all(np.isfinite(self.action_space.high))
+        ):
+            raise ValueError(
+                f"{name} needs a bounded action space (the actor is tanh-squashed into it), got {self.action_space}. "
+                "Give the env finite action bounds that contain the actions you expect, e.g. [-5, 5] for LQ problems."
+            )
+        if self.observation_space is not None and not isinstance(self.observation_space, spaces.Box):
+            raise ValueError(
+                f"{name} supports Box observation spaces only, got {self.observation_space}. "
+                "Wrap a Dict observation space in gymnasium.wrappers.FlattenObservation."
+            )
+
+    def _resolve_window_range(self) -> tuple[int, int]:
+        """The inclusive range ``(low, high)`` from which each gradient step draws its window length."""
+        name = type(self).__name__
+        assert self.dt is not None
+        if self.window_time is not None:
+            if not self.window_time >= self.dt:
+                raise ValueError(
+                    f"window_time={self.window_time} s is shorter than one step h={self.dt} s: "
+                    f"use window_time >= h, or set window_length instead."
+                )
+            length = round(self.window_time / self.dt)
+            return length, length
+        window = self.window_length
+        if isinstance(window, (list, tuple)):
+            if len(window) != 2:
+                raise ValueError(f"window_length must be an int or a (low, high) pair, got {window!r}.")
+            low, high = int(window[0]), int(window[1])
+        else:
+            low = high = int(window)
+        if low < 1 or high < low:
+            raise ValueError(
+                f"window_length must be >= 1 (an int, or a (low, high) pair with 1 <= low <= high), got {window!r}."
+            )
+        return low, high
+
+    def _setup_model(self) -> None:
+        name = type(self).__name__
+        if self.dt is None:
+            raise ValueError(f"{name} has no step size: pass dt=... or an env with a `dt` attribute.")
+        if self._window_range is None:
+            self._window_range = self._resolve_window_range()
+        self.gamma = math.exp(-self.discount_rate * self.dt)
+        if self.replay_buffer_class is None:
+            self.replay_buffer_class = SequenceReplayBuffer
+        elif not issubclass(self.replay_buffer_class, SequenceReplayBuffer):
+            raise ValueError(
+                f"{name} samples windows of transitions and needs replay_buffer_class=SequenceReplayBuffer "
+                f"(or a subclass), got {self.replay_buffer_class.__name__}."
+            )
+        super()._setup_model()
+
+    def draw_window_length(self) -> int:
+        """Window length ``L`` for one gradient step, uniform on the configured range."""
+        assert self._window_range is not None
+        low, high = self._window_range
+        return low if low == high else int(np.random.randint(low, high + 1))
+
+    # --- integral return of each episode -------------------------------------------------
+
+    def _setup_learn(self, total_timesteps, callback=None, reset_num_timesteps=True, tb_log_name="run", progress_bar=False):
+        result = super()._setup_learn(total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar)
+        assert self.env is not None
+        if reset_num_timesteps or self._episode_integral is None or len(self._episode_integral) != self.env.num_envs:
+            # columns: step index k, discounted integral, undiscounted integral
+            self._episode_integral = np.zeros((self.env.num_envs, 3))
+        return result
+
+    def _store_transition(self, replay_buffer, buffer_action, new_obs, reward, dones, infos) -> None:
+        original_reward = self._vec_normalize_env.get_original_reward() if self._vec_normalize_env is not None else reward
+        self._accumulate_integral_return(np.asarray(original_reward, dtype=np.float64), dones, infos)
+        super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)
+
+    def _accumulate_integral_return(self, reward: np.ndarray, dones: np.ndarray, infos: list[dict[str, Any]]) -> None:
+        assert self._episode_integral is not None and self.dt is not None
+        acc = self._episode_integral
+        time = acc[:, 0] * self.dt
+        acc[:, 1] += np.exp(-self.discount_rate * time) * reward * self.dt
+        acc[:, 2] += reward * self.dt
+        acc[:, 0] += 1
+        for idx in np.flatnonzero(dones):
+            payoff = float(infos[idx].get(TERMINAL_REWARD_KEY, 0.0))
+            end_time = acc[idx, 0] * self.dt
+            self.ep_integral_buffer.append(
+                (acc[idx, 1] + math.exp(-self.discount_rate * end_time) * payoff, acc[idx, 2] + payoff)
+            )
+            acc[idx] = 0.0
+
+    def dump_logs(self) -> None:
+        if len(self.ep_integral_buffer) > 0:
+            self.logger.record("rollout/ep_integral_return_mean", safe_mean([ep[0] for ep in self.ep_integral_buffer]))
+            self.logger.record("rollout/ep_undiscounted_return_mean", safe_mean([ep[1] for ep in self.ep_integral_buffer]))
+        super().dump_logs()
+
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "_episode_integral"]

@@ -1,0 +1,91 @@
+"""Network pieces shared by the continuous-time algorithms: the value network and net_arch parsing."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.policies import BaseModel
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, create_mlp
+from torch import nn
+
+NET_ARCH_KEYS = ("pi", "qf", "vf")
+
+
+def split_net_arch(net_arch: list[int] | dict[str, list[int]]) -> tuple[list[int], list[int], list[int]]:
+    """
+    Hidden layer sizes of the policy (``pi``), advantage or q network (``qf``) and value network (``vf``).
+
+    :param net_arch: one list used for every network, or a dict with keys among ``pi``, ``qf``,
+        ``vf`` (a missing key takes the ``qf`` sizes, or the ``pi`` sizes if ``qf`` is missing too)
+    :return: the three lists of hidden sizes
+    """
+    if isinstance(net_arch, list):
+        return list(net_arch), list(net_arch), list(net_arch)
+    if not isinstance(net_arch, dict):
+        raise TypeError(f"net_arch must be a list of layer sizes or a dict with keys {NET_ARCH_KEYS}, got {net_arch!r}.")
+    unknown = set(net_arch) - set(NET_ARCH_KEYS)
+    if unknown:
+        raise ValueError(f"Unknown net_arch keys {sorted(unknown)}: use 'pi' (policy), 'qf' (advantage) and 'vf' (value).")
+    if not net_arch:
+        raise ValueError("net_arch is an empty dict: give at least one of 'pi', 'qf', 'vf'.")
+    fallback = net_arch.get("qf", net_arch.get("pi", net_arch.get("vf")))
+    assert fallback is not None
+    return (
+        list(net_arch.get("pi", fallback)),
+        list(net_arch.get("qf", fallback)),
+        list(net_arch.get("vf", fallback)),
+    )
+
+
+class ValueNetwork(BaseModel):
+    """
+    State-value network ``V_theta(x~)`` of the time-augmented state.
+
+    :param observation_space: Observation space
+    :param action_space: Action space (unused, kept for SB3's model signature)
+    :param net_arch: Hidden layer sizes
+    :param features_extractor: Network to extract features
+    :param features_dim: Number of features
+    :param activation_fn: Activation function
+    :param normalize_images: Whether to divide image observations by 255
+    """
+
+    def __init__(
+        self,
+        observation_space: spaces.Space,
+        action_space: spaces.Space,
+        net_arch: list[int],
+        features_extractor: BaseFeaturesExtractor,
+        features_dim: int,
+        activation_fn: type[nn.Module] = nn.ReLU,
+        normalize_images: bool = True,
+    ):
+        super().__init__(
+            observation_space,
+            action_space,
+            features_extractor=features_extractor,
+            normalize_images=normalize_images,
+        )
+        self.net_arch = net_arch
+        self.features_dim = features_dim
+        self.activation_fn = activation_fn
+        self.value_net = nn.Sequential(*create_mlp(features_dim, 1, net_arch, activation_fn))
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        data = super()._get_constructor_parameters()
+        data.update(
+            dict(
+                net_arch=self.net_arch,
+                features_dim=self.features_dim,
+                activation_fn=self.activation_fn,
+                features_extractor=self.features_extractor,
+            )
+        )
+        return data
+
+    def forward(self, obs: th.Tensor) -> th.Tensor:
+        """:return: ``(B,)`` values"""
+        features = self.extract_features(obs, self.features_extractor)
+        return self.value_net(features).squeeze(-1)

@@ -1,0 +1,269 @@
+"""CT-DDPG: Continuous Time Deep Deterministic Policy Gradient (Algorithm 1 of Cheng, Guo, Zhang)."""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar, TypeVar
+
+import numpy as np
+import torch as th
+from stable_baselines3.common.buffers import ReplayBuffer
+from stable_baselines3.common.noise import ActionNoise, NormalActionNoise
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
+from stable_baselines3.common.utils import polyak_update
+from stable_baselines3.td3.policies import Actor
+
+from sb3_ct.common.buffers import WindowSamples
+from sb3_ct.common.martingale import windowed_martingale_target
+from sb3_ct.common.off_policy import ContinuousTimeAlgorithm, WindowLength
+from sb3_ct.common.policies import ValueNetwork
+from sb3_ct.ctddpg.policies import AdvantageValueCritic, CTDDPGPolicy, MlpPolicy
+
+SelfCTDDPG = TypeVar("SelfCTDDPG", bound="CTDDPG")
+
+DEFAULT_EXPLORATION_STD = 0.1
+
+
+class CTDDPG(ContinuousTimeAlgorithm):
+    """
+    Continuous Time Deep Deterministic Policy Gradient (CT-DDPG).
+
+    Learns a deterministic policy ``mu_phi``, an advantage-rate function
+    ``q_psi(x~, a) = qbar_psi(x~, a) - qbar_psi(x~, mu_phi(x~))`` and a value function ``V_theta``
+    from the martingale characterization of the advantage rate, with a multi-step (windowed)
+    temporal-difference loss whose gradient variance stays bounded as the step ``h`` shrinks
+    (Theorem 4.3) when ``L h`` is held fixed.
+
+    Paper: "Deterministic Policy Gradient for Reinforcement Learning with Continuous Time and State"
+    (Cheng, Guo, Zhang), Algorithm 1.
+
+    Rewards are *rates*: the loss multiplies them by ``h``. The terminal payoff ``g(x_T)`` is read
+    from ``info["terminal_reward"]`` on the last step of an episode (absent means 0).
+
+    :param policy: The policy model to use (``"MlpPolicy"`` or a :class:`CTDDPGPolicy` subclass)
+    :param env: The environment to learn from (if registered in Gymnasium, can be str). It must
+        expose its step size in seconds as ``dt`` (``env.unwrapped.dt``) unless ``dt`` is given.
+    :param learning_rate: learning rate for Adam, the same for every network;
+        it can be a function of the current progress remaining (from 1 to 0)
+    :param buffer_size: size of the replay buffer
+    :param learning_starts: how many steps of the model to collect transitions for before learning starts
+    :param batch_size: number of windows (and of terminal states) per gradient step
+    :param tau: the soft update coefficient of the target value network ("Polyak update", between 0 and 1)
+    :param train_freq: Update the model every ``train_freq`` steps (the paper's update frequency ``m``).
+        Alternatively pass a tuple of frequency and unit like ``(5, "step")`` or ``(2, "episode")``.
+    :param gradient_steps: How many gradient steps to do after each rollout (see ``train_freq``);
+        ``-1`` means as many gradient steps as steps done in the environment during the rollout.
+    :param action_noise: exploration noise added to the scaled action, ``"default"`` for the paper's
+        Gaussian noise of standard deviation 0.1, ``None`` for none, or any SB3 ``ActionNoise``
+    :param replay_buffer_class: :class:`SequenceReplayBuffer` (default) or a subclass
+    :param replay_buffer_kwargs: Keyword arguments to pass to the replay buffer on creation
+    :param window_length: number of transitions ``L`` per window: an int, or a ``(low, high)`` pair
+        from which ``L`` is drawn uniformly for each gradient step (paper: ``(2, 10)``)
+    :param window_time: window duration ``delta`` in seconds; overrides ``window_length`` with
+        ``L = round(delta / h)``, which keeps ``L h`` fixed as ``h`` changes
+    :param discount_rate: discount rate ``beta`` per second; the per-step factor is ``exp(-beta h)``
+    :param terminal_weight: weight ``alpha`` of the terminal value constraint ``(V(x_T) - g(x_T))^2``
+    :param dt: step size ``h`` in seconds; overrides the env's ``dt``
+    :param stats_window_size: Window size for the rollout logging, specifying the number of episodes
+        to average the reported returns over
+    :param tensorboard_log: the log location for tensorboard (if None, no logging)
+    :param policy_kwargs: additional arguments to be passed to the policy on creation, e.g.
+        ``dict(net_arch=dict(pi=[64, 64], qf=[64, 64], vf=[64, 64]))``
+    :param verbose: Verbosity level: 0 for no output, 1 for info messages, 2 for debug messages
+    :param seed: Seed for the pseudo random generators
+    :param device: Device (cpu, cuda, ...) on which the code should be run.
+    :param _init_setup_model: Whether or not to build the network at the creation of the instance
+    """
+
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": MlpPolicy}
+    policy: CTDDPGPolicy
+    actor: Actor
+    critic: AdvantageValueCritic
+    value_target: ValueNetwork
+
+    def __init__(
+        self,
+        policy: str | type[CTDDPGPolicy],
+        env: GymEnv | str,
+        learning_rate: float | Schedule = 3e-4,
+        buffer_size: int = 1_000_000,
+        learning_starts: int = 100,
+        batch_size: int = 256,
+        tau: float = 0.005,
+        train_freq: int | tuple[int, str] = 1,
+        gradient_steps: int = 1,
+        action_noise: ActionNoise | str | None = "default",
+        replay_buffer_class: type[ReplayBuffer] | None = None,
+        replay_buffer_kwargs: dict[str, Any] | None = None,
+        window_length: WindowLength = (2, 10),
+        window_time: float | None = None,
+        discount_rate: float = 0.8,
+        terminal_weight: float = 0.002,
+        dt: float | None = None,
+        stats_window_size: int = 100,
+        tensorboard_log: str | None = None,
+        policy_kwargs: dict[str, Any] | None = None,
+        verbose: int = 0,
+        seed: int | None = None,
+        device: th.device | str = "auto",
+        _init_setup_model: bool = True,
+    ):
+        super().__init__(
+            policy,
+            env,
+            learning_rate,
+            buffer_size,
+            learning_starts,
+            batch_size,
+            tau,
+            train_freq,
+            gradient_steps,
+            action_noise=None,
+            replay_buffer_class=replay_buffer_class,
+            replay_buffer_kwargs=replay_buffer_kwargs,
+            window_length=window_length,
+            window_time=window_time,
+            discount_rate=discount_rate,
+            terminal_weight=terminal_weight,
+            dt=dt,
+            policy_kwargs=policy_kwargs,
+            stats_window_size=stats_window_size,
+            tensorboard_log=tensorboard_log,
+            verbose=verbose,
+            seed=seed,
+            device=device,
+        )
+        self.action_noise = self._make_action_noise(action_noise)
+        if _init_setup_model:
+            self._setup_model()
+
+    def _make_action_noise(self, action_noise: ActionNoise | str | None) -> ActionNoise | None:
+        if isinstance(action_noise, str):
+            if action_noise != "default":
+                raise ValueError(f"action_noise must be 'default', None or an ActionNoise instance, got {action_noise!r}.")
+            if self.action_space is None:
+                return None  # loading: the saved noise is restored
+            n_actions = int(np.prod(self.action_space.shape))
+            return NormalActionNoise(np.zeros(n_actions), DEFAULT_EXPLORATION_STD * np.ones(n_actions))
+        return action_noise
+
+    def _setup_model(self) -> None:
+        super()._setup_model()
+        self._create_aliases()
+
+    def _create_aliases(self) -> None:
+        self.actor = self.policy.actor
+        self.critic = self.policy.critic
+        self.value_target = self.policy.value_target
+
+    def _advantage_rates(self, windows: WindowSamples) -> th.Tensor:
+        """``q_psi(x~, a) = qbar_psi(x~, a) - qbar_psi(x~, mu_phi(x~))`` on every window step (eq. 4.1)."""
+        batch, length = windows.mask.shape
+        obs = windows.observations.reshape(batch * length, *windows.observations.shape[2:])
+        actions = windows.actions.reshape(batch * length, -1)
+        with th.no_grad():
+            policy_actions = self.actor(obs)  # the policy output is detached in the re-centring
+        # Both evaluations of qbar in one batched pass
+        qbar = self.critic.advantage_rate(th.cat([obs, obs]), th.cat([actions, policy_actions]))
+        qbar_taken, qbar_policy = qbar.split(batch * length)
+        return (qbar_taken - qbar_policy).reshape(batch, length)
+
+    def critic_losses(self, windows: WindowSamples, terminal_obs: th.Tensor | None, terminal_rewards: th.Tensor | None):
+        """
+        Martingale loss ``L_M`` and terminal value constraint ``L_C`` of Algorithm 1.
+
+        :return: ``(L_M, L_C)``; ``L_C`` is 0 while no episode has ended
+        """
+        with th.no_grad():
+            bootstrap_values = self.value_target(windows.next_observations)
+        target = windowed_martingale_target(
+            windows.rewards,
+            self._advantage_rates(windows),
+            windows.mask,
+            bootstrap_values,
+            windows.terminated,
+            windows.terminal_rewards,
+            dt=self.dt,
+            discount_rate=self.discount_rate,
+        )
+        martingale_loss = ((self.critic.value(windows.observations[:, 0]) - target) ** 2).mean()  # eq. (4.3)
+        if terminal_obs is None:
+            terminal_loss = th.zeros((), device=self.device)
+        else:
+            terminal_loss = ((self.critic.value(terminal_obs) - terminal_rewards) ** 2).mean()  # L^C
+        return martingale_loss, terminal_loss
+
+    def train(self, gradient_steps: int, batch_size: int = 256) -> None:
+        self.policy.set_training_mode(True)
+        self._update_learning_rate([self.actor.optimizer, self.critic.optimizer])
+        martingale_losses, terminal_losses, actor_losses, window_lengths = [], [], [], []
+
+        for _ in range(gradient_steps):
+            self._n_updates += 1
+            window_length = self.draw_window_length()
+            windows = self.replay_buffer.sample_windows(batch_size, window_length, env=self._vec_normalize_env)
+            terminal = self.replay_buffer.sample_terminal(batch_size, env=self._vec_normalize_env)
+            terminal_obs, terminal_rewards = (None, None) if terminal is None else terminal
+
+            # Critic: L_M + alpha L_C on (psi, theta)
+            martingale_loss, terminal_loss = self.critic_losses(windows, terminal_obs, terminal_rewards)
+            critic_loss = martingale_loss + self.terminal_weight * terminal_loss
+            self._check_finite(critic_loss, "critic loss (martingale + terminal)")
+            self.critic.optimizer.zero_grad()
+            critic_loss.backward()
+            self.critic.optimizer.step()
+
+            # Actor: maximize h * mean qbar_psi(x, mu_phi(x)), critic frozen (only the actor is stepped)
+            states = windows.observations[:, 0]
+            actor_loss = -self.dt * self.critic.advantage_rate(states, self.actor(states)).mean()
+            self._check_finite(actor_loss, "actor loss")
+            self.actor.optimizer.zero_grad()
+            actor_loss.backward()
+            self.actor.optimizer.step()
+
+            polyak_update(self.critic.value.parameters(), self.value_target.parameters(), self.tau)
+
+            martingale_losses.append(martingale_loss.item())
+            terminal_losses.append(terminal_loss.item())
+            actor_losses.append(actor_loss.item())
+            window_lengths.append(window_length)
+
+        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+        self.logger.record("train/martingale_loss", np.mean(martingale_losses))
+        self.logger.record("train/terminal_loss", np.mean(terminal_losses))
+        self.logger.record("train/critic_loss", np.mean(martingale_losses) + self.terminal_weight * np.mean(terminal_losses))
+        self.logger.record("train/actor_loss", np.mean(actor_losses))
+        self.logger.record("train/window_length", np.mean(window_lengths))
+
+    def _check_finite(self, loss: th.Tensor, name: str) -> None:
+        if not th.isfinite(loss):
+            raise FloatingPointError(
+                f"{type(self).__name__}: the {name} is {loss.item()} at gradient step {self._n_updates} "
+                f"(timestep {self.num_timesteps}); training stopped before the networks were corrupted. "
+                "Lower the learning rate, check the env's rewards and observations, or normalize them with VecNormalize."
+            )
+
+    def learn(
+        self: SelfCTDDPG,
+        total_timesteps: int,
+        callback: MaybeCallback = None,
+        log_interval: int = 4,
+        tb_log_name: str = "CTDDPG",
+        reset_num_timesteps: bool = True,
+        progress_bar: bool = False,
+    ) -> SelfCTDDPG:
+        return super().learn(
+            total_timesteps=total_timesteps,
+            callback=callback,
+            log_interval=log_interval,
+            tb_log_name=tb_log_name,
+            reset_num_timesteps=reset_num_timesteps,
+            progress_bar=progress_bar,
+        )
+
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "actor", "critic", "value_target"]
+
+    def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
+        return ["policy", "actor.optimizer", "critic.optimizer"], []
+
