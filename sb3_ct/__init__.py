@@ -2,6 +2,7 @@
 
 import os
 
+import sb3_ct.envs  # noqa: F401  (registers the sb3_ct/... Gymnasium IDs)
 from sb3_ct.common.buffers import SequenceReplayBuffer
 from sb3_ct.ctddpg import CTDDPG
 

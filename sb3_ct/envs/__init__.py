@@ -1,0 +1,61 @@
+"""
+Continuous-time environments; importing this module registers their Gymnasium IDs:
+
+- ``sb3_ct/LQ-v0``: the general 1-D LQ problem (every coefficient, ``T``, ``h``, the ``X_0`` range
+  and ``beta`` as kwargs);
+- ``sb3_ct/ModelAwareLQ-v0`` and ``sb3_ct/ModelAgnosticLQ-v0``: the paper's two LQ settings;
+- ``sb3_ct/Pendulum-v1``, ``sb3_ct/HalfCheetah-v5``, ``sb3_ct/Hopper-v5``, ``sb3_ct/Walker2d-v5``:
+  the robotic tasks with kwargs ``h``, ``sigma``, ``noise_scaling``, ``horizon``, ``time_features``.
+"""
+
+from functools import partial
+
+import gymnasium as gym
+
+from sb3_ct.envs.lq import LQEnv, LQProblem, make_model_agnostic_lq, make_model_aware_lq
+from sb3_ct.envs.lq_vec import LQVecEnv
+from sb3_ct.envs.pendulum import StochasticPendulumEnv
+from sb3_ct.envs.robotics import make_ct_env
+from sb3_ct.envs.wrappers import (
+    MujocoForceNoise,
+    MujocoStepSize,
+    TerminalPayoff,
+    TimeFeatures,
+    TimeLimitSeconds,
+    time_features,
+)
+
+ROBOTIC_TASKS = ("Pendulum-v1", "HalfCheetah-v5", "Hopper-v5", "Walker2d-v5")
+NAMESPACE = "sb3_ct"
+
+
+def register_envs() -> None:
+    """Register the package's Gymnasium IDs (idempotent)."""
+    ids = {
+        f"{NAMESPACE}/LQ-v0": LQEnv,
+        f"{NAMESPACE}/ModelAwareLQ-v0": make_model_aware_lq,
+        f"{NAMESPACE}/ModelAgnosticLQ-v0": make_model_agnostic_lq,
+    }
+    ids.update({f"{NAMESPACE}/{task}": partial(make_ct_env, task) for task in ROBOTIC_TASKS})
+    for env_id, entry_point in ids.items():
+        if env_id not in gym.registry:
+            gym.register(id=env_id, entry_point=entry_point, disable_env_checker=True)
+
+
+register_envs()
+
+__all__ = [
+    "ROBOTIC_TASKS",
+    "LQEnv",
+    "LQProblem",
+    "LQVecEnv",
+    "MujocoForceNoise",
+    "MujocoStepSize",
+    "StochasticPendulumEnv",
+    "TerminalPayoff",
+    "TimeFeatures",
+    "TimeLimitSeconds",
+    "make_ct_env",
+    "register_envs",
+    "time_features",
+]
