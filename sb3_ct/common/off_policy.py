@@ -92,6 +92,9 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
         sde_support: bool = False,
     ):
         name = type(self).__name__
+        if not isinstance(env, str) and env is not None:
+            # before SB3's own checks, whose messages do not say what to do
+            self._check_spaces(env.observation_space, env.action_space)
         if not (isinstance(discount_rate, (int, float)) and math.isfinite(discount_rate) and discount_rate >= 0):
             raise ValueError(
                 f"discount_rate is the discount rate beta per second and must be >= 0 (paper: 0.8), got {discount_rate}."
@@ -123,7 +126,7 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
             supported_action_spaces=None,  # checked below, with a message that says what to do
             support_multi_env=True,
         )
-        self._check_spaces()
+        self._check_spaces(getattr(self, "observation_space", None), getattr(self, "action_space", None))
         self.discount_rate = float(discount_rate)
         self.terminal_weight = float(terminal_weight)
         self.dt = resolve_dt(self.env, dt, name)
@@ -135,23 +138,23 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
         self._episode_integral: np.ndarray | None = None
         self.ep_integral_buffer: deque[tuple[float, float]] = deque(maxlen=stats_window_size)
 
-    def _check_spaces(self) -> None:
+    def _check_spaces(self, observation_space: spaces.Space | None, action_space: spaces.Space | None) -> None:
         name = type(self).__name__
-        if self.action_space is not None and not isinstance(self.action_space, spaces.Box):
+        if action_space is not None and not isinstance(action_space, spaces.Box):
             raise ValueError(
-                f"{name} needs a continuous (Box) action space, got {self.action_space}. "
+                f"{name} needs a continuous (Box) action space, got {action_space}. "
                 "For discrete actions use an algorithm such as DQN or PPO."
             )
-        if isinstance(self.action_space, spaces.Box) and not (
-            np.all(np.isfinite(self.action_space.low)) and np.all(np.isfinite(self.action_space.high))
+        if isinstance(action_space, spaces.Box) and not (
+            np.all(np.isfinite(action_space.low)) and np.all(np.isfinite(action_space.high))
         ):
             raise ValueError(
-                f"{name} needs a bounded action space (the actor is tanh-squashed into it), got {self.action_space}. "
+                f"{name} needs a bounded action space (the actor is tanh-squashed into it), got {action_space}. "
                 "Give the env finite action bounds that contain the actions you expect, e.g. [-5, 5] for LQ problems."
             )
-        if self.observation_space is not None and not isinstance(self.observation_space, spaces.Box):
+        if observation_space is not None and not isinstance(observation_space, spaces.Box):
             raise ValueError(
-                f"{name} supports Box observation spaces only, got {self.observation_space}. "
+                f"{name} supports Box observation spaces only, got {observation_space}. "
                 "Wrap a Dict observation space in gymnasium.wrappers.FlattenObservation."
             )
 

@@ -141,7 +141,7 @@ class CTDDPG(ContinuousTimeAlgorithm):
         if isinstance(action_noise, str):
             if action_noise != "default":
                 raise ValueError(f"action_noise must be 'default', None or an ActionNoise instance, got {action_noise!r}.")
-            if self.action_space is None:
+            if getattr(self, "action_space", None) is None:
                 return None  # loading: the saved noise is restored
             n_actions = int(np.prod(self.action_space.shape))
             return NormalActionNoise(np.zeros(n_actions), DEFAULT_EXPLORATION_STD * np.ones(n_actions))

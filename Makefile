@@ -1,0 +1,37 @@
+# Two commands do all the set-up on a fresh machine with only Python:
+#   make demo   trains CT-DDPG on a small task and writes a model and a learning curve
+#   make test   runs the static checks and the test suite
+PYTHON ?= python3
+VENV ?= .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+
+.PHONY: install demo test lint pytest benchmark clean
+
+$(STAMP): setup.cfg pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	# The CPU build of torch first: the package's torch range admits it, so nothing bigger is fetched
+	$(BIN)/python -m pip install --quiet torch==2.13.0
+	$(BIN)/python -m pip install --quiet -e ".[tests]"
+	touch $(STAMP)
+
+install: $(STAMP)
+
+demo: $(STAMP)
+	$(BIN)/python -m sb3_ct.demo --output-dir demo_output
+
+lint: $(STAMP)
+	$(BIN)/ruff check sb3_ct tests benchmarks
+	$(BIN)/mypy sb3_ct
+
+pytest: $(STAMP)
+	$(BIN)/python -m pytest -n 2 --dist loadfile -q tests
+
+test: lint pytest
+
+benchmark: $(STAMP)
+	$(BIN)/python benchmarks/throughput.py
+
+clean:
+	rm -rf $(VENV) demo_output .pytest_cache .mypy_cache .ruff_cache

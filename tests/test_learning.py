@@ -1,0 +1,43 @@
+"""Learning tests: fixed seeds, cheap tasks, loose thresholds."""
+
+import numpy as np
+from stable_baselines3.common.env_util import make_vec_env
+
+from sb3_ct import CTDDPG
+from sb3_ct.envs import LQVecEnv
+from sb3_ct.envs.lq import MODEL_AGNOSTIC
+
+
+def integral_return(model, h: float, n_paths: int = 256, seed: int = 123) -> float:
+    """Mean undiscounted integral return of the deterministic policy over ``n_paths`` LQ paths."""
+    env = LQVecEnv(num_envs=n_paths, h=h, seed=seed, **MODEL_AGNOSTIC)
+    obs = env.reset()
+    total = np.zeros(n_paths)
+    while True:
+        action, _ = model.predict(obs, deterministic=True)
+        obs, reward, done, _ = env.step(action)
+        total += reward * h
+        if done[0]:
+            return float(total.mean())
+
+
+def test_ctddpg_learns_model_agnostic_lq():
+    h = 0.01
+    env = make_vec_env("sb3_ct/ModelAgnosticLQ-v0", n_envs=8, seed=0, env_kwargs=dict(h=h))
+    model = CTDDPG(
+        "MlpPolicy",
+        env,
+        learning_rate=1e-3,
+        gradient_steps=4,
+        learning_starts=1000,
+        seed=0,
+        policy_kwargs=dict(net_arch=[32, 32]),
+    )
+    before = integral_return(model, h)
+    model.learn(6000)
+    after = integral_return(model, h)
+    # J* = 0. Seen with these settings: the untrained policy scores -2.6 (seed 0), and after
+    # 6000 steps seeds 0-4 score -0.30, -0.33, -0.32, -0.71, -0.30.
+    assert before < -1.0
+    assert after > -1.0
+    assert after > before + 1.0

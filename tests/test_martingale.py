@@ -1,0 +1,46 @@
+import math
+
+import pytest
+import torch as th
+
+from sb3_ct.common.martingale import windowed_martingale_target
+
+
+def test_hand_computed_windows():
+    h, beta = 0.5, 0.4
+    decay = math.exp(-beta * h)
+    rewards = th.tensor([[1.0, 2.0, 3.0], [1.0, -1.0, 0.0], [4.0, 0.0, 0.0]])
+    advantages = th.tensor([[0.5, 1.0, -1.0], [0.0, 2.0, 9.0], [1.0, 9.0, 9.0]])
+    mask = th.tensor([[1.0, 1.0, 1.0], [1.0, 1.0, 0.0], [1.0, 0.0, 0.0]])
+    bootstrap = th.tensor([10.0, 20.0, 30.0])
+    terminated = th.tensor([0.0, 0.0, 1.0])
+    payoff = th.tensor([0.0, 0.0, -7.0])
+    target = windowed_martingale_target(rewards, advantages, mask, bootstrap, terminated, payoff, dt=h, discount_rate=beta)
+    expected = th.tensor(
+        [
+            # full window of 3: sum e^{-beta l h} (r - q) h + e^{-3 beta h} V
+            (0.5 + decay * 1.0 + decay**2 * 4.0) * h + decay**3 * 10.0,
+            # truncated after 2 steps: bootstrap from the value network after 2 steps
+            (1.0 + decay * (-3.0)) * h + decay**2 * 20.0,
+            # terminated after 1 step: bootstrap with the terminal payoff, not V
+            3.0 * h + decay * (-7.0),
+        ]
+    )
+    th.testing.assert_close(target, expected)
+
+
+def test_one_step_is_dau_target():
+    h, beta = 0.01, 0.8
+    r, q, v_next = th.tensor([[2.0]]), th.tensor([[0.5]]), th.tensor([3.0])
+    target = windowed_martingale_target(r, q, th.ones(1, 1), v_next, th.zeros(1), th.zeros(1), dt=h, discount_rate=beta)
+    assert target.item() == pytest.approx((2.0 - 0.5) * h + math.exp(-beta * h) * 3.0)
+
+
+def test_gradient_flows_through_advantage():
+    q = th.tensor([[0.3, 0.1]], requires_grad=True)
+    target = windowed_martingale_target(
+        th.zeros(1, 2), q, th.ones(1, 2), th.zeros(1), th.zeros(1), th.zeros(1), dt=0.1, discount_rate=0.0
+    )
+    target.sum().backward()
+    assert q.grad is not None
+    th.testing.assert_close(q.grad, th.tensor([[-0.1, -0.1]]))

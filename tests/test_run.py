@@ -1,0 +1,125 @@
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium import spaces
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.vec_env import VecNormalize
+
+import sb3_ct
+from sb3_ct import CTDDPG
+from sb3_ct.envs import LQVecEnv
+from sb3_ct.envs.lq import MODEL_AGNOSTIC
+
+
+@pytest.mark.parametrize("n_envs", [1, 4])
+def test_ctddpg_runs_on_lq(n_envs, tiny_kwargs):
+    env = make_vec_env("sb3_ct/ModelAgnosticLQ-v0", n_envs=n_envs, env_kwargs=dict(h=0.05))
+    model = CTDDPG("MlpPolicy", env, **tiny_kwargs)
+    model.learn(400)
+    assert model.dt == 0.05
+    assert model.num_timesteps >= 400
+    assert model.replay_buffer.n_episode_ends > 0
+    assert model.logger.name_to_value  # something was logged
+    assert len(model.ep_integral_buffer) > 0
+
+
+def test_ctddpg_runs_on_pendulum_with_defaults():
+    model = CTDDPG("MlpPolicy", "sb3_ct/Pendulum-v1", learning_starts=20, batch_size=16, policy_kwargs=dict(net_arch=[8]))
+    model.learn(60)
+    action, _ = model.predict(model.env.observation_space.sample())
+    assert action.shape == (1,)
+
+
+def test_ctddpg_on_vectorized_lq_vecnormalize_and_window_time(tiny_kwargs):
+    env = VecNormalize(LQVecEnv(num_envs=8, h=0.02, seed=0, **MODEL_AGNOSTIC), gamma=0.98)
+    model = CTDDPG("MlpPolicy", env, window_time=0.1, **tiny_kwargs)
+    model.learn(800)
+    assert model.draw_window_length() == 5
+
+
+def test_logged_keys(tiny_kwargs, tmp_path):
+    from stable_baselines3.common.logger import configure
+
+    env = make_vec_env("sb3_ct/ModelAgnosticLQ-v0", n_envs=2, env_kwargs=dict(h=0.05))
+    model = CTDDPG("MlpPolicy", env, **tiny_kwargs)
+    model.set_logger(configure(str(tmp_path), ["csv"]))
+    model.learn(400, log_interval=1)
+    header = (tmp_path / "progress.csv").read_text().splitlines()[0].split(",")
+    for key in (
+        "train/martingale_loss",
+        "train/terminal_loss",
+        "train/actor_loss",
+        "rollout/ep_integral_return_mean",
+        "rollout/ep_undiscounted_return_mean",
+    ):
+        assert key in header
+
+
+def test_window_length_draws(tiny_kwargs):
+    env = make_vec_env("sb3_ct/ModelAgnosticLQ-v0", n_envs=1, env_kwargs=dict(h=0.05))
+    model = CTDDPG("MlpPolicy", env, window_length=(2, 4), **tiny_kwargs)
+    draws = {model.draw_window_length() for _ in range(200)}
+    assert draws == {2, 3, 4}
+    model = CTDDPG("MlpPolicy", env, window_length=7, **tiny_kwargs)
+    assert model.draw_window_length() == 7
+
+
+def test_integral_return_matches_the_env():
+    # 4 steps of h=0.25 with constant reward rate -1 and terminal payoff -G (x_T - w)^2
+    env = make_vec_env("sb3_ct/LQ-v0", n_envs=1, env_kwargs=dict(h=0.25, A=0, B=0, C=0, D=0, Q=1, R=0, S=0, G=2.0, w=0.0,
+                                                                  x_low=1.0, x_high=1.0, beta=0.0))
+    model = CTDDPG("MlpPolicy", env, learning_starts=100, discount_rate=0.5, policy_kwargs=dict(net_arch=[8]))
+    model.learn(4)
+    discounted, undiscounted = model.ep_integral_buffer[0]
+    times = np.arange(4) * 0.25
+    assert undiscounted == pytest.approx(-1.0 - 2.0)
+    assert discounted == pytest.approx(np.sum(-np.exp(-0.5 * times) * 0.25) - 2.0 * np.exp(-0.5))
+
+
+class DictObsEnv(gym.Env):
+    observation_space = spaces.Dict({"x": spaces.Box(-1, 1, (1,))})
+    action_space = spaces.Box(-1, 1, (1,))
+    dt = 0.1
+
+
+class NoDtEnv(gym.Env):
+    observation_space = spaces.Box(-1, 1, (1,))
+    action_space = spaces.Box(-1, 1, (1,))
+
+    def reset(self, *, seed=None, options=None):
+        return np.zeros(1, dtype=np.float32), {}
+
+
+def test_bad_input_errors_say_what_to_do():
+    with pytest.raises(ValueError, match="Box\\) action space"):
+        CTDDPG("MlpPolicy", "CartPole-v1")
+    with pytest.raises(ValueError, match="FlattenObservation"):
+        CTDDPG("MlpPolicy", DictObsEnv())
+    with pytest.raises(ValueError, match="dt=0.05"):
+        CTDDPG("MlpPolicy", NoDtEnv())
+    env = make_vec_env("sb3_ct/ModelAgnosticLQ-v0", n_envs=1, env_kwargs=dict(h=0.05))
+    with pytest.raises(ValueError, match="window_length must be >= 1"):
+        CTDDPG("MlpPolicy", env, window_length=0)
+    with pytest.raises(ValueError, match="window_length must be >= 1"):
+        CTDDPG("MlpPolicy", env, window_length=(5, 2))
+    with pytest.raises(ValueError, match="window_time"):
+        CTDDPG("MlpPolicy", env, window_time=0.01)
+    with pytest.raises(ValueError, match="discount_rate"):
+        CTDDPG("MlpPolicy", env, discount_rate=-0.1)
+    with pytest.raises(ValueError, match="positive"):
+        CTDDPG("MlpPolicy", env, dt=0.0)
+    with pytest.raises(ValueError, match="SequenceReplayBuffer"):
+        from stable_baselines3.common.buffers import ReplayBuffer
+
+        CTDDPG("MlpPolicy", env, replay_buffer_class=ReplayBuffer)
+
+
+def test_explicit_dt_overrides_env():
+    env = make_vec_env("sb3_ct/ModelAgnosticLQ-v0", n_envs=1, env_kwargs=dict(h=0.05))
+    assert CTDDPG("MlpPolicy", env, dt=0.1, policy_kwargs=dict(net_arch=[8])).dt == 0.1
+    assert CTDDPG("MlpPolicy", NoDtEnv(), dt=0.1, policy_kwargs=dict(net_arch=[8])).dt == 0.1
+
+
+def test_package_exports():
+    assert sb3_ct.__version__
+    assert sb3_ct.SequenceReplayBuffer is not None
