@@ -44,18 +44,25 @@ def fill_buffer(buffer_size: int, n_envs: int, n_steps: int, seed: int, handle_t
                 info["terminal_reward"] = float(100 * env + step)
             infos.append(info)
             history[env].append(
-                dict(obs=obs[env], next_obs=next_obs[env], reward=float(step), terminated=terminated[env],
-                     truncated=truncated[env], payoff=info.get("terminal_reward", 0.0))
+                dict(
+                    obs=obs[env],
+                    next_obs=next_obs[env],
+                    reward=float(step),
+                    terminated=terminated[env],
+                    truncated=truncated[env],
+                    payoff=info.get("terminal_reward", 0.0),
+                )
             )
         buffer.add(obs, next_obs, rng.uniform(-1, 1, size=(n_envs, 1)), np.arange(n_envs) + step, dones, infos)
     return buffer, history
 
 
-def reference_window(buffer: SequenceReplayBuffer, history, pos: int, env: int, length: int,
-                     handle_timeout_termination: bool = True):
+def reference_window(
+    buffer: SequenceReplayBuffer, history, pos: int, env: int, length: int, handle_timeout_termination: bool = True
+):
     n_stored = buffer.size()
     chronological = (pos - buffer.pos) % buffer.buffer_size if buffer.full else pos
-    stored = history[env][len(history[env]) - n_stored:]
+    stored = history[env][len(history[env]) - n_stored :]
     steps = []
     for offset in range(length):
         if chronological + offset >= n_stored:
@@ -84,7 +91,7 @@ def test_windows_match_brute_force(buffer_size, n_envs, n_steps, seed, handle_ti
     windows = buffer._get_windows(positions, envs, length)
     assert windows.observations.shape == (len(positions), length, 2)
     assert windows.actions.shape == (len(positions), length, 1)
-    for b, (pos, env) in enumerate(zip(positions, envs)):
+    for b, (pos, env) in enumerate(zip(positions, envs, strict=False)):
         steps, last, terminated, truncated = reference_window(buffer, history, pos, env, length, handle_timeout_termination)
         n_valid = len(steps)
         expected_mask = np.zeros(length)
@@ -109,14 +116,14 @@ def test_terminal_samples_are_the_stored_episode_ends(buffer_size, n_envs, n_ste
     expected = {
         (env, float(t["next_obs"][1])): t["payoff"]
         for env in range(n_envs)
-        for t in history[env][len(history[env]) - n_stored:]
+        for t in history[env][len(history[env]) - n_stored :]
         if t["terminated"] or t["truncated"]
     }
     assert buffer.n_episode_ends == len(expected)
     samples = buffer.sample_terminal(2000)
     assert samples is not None
     seen = set()
-    for obs, payoff in zip(samples.observations.numpy(), samples.terminal_rewards.numpy()):
+    for obs, payoff in zip(samples.observations.numpy(), samples.terminal_rewards.numpy(), strict=False):
         key = (int(obs[0]), float(obs[1]))
         assert key in expected
         assert payoff == pytest.approx(expected[key])

@@ -66,11 +66,16 @@ def test_window_length_draws(tiny_kwargs):
 
 def test_integral_return_matches_the_env():
     # 4 steps of h=0.25 with constant reward rate -1 and terminal payoff -G (x_T - w)^2
-    env = make_vec_env("sb3_ct/LQ-v0", n_envs=1, env_kwargs=dict(h=0.25, A=0, B=0, C=0, D=0, Q=1, R=0, S=0, G=2.0, w=0.0,
-                                                                  x_low=1.0, x_high=1.0, beta=0.0))
+    env = make_vec_env(
+        "sb3_ct/LQ-v0",
+        n_envs=1,
+        env_kwargs=dict(h=0.25, A=0, B=0, C=0, D=0, Q=1, R=0, S=0, G=2.0, w=0.0, x_low=1.0, x_high=1.0, beta=0.0),
+    )
     model = CTDDPG("MlpPolicy", env, learning_starts=100, discount_rate=0.5, policy_kwargs=dict(net_arch=[8]))
     model.learn(4)
-    discounted, undiscounted = model.ep_integral_buffer[0]
+    episode = model.ep_integral_buffer[0]
+    discounted, undiscounted = episode["integral_return"], episode["undiscounted_return"]
+    assert episode["timesteps"] == 4
     times = np.arange(4) * 0.25
     assert undiscounted == pytest.approx(-1.0 - 2.0)
     assert discounted == pytest.approx(np.sum(-np.exp(-0.5 * times) * 0.25) - 2.0 * np.exp(-0.5))
@@ -95,7 +100,7 @@ def test_bad_input_errors_say_what_to_do():
         CTDDPG("MlpPolicy", "CartPole-v1")
     with pytest.raises(ValueError, match="FlattenObservation"):
         CTDDPG("MlpPolicy", DictObsEnv())
-    with pytest.raises(ValueError, match="dt=0.05"):
+    with pytest.raises(ValueError, match=r"dt=0\.05"):
         CTDDPG("MlpPolicy", NoDtEnv())
     env = make_vec_env("sb3_ct/ModelAgnosticLQ-v0", n_envs=1, env_kwargs=dict(h=0.05))
     with pytest.raises(ValueError, match="window_length must be >= 1"):

@@ -32,7 +32,7 @@ def test_save_load_identical_predictions(tmp_path, tiny_kwargs):
     windows = buffer.sample_windows(16, 4)
     np.random.seed(3)
     reference = original.sample_windows(16, 4)
-    for got, want in zip(windows, reference):
+    for got, want in zip(windows, reference, strict=False):
         th.testing.assert_close(got, want)
     # training continues from the loaded state
     loaded.learn(100, reset_num_timesteps=False)

@@ -217,7 +217,7 @@ class SequenceReplayBuffer(ReplayBuffer):
             self.actions[positions, envs],
             rewards * mask,
             mask.astype(np.float32),
-            self._normalize_obs(self.next_observations[last_pos, env_indices], env),
+            np.asarray(self._normalize_obs(self.next_observations[last_pos, env_indices], env)),
             terminated.astype(np.float32),
             truncated.astype(np.float32),
             terminal_rewards.astype(np.float32),
@@ -240,7 +240,7 @@ class SequenceReplayBuffer(ReplayBuffer):
         flat = self._episode_ends[picks]
         positions, env_indices = flat // self.n_envs, flat % self.n_envs
         data = (
-            self._normalize_obs(self.next_observations[positions, env_indices], env),
+            np.asarray(self._normalize_obs(self.next_observations[positions, env_indices], env), dtype=np.float32),
             self._normalize_reward(self.terminal_rewards[positions, env_indices], env),
         )
-        return TerminalSamples(*(self.to_torch(np.asarray(array, dtype=np.float32)) for array in data))
+        return TerminalSamples(*(self.to_torch(array) for array in data))

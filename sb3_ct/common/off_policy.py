@@ -136,7 +136,9 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
         if self.dt is not None:
             self._window_range = self._resolve_window_range()
         self._episode_integral: np.ndarray | None = None
-        self.ep_integral_buffer: deque[tuple[float, float]] = deque(maxlen=stats_window_size)
+        # integral returns of the last finished episodes, and how many episodes finished in all
+        self.ep_integral_buffer: deque[dict[str, float]] = deque(maxlen=stats_window_size)
+        self.n_integral_episodes = 0
 
     def _check_spaces(self, observation_space: spaces.Space | None, action_space: spaces.Space | None) -> None:
         name = type(self).__name__
@@ -160,7 +162,6 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
 
     def _resolve_window_range(self) -> tuple[int, int]:
         """The inclusive range ``(low, high)`` from which each gradient step draws its window length."""
-        name = type(self).__name__
         assert self.dt is not None
         if self.window_time is not None:
             if not self.window_time >= self.dt:
@@ -231,14 +232,19 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
             payoff = float(infos[idx].get(TERMINAL_REWARD_KEY, 0.0))
             end_time = acc[idx, 0] * self.dt
             self.ep_integral_buffer.append(
-                (acc[idx, 1] + math.exp(-self.discount_rate * end_time) * payoff, acc[idx, 2] + payoff)
+                {
+                    "integral_return": acc[idx, 1] + math.exp(-self.discount_rate * end_time) * payoff,
+                    "undiscounted_return": acc[idx, 2] + payoff,
+                    "timesteps": self.num_timesteps,
+                }
             )
+            self.n_integral_episodes += 1
             acc[idx] = 0.0
 
     def dump_logs(self) -> None:
         if len(self.ep_integral_buffer) > 0:
-            self.logger.record("rollout/ep_integral_return_mean", safe_mean([ep[0] for ep in self.ep_integral_buffer]))
-            self.logger.record("rollout/ep_undiscounted_return_mean", safe_mean([ep[1] for ep in self.ep_integral_buffer]))
+            for key in ("integral_return", "undiscounted_return"):
+                self.logger.record(f"rollout/ep_{key}_mean", safe_mean([ep[key] for ep in self.ep_integral_buffer]))
         super().dump_logs()
 
     def _excluded_save_params(self) -> list[str]:

@@ -87,5 +87,6 @@ class ValueNetwork(BaseModel):
 
     def forward(self, obs: th.Tensor) -> th.Tensor:
         """:return: ``(B,)`` values"""
+        assert self.features_extractor is not None
         features = self.extract_features(obs, self.features_extractor)
         return self.value_net(features).squeeze(-1)

@@ -9,6 +9,7 @@ import torch as th
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.noise import ActionNoise, NormalActionNoise
 from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.preprocessing import get_action_dim
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
 from stable_baselines3.common.utils import polyak_update
 from stable_baselines3.td3.policies import Actor
@@ -143,7 +144,7 @@ class CTDDPG(ContinuousTimeAlgorithm):
                 raise ValueError(f"action_noise must be 'default', None or an ActionNoise instance, got {action_noise!r}.")
             if getattr(self, "action_space", None) is None:
                 return None  # loading: the saved noise is restored
-            n_actions = int(np.prod(self.action_space.shape))
+            n_actions = get_action_dim(self.action_space)
             return NormalActionNoise(np.zeros(n_actions), DEFAULT_EXPLORATION_STD * np.ones(n_actions))
         return action_noise
 
@@ -174,6 +175,7 @@ class CTDDPG(ContinuousTimeAlgorithm):
 
         :return: ``(L_M, L_C)``; ``L_C`` is 0 while no episode has ended
         """
+        assert self.dt is not None
         with th.no_grad():
             bootstrap_values = self.value_target(windows.next_observations)
         target = windowed_martingale_target(
@@ -194,6 +196,7 @@ class CTDDPG(ContinuousTimeAlgorithm):
         return martingale_loss, terminal_loss
 
     def train(self, gradient_steps: int, batch_size: int = 256) -> None:
+        assert self.dt is not None
         self.policy.set_training_mode(True)
         self._update_learning_rate([self.actor.optimizer, self.critic.optimizer])
         martingale_losses, terminal_losses, actor_losses, window_lengths = [], [], [], []
@@ -266,4 +269,3 @@ class CTDDPG(ContinuousTimeAlgorithm):
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         return ["policy", "actor.optimizer", "critic.optimizer"], []
-

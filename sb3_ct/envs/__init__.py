@@ -8,6 +8,7 @@ Continuous-time environments; importing this module registers their Gymnasium ID
   the robotic tasks with kwargs ``h``, ``sigma``, ``noise_scaling``, ``horizon``, ``time_features``.
 """
 
+from collections.abc import Callable
 from functools import partial
 
 import gymnasium as gym
@@ -31,7 +32,7 @@ NAMESPACE = "sb3_ct"
 
 def register_envs() -> None:
     """Register the package's Gymnasium IDs (idempotent)."""
-    ids = {
+    ids: dict[str, Callable[..., gym.Env]] = {
         f"{NAMESPACE}/LQ-v0": LQEnv,
         f"{NAMESPACE}/ModelAwareLQ-v0": make_model_aware_lq,
         f"{NAMESPACE}/ModelAgnosticLQ-v0": make_model_agnostic_lq,

@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -26,7 +27,14 @@ RICCATI_STEPS = 4096
 
 
 def _as_function(gain: Gain) -> Callable[[float], float]:
-    return gain if callable(gain) else (lambda t, value=float(gain): value)
+    if callable(gain):
+        return gain
+    value = float(gain)
+
+    def constant(t: float) -> float:
+        return value
+
+    return constant
 
 
 @dataclass(frozen=True)
@@ -98,7 +106,9 @@ class LQProblem:
         k2, k1, _ = k
         n = self.R + k2 * self.D**2
         if n <= 0:
-            raise ValueError(f"R + k2 D^2 = {n} <= 0: this LQ problem has no optimal control (the Hamiltonian is not concave).")
+            raise ValueError(
+                f"R + k2 D^2 = {n} <= 0: this LQ problem has no optimal control (the Hamiltonian is not concave)."
+            )
         p = k2 * (self.B + self.C * self.D) + self.S
         return np.array(
             [
@@ -128,7 +138,7 @@ class LQProblem:
         return result
 
     def riccati(self, t: float | np.ndarray) -> np.ndarray:
-        """``(k2, k1, k0)`` at time(s) ``t``, shape ``(*np.shape(t), 3)`` (cubic-accurate interpolation not needed: fine grid)."""
+        """``(k2, k1, k0)`` at time(s) ``t``, shape ``(*np.shape(t), 3)``, interpolated on the fine RK4 grid."""
         times, values = self._riccati_grid()
         t = np.clip(np.asarray(t, dtype=np.float64), 0.0, self.T)
         return np.stack([np.interp(t, times, values[:, i]) for i in range(3)], axis=-1)
@@ -243,8 +253,8 @@ class LQProblem:
 
 
 # The paper's two settings (Section 5.1); T, the X_0 range and beta are not given there.
-MODEL_AWARE = dict(A=0.0, B=0.1, C=0.0, D=0.2, Q=0.0, R=0.0, S=0.0, G=1.0, w=1.0)
-MODEL_AGNOSTIC = dict(A=1.0, B=0.1, C=0.1, D=0.2, Q=1.0, R=1.0, S=1.0, G=0.0, w=0.0)
+MODEL_AWARE: dict[str, Any] = dict(A=0.0, B=0.1, C=0.0, D=0.2, Q=0.0, R=0.0, S=0.0, G=1.0, w=1.0)
+MODEL_AGNOSTIC: dict[str, Any] = dict(A=1.0, B=0.1, C=0.1, D=0.2, Q=1.0, R=1.0, S=1.0, G=0.0, w=0.0)
 PROBLEM_FIELDS = tuple(LQProblem.__dataclass_fields__)
 
 
@@ -326,7 +336,7 @@ def check_step_size(h: float, horizon: float) -> None:
         raise ValueError(f"The step size h={h} is longer than the horizon T={horizon}.")
 
 
-def make_lq_env(setting: dict[str, float], **kwargs) -> LQEnv:
+def make_lq_env(setting: dict[str, Any], **kwargs) -> LQEnv:
     """An :class:`LQEnv` with the coefficients of ``setting``, overridden by ``kwargs``."""
     return LQEnv(**{**setting, **kwargs})
 

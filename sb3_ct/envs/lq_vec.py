@@ -69,7 +69,7 @@ class LQVecEnv(VecEnv):
         self._sqrt_h = math.sqrt(self.dt)
 
     def _obs(self) -> np.ndarray:
-        obs = np.empty((self.num_envs, self.observation_space.shape[0]), dtype=np.float32)
+        obs = np.empty((self.num_envs, 1 + time_feature_size(self.time_feature_kind)), dtype=np.float32)
         obs[:, 0] = self._x
         obs[:, 1:] = time_features(self._k * self.dt, self.problem.T, self.time_feature_kind)
         return obs
@@ -89,7 +89,8 @@ class LQVecEnv(VecEnv):
         return self._obs()
 
     def step_async(self, actions: np.ndarray) -> None:
-        self._actions = np.clip(np.asarray(actions, dtype=np.float64).reshape(self.num_envs), -self.action_bound, self.action_bound)
+        actions = np.asarray(actions, dtype=np.float64).reshape(self.num_envs)
+        self._actions = np.clip(actions, -self.action_bound, self.action_bound)
 
     def step_wait(self) -> VecEnvStepReturn:
         p, h, x, a = self.problem, self.dt, self._x, self._actions
@@ -99,7 +100,8 @@ class LQVecEnv(VecEnv):
         self._k += 1
         self._returns += rewards
         if self._k < self.horizon_steps:
-            return self._obs(), rewards.astype(np.float32), np.zeros(self.num_envs, dtype=bool), [{} for _ in range(self.num_envs)]
+            no_infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
+            return self._obs(), rewards.astype(np.float32), np.zeros(self.num_envs, dtype=bool), no_infos
         terminal_obs = self._obs()
         payoffs = p.terminal_payoff(self._x)
         elapsed = round(time.time() - self._episode_start, 6)
