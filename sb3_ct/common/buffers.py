@@ -162,6 +162,15 @@ class SequenceReplayBuffer(ReplayBuffer):
             return (positions - self.pos) % self.buffer_size
         return positions
 
+    @staticmethod
+    def _as_network_input(observations) -> np.ndarray:
+        """Float observations as float32: the networks compute in float32, and converting here
+        (once per sample) saves a conversion in every network call of the gradient step."""
+        observations = np.asarray(observations)
+        if np.issubdtype(observations.dtype, np.floating):
+            return observations.astype(np.float32, copy=False)
+        return observations
+
     def sample_windows(self, batch_size: int, window_length: int, env: VecNormalize | None = None) -> WindowSamples:
         """
         Sample ``batch_size`` windows of (up to) ``window_length`` consecutive transitions.
@@ -210,14 +219,15 @@ class SequenceReplayBuffer(ReplayBuffer):
 
         obs_shape = self.obs_shape
         observations = self._normalize_obs(self.observations[positions, envs].reshape(-1, *obs_shape), env)
+        next_observations = self._normalize_obs(self.next_observations[last_pos, env_indices], env)
         rewards = self._normalize_reward(self.rewards[positions, envs], env)
         terminal_rewards = self._normalize_reward(self.terminal_rewards[last_pos, env_indices], env) * episode_end
         data = (
-            np.asarray(observations).reshape(*positions.shape, *obs_shape),
+            self._as_network_input(observations).reshape(*positions.shape, *obs_shape),
             self.actions[positions, envs],
             rewards * mask,
             mask.astype(np.float32),
-            np.asarray(self._normalize_obs(self.next_observations[last_pos, env_indices], env)),
+            self._as_network_input(next_observations),
             terminated.astype(np.float32),
             truncated.astype(np.float32),
             terminal_rewards.astype(np.float32),
@@ -240,7 +250,7 @@ class SequenceReplayBuffer(ReplayBuffer):
         flat = self._episode_ends[picks]
         positions, env_indices = flat // self.n_envs, flat % self.n_envs
         data = (
-            np.asarray(self._normalize_obs(self.next_observations[positions, env_indices], env), dtype=np.float32),
+            self._as_network_input(self._normalize_obs(self.next_observations[positions, env_indices], env)),
             self._normalize_reward(self.terminal_rewards[positions, env_indices], env),
         )
         return TerminalSamples(*(self.to_torch(array) for array in data))

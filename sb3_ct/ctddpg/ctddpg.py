@@ -157,22 +157,41 @@ class CTDDPG(ContinuousTimeAlgorithm):
         self.critic = self.policy.critic
         self.value_target = self.policy.value_target
 
-    def _advantage_rates(self, windows: WindowSamples) -> th.Tensor:
-        """``q_psi(x~, a) = qbar_psi(x~, a) - qbar_psi(x~, mu_phi(x~))`` on every window step (eq. 4.1)."""
+    def _advantage_rates(self, windows: WindowSamples, first_policy_actions: th.Tensor) -> th.Tensor:
+        """
+        ``q_psi(x~, a) = qbar_psi(x~, a) - qbar_psi(x~, mu_phi(x~))`` on every window step (eq. 4.1),
+        the policy output detached.
+
+        :param windows: the sampled windows
+        :param first_policy_actions: ``mu_phi`` at the window starts, already computed for the actor step
+        """
         batch, length = windows.mask.shape
         obs = windows.observations.reshape(batch * length, *windows.observations.shape[2:])
         actions = windows.actions.reshape(batch * length, -1)
         with th.no_grad():
-            policy_actions = self.actor(obs)  # the policy output is detached in the re-centring
+            later_policy_actions = self.actor(windows.observations[:, 1:].reshape(batch * (length - 1), -1))
+        policy_actions = th.cat(
+            [first_policy_actions.detach()[:, None], later_policy_actions.reshape(batch, length - 1, -1)], dim=1
+        ).reshape(batch * length, -1)
         # Both evaluations of qbar in one batched pass
         qbar = self.critic.advantage_rate(th.cat([obs, obs]), th.cat([actions, policy_actions]))
         qbar_taken, qbar_policy = qbar.split(batch * length)
         return (qbar_taken - qbar_policy).reshape(batch, length)
 
-    def critic_losses(self, windows: WindowSamples, terminal_obs: th.Tensor | None, terminal_rewards: th.Tensor | None):
+    def critic_losses(
+        self,
+        windows: WindowSamples,
+        terminal_obs: th.Tensor | None,
+        terminal_rewards: th.Tensor | None,
+        first_policy_actions: th.Tensor,
+    ) -> tuple[th.Tensor, th.Tensor]:
         """
         Martingale loss ``L_M`` and terminal value constraint ``L_C`` of Algorithm 1.
 
+        :param windows: the sampled windows
+        :param terminal_obs: episode-end states ``x_T`` (``None`` while no episode has ended)
+        :param terminal_rewards: their terminal payoffs ``g(x_T)``
+        :param first_policy_actions: ``mu_phi`` at the window starts
         :return: ``(L_M, L_C)``; ``L_C`` is 0 while no episode has ended
         """
         assert self.dt is not None
@@ -180,7 +199,7 @@ class CTDDPG(ContinuousTimeAlgorithm):
             bootstrap_values = self.value_target(windows.next_observations)
         target = windowed_martingale_target(
             windows.rewards,
-            self._advantage_rates(windows),
+            self._advantage_rates(windows, first_policy_actions),
             windows.mask,
             bootstrap_values,
             windows.terminated,
@@ -188,11 +207,15 @@ class CTDDPG(ContinuousTimeAlgorithm):
             dt=self.dt,
             discount_rate=self.discount_rate,
         )
-        martingale_loss = ((self.critic.value(windows.observations[:, 0]) - target) ** 2).mean()  # eq. (4.3)
+        first_states = windows.observations[:, 0]
         if terminal_obs is None:
-            terminal_loss = th.zeros((), device=self.device)
-        else:
-            terminal_loss = ((self.critic.value(terminal_obs) - terminal_rewards) ** 2).mean()  # L^C
+            martingale_loss = ((self.critic.value(first_states) - target) ** 2).mean()  # eq. (4.3)
+            return martingale_loss, th.zeros((), device=self.device)
+        # V on the window starts and on the terminal states in one pass
+        values = self.critic.value(th.cat([first_states, terminal_obs]))
+        start_values, terminal_values = values.split([len(first_states), len(terminal_obs)])
+        martingale_loss = ((start_values - target) ** 2).mean()  # eq. (4.3)
+        terminal_loss = ((terminal_values - terminal_rewards) ** 2).mean()  # L^C
         return martingale_loss, terminal_loss
 
     def train(self, gradient_steps: int, batch_size: int = 256) -> None:
@@ -208,21 +231,28 @@ class CTDDPG(ContinuousTimeAlgorithm):
             terminal = self.replay_buffer.sample_terminal(batch_size, env=self._vec_normalize_env)
             terminal_obs, terminal_rewards = (None, None) if terminal is None else terminal
 
+            states = windows.observations[:, 0]
+            # mu_phi(x_k) serves the critic's re-centring (detached) and the actor step: the critic
+            # update does not change phi
+            policy_actions = self.actor(states)
+
             # Critic: L_M + alpha L_C on (psi, theta)
-            martingale_loss, terminal_loss = self.critic_losses(windows, terminal_obs, terminal_rewards)
+            martingale_loss, terminal_loss = self.critic_losses(windows, terminal_obs, terminal_rewards, policy_actions)
             critic_loss = martingale_loss + self.terminal_weight * terminal_loss
             self._check_finite(critic_loss, "critic loss (martingale + terminal)")
             self.critic.optimizer.zero_grad()
             critic_loss.backward()
             self.critic.optimizer.step()
 
-            # Actor: maximize h * mean qbar_psi(x, mu_phi(x)), critic frozen (only the actor is stepped)
-            states = windows.observations[:, 0]
-            actor_loss = -self.dt * self.critic.advantage_rate(states, self.actor(states)).mean()
+            # Actor: maximize h * mean qbar_psi(x, mu_phi(x)) with the critic frozen; freezing its
+            # parameters also skips their gradients in this backward pass
+            self.critic.advantage.requires_grad_(False)
+            actor_loss = -self.dt * self.critic.advantage_rate(states, policy_actions).mean()
             self._check_finite(actor_loss, "actor loss")
             self.actor.optimizer.zero_grad()
             actor_loss.backward()
             self.actor.optimizer.step()
+            self.critic.advantage.requires_grad_(True)
 
             polyak_update(self.critic.value.parameters(), self.value_target.parameters(), self.tau)
 
