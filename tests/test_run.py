@@ -6,15 +6,18 @@ from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import VecNormalize
 
 import sb3_ct
-from sb3_ct import CTDDPG
+from sb3_ct import CTDDPG, CTSPG, DAU
 from sb3_ct.envs import LQVecEnv
 from sb3_ct.envs.lq import MODEL_AGNOSTIC
 
+ALGORITHMS = [CTDDPG, DAU, CTSPG]
 
+
+@pytest.mark.parametrize("algorithm", ALGORITHMS)
 @pytest.mark.parametrize("n_envs", [1, 4])
-def test_ctddpg_runs_on_lq(n_envs, tiny_kwargs):
+def test_runs_on_lq(algorithm, n_envs, tiny_kwargs):
     env = make_vec_env("sb3_ct/ModelAgnosticLQ-v0", n_envs=n_envs, env_kwargs=dict(h=0.05))
-    model = CTDDPG("MlpPolicy", env, **tiny_kwargs)
+    model = algorithm("MlpPolicy", env, **tiny_kwargs)
     model.learn(400)
     assert model.dt == 0.05
     assert model.num_timesteps >= 400
@@ -23,8 +26,9 @@ def test_ctddpg_runs_on_lq(n_envs, tiny_kwargs):
     assert len(model.ep_integral_buffer) > 0
 
 
-def test_ctddpg_runs_on_pendulum_with_defaults():
-    model = CTDDPG("MlpPolicy", "sb3_ct/Pendulum-v1", learning_starts=20, batch_size=16, policy_kwargs=dict(net_arch=[8]))
+@pytest.mark.parametrize("algorithm", ALGORITHMS)
+def test_runs_on_pendulum_with_defaults(algorithm):
+    model = algorithm("MlpPolicy", "sb3_ct/Pendulum-v1", learning_starts=20, batch_size=16, policy_kwargs=dict(net_arch=[8]))
     model.learn(60)
     action, _ = model.predict(model.env.observation_space.sample())
     assert action.shape == (1,)
@@ -37,11 +41,15 @@ def test_ctddpg_on_vectorized_lq_vecnormalize_and_window_time(tiny_kwargs):
     assert model.draw_window_length() == 5
 
 
-def test_logged_keys(tiny_kwargs, tmp_path):
+@pytest.mark.parametrize(
+    "algorithm,extra_keys",
+    [(CTDDPG, ["train/critic_loss"]), (DAU, []), (CTSPG, ["train/consistency_penalty", "train/entropy"])],
+)
+def test_logged_keys(algorithm, extra_keys, tiny_kwargs, tmp_path):
     from stable_baselines3.common.logger import configure
 
     env = make_vec_env("sb3_ct/ModelAgnosticLQ-v0", n_envs=2, env_kwargs=dict(h=0.05))
-    model = CTDDPG("MlpPolicy", env, **tiny_kwargs)
+    model = algorithm("MlpPolicy", env, **tiny_kwargs)
     model.set_logger(configure(str(tmp_path), ["csv"]))
     model.learn(400, log_interval=1)
     header = (tmp_path / "progress.csv").read_text().splitlines()[0].split(",")
@@ -49,8 +57,10 @@ def test_logged_keys(tiny_kwargs, tmp_path):
         "train/martingale_loss",
         "train/terminal_loss",
         "train/actor_loss",
+        "train/window_length",
         "rollout/ep_integral_return_mean",
         "rollout/ep_undiscounted_return_mean",
+        *extra_keys,
     ):
         assert key in header
 

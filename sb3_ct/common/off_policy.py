@@ -17,7 +17,7 @@ from stable_baselines3.common.type_aliases import GymEnv, Schedule
 from stable_baselines3.common.utils import safe_mean
 from stable_baselines3.common.vec_env import VecEnv
 
-from sb3_ct.common.buffers import TERMINAL_REWARD_KEY, SequenceReplayBuffer
+from sb3_ct.common.buffers import TERMINAL_REWARD_KEY, SequenceReplayBuffer, TerminalSamples, WindowSamples
 
 WindowLength = int | tuple[int, int]
 
@@ -205,6 +205,48 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
         assert self._window_range is not None
         low, high = self._window_range
         return low if low == high else int(np.random.randint(low, high + 1))
+
+    # --- pieces of every train step ---------------------------------------------------------
+
+    def _sample_windows_and_terminals(self, batch_size: int) -> tuple[int, WindowSamples, TerminalSamples | None]:
+        """Draw ``L`` and sample ``batch_size`` windows of ``L`` steps and ``batch_size`` episode ends."""
+        window_length = self.draw_window_length()
+        windows = self.replay_buffer.sample_windows(batch_size, window_length, env=self._vec_normalize_env)
+        terminal = self.replay_buffer.sample_terminal(batch_size, env=self._vec_normalize_env)
+        return window_length, windows, terminal
+
+    def _value_losses(
+        self, value_net: th.nn.Module, start_states: th.Tensor, target: th.Tensor, terminal: TerminalSamples | None
+    ) -> tuple[th.Tensor, th.Tensor]:
+        """
+        Martingale loss ``L_M = mean (V(x_k) - target)^2`` (eq. 4.3) and terminal value constraint
+        ``L_C = mean (V(x_T) - g(x_T))^2``, with one pass of the value network over both batches.
+
+        :return: ``(L_M, L_C)``; ``L_C`` is 0 while no episode has ended
+        """
+        if terminal is None:
+            return ((value_net(start_states) - target) ** 2).mean(), th.zeros((), device=self.device)
+        values = value_net(th.cat([start_states, terminal.observations]))
+        start_values, terminal_values = values.split([len(start_states), len(terminal.observations)])
+        martingale_loss = ((start_values - target) ** 2).mean()
+        terminal_loss = ((terminal_values - terminal.terminal_rewards) ** 2).mean()
+        return martingale_loss, terminal_loss
+
+    def _check_finite(self, loss: th.Tensor, name: str) -> None:
+        """Stop training on a non-finite loss, before it reaches the networks' weights."""
+        if not th.isfinite(loss):
+            raise FloatingPointError(
+                f"{type(self).__name__}: the {name} is {loss.item()} at gradient step {self._n_updates} "
+                f"(timestep {self.num_timesteps}); training stopped before the networks were corrupted. "
+                "Lower the learning rate, check the env's rewards and observations, or normalize them with VecNormalize."
+            )
+
+    def _record_train_logs(self, logs: dict[str, list[float]]) -> None:
+        """Log the mean of each per-step list under ``train/<key>``, plus SB3's ``train/n_updates``."""
+        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+        for key, values in logs.items():
+            if values:
+                self.logger.record(f"train/{key}", float(np.mean(values)))
 
     # --- integral return of each episode -------------------------------------------------
 

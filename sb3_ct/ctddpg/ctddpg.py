@@ -157,49 +157,43 @@ class CTDDPG(ContinuousTimeAlgorithm):
         self.critic = self.policy.critic
         self.value_target = self.policy.value_target
 
-    def _advantage_rates(self, windows: WindowSamples, first_policy_actions: th.Tensor) -> th.Tensor:
+    def _advantage_rates(self, windows: WindowSamples, start_policy_actions: th.Tensor) -> th.Tensor:
         """
         ``q_psi(x~, a) = qbar_psi(x~, a) - qbar_psi(x~, mu_phi(x~))`` on every window step (eq. 4.1),
         the policy output detached.
 
         :param windows: the sampled windows
-        :param first_policy_actions: ``mu_phi`` at the window starts, already computed for the actor step
+        :param start_policy_actions: ``mu_phi`` at the window starts, already computed for the actor step
         """
         batch, length = windows.mask.shape
         obs = windows.observations.reshape(batch * length, *windows.observations.shape[2:])
         actions = windows.actions.reshape(batch * length, -1)
-        with th.no_grad():
-            later_policy_actions = self.actor(windows.observations[:, 1:].reshape(batch * (length - 1), -1))
-        policy_actions = th.cat(
-            [first_policy_actions.detach()[:, None], later_policy_actions.reshape(batch, length - 1, -1)], dim=1
-        ).reshape(batch * length, -1)
+        policy_actions = start_policy_actions.detach()
+        if length > 1:
+            with th.no_grad():
+                later_policy_actions = self.actor(obs.reshape(batch, length, -1)[:, 1:].reshape(batch * (length - 1), -1))
+            policy_actions = th.cat(
+                [policy_actions[:, None], later_policy_actions.reshape(batch, length - 1, -1)], dim=1
+            ).reshape(batch * length, -1)
         # Both evaluations of qbar in one batched pass
         qbar = self.critic.advantage_rate(th.cat([obs, obs]), th.cat([actions, policy_actions]))
         qbar_taken, qbar_policy = qbar.split(batch * length)
         return (qbar_taken - qbar_policy).reshape(batch, length)
 
-    def critic_losses(
-        self,
-        windows: WindowSamples,
-        terminal_obs: th.Tensor | None,
-        terminal_rewards: th.Tensor | None,
-        first_policy_actions: th.Tensor,
-    ) -> tuple[th.Tensor, th.Tensor]:
+    def martingale_target(self, windows: WindowSamples, start_policy_actions: th.Tensor) -> th.Tensor:
         """
-        Martingale loss ``L_M`` and terminal value constraint ``L_C`` of Algorithm 1.
+        Target of ``V(x_k)`` in the martingale loss (Algorithm 1), differentiable in ``psi``.
 
         :param windows: the sampled windows
-        :param terminal_obs: episode-end states ``x_T`` (``None`` while no episode has ended)
-        :param terminal_rewards: their terminal payoffs ``g(x_T)``
-        :param first_policy_actions: ``mu_phi`` at the window starts
-        :return: ``(L_M, L_C)``; ``L_C`` is 0 while no episode has ended
+        :param start_policy_actions: ``mu_phi`` at the window starts
+        :return: ``(B,)`` targets
         """
         assert self.dt is not None
         with th.no_grad():
             bootstrap_values = self.value_target(windows.next_observations)
-        target = windowed_martingale_target(
+        return windowed_martingale_target(
             windows.rewards,
-            self._advantage_rates(windows, first_policy_actions),
+            self._advantage_rates(windows, start_policy_actions),
             windows.mask,
             bootstrap_values,
             windows.terminated,
@@ -207,37 +201,24 @@ class CTDDPG(ContinuousTimeAlgorithm):
             dt=self.dt,
             discount_rate=self.discount_rate,
         )
-        first_states = windows.observations[:, 0]
-        if terminal_obs is None:
-            martingale_loss = ((self.critic.value(first_states) - target) ** 2).mean()  # eq. (4.3)
-            return martingale_loss, th.zeros((), device=self.device)
-        # V on the window starts and on the terminal states in one pass
-        values = self.critic.value(th.cat([first_states, terminal_obs]))
-        start_values, terminal_values = values.split([len(first_states), len(terminal_obs)])
-        martingale_loss = ((start_values - target) ** 2).mean()  # eq. (4.3)
-        terminal_loss = ((terminal_values - terminal_rewards) ** 2).mean()  # L^C
-        return martingale_loss, terminal_loss
 
     def train(self, gradient_steps: int, batch_size: int = 256) -> None:
         assert self.dt is not None
         self.policy.set_training_mode(True)
         self._update_learning_rate([self.actor.optimizer, self.critic.optimizer])
-        martingale_losses, terminal_losses, actor_losses, window_lengths = [], [], [], []
+        logs: dict[str, list[float]] = {"martingale_loss": [], "terminal_loss": [], "actor_loss": [], "window_length": []}
 
         for _ in range(gradient_steps):
             self._n_updates += 1
-            window_length = self.draw_window_length()
-            windows = self.replay_buffer.sample_windows(batch_size, window_length, env=self._vec_normalize_env)
-            terminal = self.replay_buffer.sample_terminal(batch_size, env=self._vec_normalize_env)
-            terminal_obs, terminal_rewards = (None, None) if terminal is None else terminal
-
+            window_length, windows, terminal = self._sample_windows_and_terminals(batch_size)
             states = windows.observations[:, 0]
             # mu_phi(x_k) serves the critic's re-centring (detached) and the actor step: the critic
             # update does not change phi
             policy_actions = self.actor(states)
 
             # Critic: L_M + alpha L_C on (psi, theta)
-            martingale_loss, terminal_loss = self.critic_losses(windows, terminal_obs, terminal_rewards, policy_actions)
+            target = self.martingale_target(windows, policy_actions)
+            martingale_loss, terminal_loss = self._value_losses(self.critic.value, states, target, terminal)
             critic_loss = martingale_loss + self.terminal_weight * terminal_loss
             self._check_finite(critic_loss, "critic loss (martingale + terminal)")
             self.critic.optimizer.zero_grad()
@@ -256,25 +237,15 @@ class CTDDPG(ContinuousTimeAlgorithm):
 
             polyak_update(self.critic.value.parameters(), self.value_target.parameters(), self.tau)
 
-            martingale_losses.append(martingale_loss.item())
-            terminal_losses.append(terminal_loss.item())
-            actor_losses.append(actor_loss.item())
-            window_lengths.append(window_length)
+            logs["martingale_loss"].append(martingale_loss.item())
+            logs["terminal_loss"].append(terminal_loss.item())
+            logs["actor_loss"].append(actor_loss.item())
+            logs["window_length"].append(window_length)
 
-        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
-        self.logger.record("train/martingale_loss", np.mean(martingale_losses))
-        self.logger.record("train/terminal_loss", np.mean(terminal_losses))
-        self.logger.record("train/critic_loss", np.mean(martingale_losses) + self.terminal_weight * np.mean(terminal_losses))
-        self.logger.record("train/actor_loss", np.mean(actor_losses))
-        self.logger.record("train/window_length", np.mean(window_lengths))
-
-    def _check_finite(self, loss: th.Tensor, name: str) -> None:
-        if not th.isfinite(loss):
-            raise FloatingPointError(
-                f"{type(self).__name__}: the {name} is {loss.item()} at gradient step {self._n_updates} "
-                f"(timestep {self.num_timesteps}); training stopped before the networks were corrupted. "
-                "Lower the learning rate, check the env's rewards and observations, or normalize them with VecNormalize."
-            )
+        logs["critic_loss"] = [
+            m + self.terminal_weight * t for m, t in zip(logs["martingale_loss"], logs["terminal_loss"], strict=True)
+        ]
+        self._record_train_logs(logs)
 
     def learn(
         self: SelfCTDDPG,

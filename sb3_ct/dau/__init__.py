@@ -1,0 +1,3 @@
+from sb3_ct.dau.dau import DAU
+
+__all__ = ["DAU"]

@@ -1,0 +1,143 @@
+"""DAU: Deep Advantage Updating (Tallec, Blier, Ollivier 2019) as CT-DDPG's code path with L = 1."""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar, Literal, TypeVar
+
+import numpy as np
+import torch as th
+from stable_baselines3.common.buffers import ReplayBuffer
+from stable_baselines3.common.noise import ActionNoise, OrnsteinUhlenbeckActionNoise
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.preprocessing import get_action_dim
+from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
+
+from sb3_ct.common.schedules import StepScaledSchedule
+from sb3_ct.ctddpg.ctddpg import CTDDPG
+from sb3_ct.ctddpg.policies import CTDDPGPolicy, MlpPolicy
+
+SelfDAU = TypeVar("SelfDAU", bound="DAU")
+
+# Exploration of the original, an Ornstein-Uhlenbeck process in physical time
+OU_THETA = 7.5
+OU_SIGMA = 1.5
+
+
+class DAU(CTDDPG):
+    """
+    Deep Advantage Updating (DAU), the paper's one-step baseline.
+
+    DAU is CT-DDPG with windows of one transition: ``Q = V + h A`` with
+    ``A(x, a) = Abar(x, a) - Abar(x, mu(x))``, critic target ``(r - A) h + exp(-beta h) V_target(x')``
+    and an actor that maximizes ``Abar(x, mu(x))``. This is how the paper runs it (CT-DDPG's code with
+    ``L = 1``), and Theorem 4.2 is about it: its value-gradient variance grows like ``1/h``.
+
+    The original (Tallec, Blier, Ollivier 2019, "Making Deep Q-learning methods robust to time
+    discretization") differs in two options offered here:
+
+    - ``lr_scaling="dt"`` multiplies every learning rate by ``h`` (the original's scaling, which is
+      why the paper says DAU's policy learning rate vanishes as ``h -> 0``); the original also uses
+      RMSprop with ``alpha = 1 - h``: pass
+      ``policy_kwargs=dict(optimizer_class=th.optim.RMSprop, optimizer_kwargs=dict(alpha=1 - h))``;
+    - ``action_noise="ou"``: Ornstein-Uhlenbeck exploration in physical time
+      (``theta = 7.5``, ``sigma = 1.5``, increments ``sigma sqrt(h)``).
+
+    Parameters are CT-DDPG's (see :class:`~sb3_ct.ctddpg.CTDDPG`) without the window options, plus:
+
+    :param lr_scaling: ``None`` (default, the paper's baseline) or ``"dt"`` (the original's scaling)
+    :param action_noise: ``"default"`` (Gaussian 0.1, as CT-DDPG), ``"ou"`` (the original's), ``None``
+        or any SB3 ``ActionNoise``
+    """
+
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": MlpPolicy}
+
+    def __init__(
+        self,
+        policy: str | type[CTDDPGPolicy],
+        env: GymEnv | str,
+        learning_rate: float | Schedule = 3e-4,
+        buffer_size: int = 1_000_000,
+        learning_starts: int = 100,
+        batch_size: int = 256,
+        tau: float = 0.005,
+        train_freq: int | tuple[int, str] = 1,
+        gradient_steps: int = 1,
+        action_noise: ActionNoise | str | None = "default",
+        replay_buffer_class: type[ReplayBuffer] | None = None,
+        replay_buffer_kwargs: dict[str, Any] | None = None,
+        lr_scaling: Literal["dt"] | None = None,
+        discount_rate: float = 0.8,
+        terminal_weight: float = 0.002,
+        dt: float | None = None,
+        stats_window_size: int = 100,
+        tensorboard_log: str | None = None,
+        policy_kwargs: dict[str, Any] | None = None,
+        verbose: int = 0,
+        seed: int | None = None,
+        device: th.device | str = "auto",
+        _init_setup_model: bool = True,
+    ):
+        if lr_scaling not in (None, "dt"):
+            raise ValueError(f"lr_scaling must be None or 'dt' (learning rates times h), got {lr_scaling!r}.")
+        self.lr_scaling = lr_scaling
+        super().__init__(
+            policy,
+            env,
+            learning_rate=learning_rate,
+            buffer_size=buffer_size,
+            learning_starts=learning_starts,
+            batch_size=batch_size,
+            tau=tau,
+            train_freq=train_freq,
+            gradient_steps=gradient_steps,
+            action_noise=action_noise,
+            replay_buffer_class=replay_buffer_class,
+            replay_buffer_kwargs=replay_buffer_kwargs,
+            window_length=1,
+            window_time=None,
+            discount_rate=discount_rate,
+            terminal_weight=terminal_weight,
+            dt=dt,
+            stats_window_size=stats_window_size,
+            tensorboard_log=tensorboard_log,
+            policy_kwargs=policy_kwargs,
+            verbose=verbose,
+            seed=seed,
+            device=device,
+            _init_setup_model=_init_setup_model,
+        )
+
+    def _make_action_noise(self, action_noise: ActionNoise | str | None) -> ActionNoise | None:
+        if action_noise != "ou":
+            return super()._make_action_noise(action_noise)
+        if getattr(self, "action_space", None) is None:
+            return None  # loading: the saved noise is restored
+        assert self.dt is not None
+        n_actions = get_action_dim(self.action_space)
+        return OrnsteinUhlenbeckActionNoise(
+            mean=np.zeros(n_actions), sigma=OU_SIGMA * np.ones(n_actions), theta=OU_THETA, dt=self.dt
+        )
+
+    def _setup_lr_schedule(self) -> None:
+        super()._setup_lr_schedule()
+        if self.lr_scaling == "dt":
+            assert self.dt is not None
+            self.lr_schedule = StepScaledSchedule(self.lr_schedule, self.dt)
+
+    def learn(
+        self: SelfDAU,
+        total_timesteps: int,
+        callback: MaybeCallback = None,
+        log_interval: int = 4,
+        tb_log_name: str = "DAU",
+        reset_num_timesteps: bool = True,
+        progress_bar: bool = False,
+    ) -> SelfDAU:
+        return super().learn(
+            total_timesteps=total_timesteps,
+            callback=callback,
+            log_interval=log_interval,
+            tb_log_name=tb_log_name,
+            reset_num_timesteps=reset_num_timesteps,
+            progress_bar=progress_bar,
+        )

@@ -1,0 +1,95 @@
+"""DAU's one-step target and CT-SPG's consistency penalty against their formulas."""
+
+import math
+
+import numpy as np
+import pytest
+import torch as th
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckActionNoise
+
+from sb3_ct import CTSPG, DAU
+
+
+def filled(model, steps=300):
+    model.learn(steps)
+    return model
+
+
+def test_dau_target_is_the_one_step_formula(tiny_kwargs):
+    h, beta = 0.05, 0.8
+    env = make_vec_env("sb3_ct/ModelAgnosticLQ-v0", n_envs=2, env_kwargs=dict(h=h))
+    model = filled(DAU("MlpPolicy", env, discount_rate=beta, **tiny_kwargs))
+    assert model.draw_window_length() == 1
+    windows = model.replay_buffer.sample_windows(256, model.draw_window_length())
+    assert windows.terminated.sum() == 0 and windows.truncated.sum() > 0  # LQ episodes end at T
+    states, actions = windows.observations[:, 0], windows.actions[:, 0]
+    with th.no_grad():
+        mu = model.actor(states)
+        target = model.martingale_target(windows, mu)
+        advantage = model.critic.advantage_rate(states, actions) - model.critic.advantage_rate(states, mu)
+        expected = (windows.rewards[:, 0] - advantage) * h + math.exp(-beta * h) * model.value_target(
+            windows.next_observations
+        )
+    th.testing.assert_close(target, expected, rtol=1e-5, atol=1e-6)
+
+
+def test_dau_exploration_options(tiny_kwargs):
+    env = make_vec_env("sb3_ct/ModelAgnosticLQ-v0", n_envs=1, env_kwargs=dict(h=0.01))
+    assert isinstance(DAU("MlpPolicy", env, **tiny_kwargs).action_noise, NormalActionNoise)
+    noise = DAU("MlpPolicy", env, action_noise="ou", **tiny_kwargs).action_noise
+    assert isinstance(noise, OrnsteinUhlenbeckActionNoise)
+    assert noise._dt == 0.01 and noise._theta == 7.5
+    with pytest.raises(ValueError, match="lr_scaling"):
+        DAU("MlpPolicy", env, lr_scaling="sqrt", **tiny_kwargs)
+
+
+class UnsquashedGaussianActor(th.nn.Module):
+    """pi(a | x) = N(m(x), gamma e^{psi1}), sampled with its exact log-density."""
+
+    def __init__(self, temperature, psi1):
+        super().__init__()
+        self.temperature, self.psi1 = temperature, psi1
+
+    def action_log_prob(self, obs):
+        mean = -2.5 * (obs[:, :1] - 1.0)
+        std = math.sqrt(self.temperature * math.exp(self.psi1))
+        distribution = th.distributions.Normal(mean, std)
+        actions = distribution.sample()
+        return actions, distribution.log_prob(actions).sum(dim=1)
+
+
+class QuadraticQ(th.nn.Module):
+    """q = -1/2 e^{-psi1} (a - m(x))^2 - gamma/2 [log(2 pi gamma) + psi1] (SPEC Section 5)."""
+
+    def __init__(self, temperature, psi1):
+        super().__init__()
+        self.temperature, self.psi1 = temperature, psi1
+
+    def advantage_rate(self, obs, actions):
+        mean = -2.5 * (obs[:, :1] - 1.0)
+        quadratic = -0.5 * math.exp(-self.psi1) * ((actions - mean) ** 2).sum(dim=1)
+        return quadratic - 0.5 * self.temperature * (math.log(2 * math.pi * self.temperature) + self.psi1)
+
+
+@pytest.mark.parametrize("psi1", [-1.0, 0.3])
+def test_consistency_penalty_vanishes_for_the_exact_quadratic_form(psi1, tiny_kwargs):
+    temperature = 0.1
+    env = make_vec_env("sb3_ct/ModelAwareLQ-v0", n_envs=1)
+    model = CTSPG("MlpPolicy", env, temperature=temperature, **tiny_kwargs)
+    model.actor = UnsquashedGaussianActor(temperature, psi1)
+    model.critic = QuadraticQ(temperature, psi1)
+    states = th.tensor(np.random.default_rng(0).uniform(-1, 2, size=(64, 4)), dtype=th.float32)
+    assert model.consistency_penalty(states).item() < 1e-8
+    # a q whose scale does not match the policy's variance violates the condition
+    # (E[q - gamma log pi] = gamma/2 (1 - e^{-2} - 2) with psi1 off by 2: a penalty of about 3e-3)
+    model.critic = QuadraticQ(temperature, psi1 + 2.0)
+    assert model.consistency_penalty(states).item() > 1e-3
+
+
+def test_ctspg_rejects_bad_input(tiny_kwargs):
+    env = make_vec_env("sb3_ct/ModelAwareLQ-v0", n_envs=1)
+    with pytest.raises(ValueError, match="temperature"):
+        CTSPG("MlpPolicy", env, temperature=0.0, **tiny_kwargs)
+    with pytest.raises(ValueError, match="n_action_samples"):
+        CTSPG("MlpPolicy", env, n_action_samples=0, **tiny_kwargs)
