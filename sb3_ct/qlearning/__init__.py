@@ -1,0 +1,3 @@
+from sb3_ct.qlearning.qlearning_lq import QLearningLQ
+
+__all__ = ["QLearningLQ"]
