@@ -18,6 +18,7 @@ from sb3_ct.common.buffers import WindowSamples
 from sb3_ct.common.martingale import windowed_martingale_target
 from sb3_ct.common.off_policy import ContinuousTimeAlgorithm, WindowLength
 from sb3_ct.common.policies import ValueNetwork
+from sb3_ct.ctddpg.lq_policies import LinearQuadraticPolicy
 from sb3_ct.ctddpg.policies import AdvantageValueCritic, CTDDPGPolicy, MlpPolicy
 
 SelfCTDDPG = TypeVar("SelfCTDDPG", bound="CTDDPG")
@@ -76,7 +77,10 @@ class CTDDPG(ContinuousTimeAlgorithm):
     :param _init_setup_model: Whether or not to build the network at the creation of the instance
     """
 
-    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": MlpPolicy}
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {
+        "MlpPolicy": MlpPolicy,
+        "LinearQuadraticPolicy": LinearQuadraticPolicy,
+    }
     policy: CTDDPGPolicy
     actor: Actor
     critic: AdvantageValueCritic

@@ -1,0 +1,67 @@
+"""
+rl_zoo3's train command with this package's algorithms, envs and hyperparameters.
+
+    sb3-ct-train --algo ctddpg --env sb3_ct/Pendulum-v1 -n 20000 -P
+    python -m sb3_ct.train --algo ctddpg --env sb3_ct/HalfCheetah-v5 --env-kwargs h:0.01 sigma:1.0
+    python -m sb3_ct.train --algo ctddpg --env sb3_ct/Pendulum-v1 -optimize --n-trials 20 \\
+        --sampler tpe --pruner median --storage logs/ctddpg.log --study-name ctddpg-pendulum
+
+Every rl_zoo3 flag works as in ``python -m rl_zoo3.train``. ``--conf-file`` defaults to the
+package's ``zoo_configs/<algo>.yml`` for ``ctddpg``, ``dau`` and ``ctspg``, and for SB3's algorithms
+(``ddpg``, ``sac``, ...) when that file has an entry for the env; ``--gym-packages`` always
+includes ``sb3_ct``.
+"""
+
+from __future__ import annotations
+
+import sys
+
+import yaml
+
+from sb3_ct.zoo.registration import ALGORITHMS, default_config, register
+
+CONF_FLAGS = ("-conf", "--conf-file")
+
+
+def option_value(argv: list[str], *names: str) -> str | None:
+    """The value of the first of ``names`` in ``argv`` (``--name value`` or ``--name=value``)."""
+    for index, argument in enumerate(argv):
+        for name in names:
+            if argument == name and index + 1 < len(argv):
+                return argv[index + 1]
+            if argument.startswith(name + "="):
+                return argument.split("=", 1)[1]
+    return None
+
+
+def with_package_defaults(argv: list[str]) -> list[str]:
+    """``argv`` plus ``--conf-file`` (the package's YAML, where it applies) and ``--gym-packages sb3_ct``."""
+    argv = list(argv)
+    algo = option_value(argv, "--algo") or "ppo"
+    env_id = option_value(argv, "--env")
+    if option_value(argv, *CONF_FLAGS) is None:
+        path = default_config(algo)
+        if algo in ALGORITHMS:
+            argv += ["--conf-file", str(path)]
+        elif path.is_file() and env_id is not None:
+            with open(path) as file:
+                if env_id in (yaml.safe_load(file) or {}):
+                    argv += ["--conf-file", str(path)]
+    packages = option_value(argv, "--gym-packages", "--gym-package")
+    if packages is None:
+        argv += ["--gym-packages", "sb3_ct"]
+    return argv
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Run rl_zoo3's ``train()`` with the package registered."""
+    register()
+    import rl_zoo3.train
+
+    arguments = with_package_defaults(sys.argv[1:] if argv is None else argv)
+    sys.argv = ["sb3-ct-train", *arguments]
+    rl_zoo3.train.train()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,97 @@
+"""
+Optuna samplers and converters of this package's algorithms, in rl_zoo3's conventions.
+
+A sampler draws a trial's parameters and returns the algorithm's keyword arguments (action noise
+included, as an object); a converter turns a finished trial's raw parameters back into
+hyperparameters (``-optimize`` then ``--trial-id`` / best trial), leaving the action noise as
+``noise_type`` / ``noise_std`` for rl_zoo3 to build, or ``action_noise=None``, so that neither key
+ever reaches the algorithm.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import optuna
+from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckActionNoise
+
+NET_WIDTHS = (32, 64, 256, 400)
+NOISE_TYPES = ("normal", "ornstein-uhlenbeck", None)
+
+
+def _sample_common(trial: optuna.Trial, window: bool, noise: bool) -> None:
+    trial.suggest_float("learning_rate", 1e-5, 1e-2, log=True)
+    trial.suggest_int("batch_size_pow", 5, 9)  # 32 to 512
+    trial.suggest_categorical("net_width", list(NET_WIDTHS))
+    trial.suggest_float("tau", 1e-3, 0.08, log=True)
+    trial.suggest_int("train_freq", 1, 10)
+    trial.suggest_float("terminal_weight", 1e-4, 1.0, log=True)
+    if window:
+        trial.suggest_int("window_low", 1, 10)
+        trial.suggest_int("window_span", 0, 10)
+    if noise:
+        trial.suggest_categorical("noise_type", list(NOISE_TYPES))
+        trial.suggest_float("noise_std", 0.0, 0.5)
+
+
+def convert_ct_params(params: dict[str, Any]) -> dict[str, Any]:
+    """Raw trial parameters -> hyperparameters of a continuous-time algorithm."""
+    params = dict(params)
+    hyperparams: dict[str, Any] = {}
+    for key in ("learning_rate", "tau", "terminal_weight", "temperature"):
+        if key in params:
+            hyperparams[key] = params.pop(key)
+    if "batch_size_pow" in params:
+        hyperparams["batch_size"] = 2 ** params.pop("batch_size_pow")
+    if "train_freq" in params:
+        # one gradient step per collected step of each env, as rl_zoo3's converters do
+        hyperparams["train_freq"] = hyperparams["gradient_steps"] = params.pop("train_freq")
+    if "net_width" in params:
+        width = params.pop("net_width")
+        hyperparams["policy_kwargs"] = dict(net_arch=[width, width])
+    if "window_low" in params:
+        low = params.pop("window_low")
+        hyperparams["window_length"] = (low, low + params.pop("window_span", 0))
+    if "noise_type" in params:
+        noise_type, noise_std = params.pop("noise_type"), params.pop("noise_std", 0.0)
+        if noise_type is None:
+            hyperparams["action_noise"] = None
+        else:
+            hyperparams.update(noise_type=noise_type, noise_std=noise_std)
+    hyperparams.update(params)  # anything else a custom sampler added
+    return hyperparams
+
+
+def _with_noise_object(hyperparams: dict[str, Any], n_actions: int) -> dict[str, Any]:
+    """In a trial, the model is built straight from the sampled kwargs: make the noise an object."""
+    noise_type = hyperparams.pop("noise_type", None)
+    noise_std = hyperparams.pop("noise_std", 0.0)
+    if noise_type == "normal":
+        hyperparams["action_noise"] = NormalActionNoise(np.zeros(n_actions), noise_std * np.ones(n_actions))
+    elif noise_type == "ornstein-uhlenbeck":
+        hyperparams["action_noise"] = OrnsteinUhlenbeckActionNoise(np.zeros(n_actions), noise_std * np.ones(n_actions))
+    return hyperparams
+
+
+def sample_ctddpg_params(trial: optuna.Trial, n_actions: int, n_envs: int, additional_args: dict) -> dict[str, Any]:
+    """Sampler for CT-DDPG: learning rate, batch size, width, tau, train_freq, terminal weight, window, noise."""
+    _sample_common(trial, window=True, noise=True)
+    return _with_noise_object(convert_ct_params(trial.params), n_actions)
+
+
+def sample_dau_params(trial: optuna.Trial, n_actions: int, n_envs: int, additional_args: dict) -> dict[str, Any]:
+    """Sampler for DAU: CT-DDPG's without the window (always one step)."""
+    _sample_common(trial, window=False, noise=True)
+    return _with_noise_object(convert_ct_params(trial.params), n_actions)
+
+
+def sample_ctspg_params(trial: optuna.Trial, n_actions: int, n_envs: int, additional_args: dict) -> dict[str, Any]:
+    """Sampler for CT-SPG: CT-DDPG's without exploration noise (the policy is stochastic), plus the temperature."""
+    _sample_common(trial, window=True, noise=False)
+    trial.suggest_float("temperature", 1e-3, 1.0, log=True)
+    return convert_ct_params(trial.params)
+
+
+HYPERPARAMS_SAMPLER = {"ctddpg": sample_ctddpg_params, "dau": sample_dau_params, "ctspg": sample_ctspg_params}
+HYPERPARAMS_CONVERTER = {"ctddpg": convert_ct_params, "dau": convert_ct_params, "ctspg": convert_ct_params}

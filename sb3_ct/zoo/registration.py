@@ -1,0 +1,134 @@
+"""
+Plug this package into rl_zoo3: its algorithms, Optuna samplers, envs and hyperparameter files.
+
+:func:`register` adds ``ctddpg``, ``dau`` and ``ctspg`` to rl_zoo3's ``ALGOS``, their samplers and
+converters to ``HYPERPARAMS_SAMPLER`` / ``HYPERPARAMS_CONVERTER``, and replaces rl_zoo3's
+``ExperimentManager`` in its train module with :class:`ContinuousTimeExperimentManager`, which
+fixes the pitfalls rl_zoo3 has for new algorithms (``--trial-id 0`` ignored, unknown YAML keys
+failing deep inside the algorithm).
+"""
+
+from __future__ import annotations
+
+import inspect
+from collections import OrderedDict
+from pathlib import Path
+from typing import Any
+
+from rl_zoo3.exp_manager import ExperimentManager
+
+import sb3_ct.envs  # noqa: F401  (registers the sb3_ct/... envs)
+from sb3_ct.ctddpg import CTDDPG
+from sb3_ct.ctspg import CTSPG
+from sb3_ct.dau import DAU
+from sb3_ct.zoo.hyperparams_opt import HYPERPARAMS_CONVERTER, HYPERPARAMS_SAMPLER
+
+ALGORITHMS = {"ctddpg": CTDDPG, "dau": DAU, "ctspg": CTSPG}
+ZOO_CONFIGS = Path(__file__).resolve().parent.parent / "zoo_configs"
+
+# Keys of an rl_zoo3 YAML entry that rl_zoo3 itself consumes, not the algorithm
+ZOO_KEYS = frozenset(
+    {
+        "n_timesteps",
+        "policy",
+        "n_envs",
+        "normalize",
+        "normalize_kwargs",
+        "env_wrapper",
+        "vec_env_wrapper",
+        "frame_stack",
+        "callback",
+        "noise_type",
+        "noise_std",
+        "env_kwargs",
+        "eval_env_kwargs",
+        "monitor_kwargs",
+        "policy_kwargs",
+        "replay_buffer_class",
+        "replay_buffer_kwargs",
+        "n_eval_envs",
+    }
+)
+
+
+def default_config(algo: str) -> Path:
+    """The package's hyperparameter file for ``algo`` (``zoo_configs/<algo>.yml``)."""
+    return ZOO_CONFIGS / f"{algo}.yml"
+
+
+def allowed_keys(algo: str) -> set[str]:
+    """Keys an rl_zoo3 YAML entry may hold for ``algo``: rl_zoo3's own and the algorithm's arguments."""
+    from rl_zoo3.utils import ALGOS
+
+    parameters = inspect.signature(ALGOS[algo].__init__).parameters
+    return set(ZOO_KEYS) | {name for name in parameters if name not in ("self", "env", "_init_setup_model")}
+
+
+def check_hyperparameters(algo: str, hyperparams: dict[str, Any], source: str) -> None:
+    """Fail early, naming the key, when an entry holds a key that neither rl_zoo3 nor the algorithm knows."""
+    import difflib
+
+    known = allowed_keys(algo)
+    unknown = sorted(set(hyperparams) - known)
+    if unknown:
+        hints = []
+        for key in unknown:
+            match = difflib.get_close_matches(key, known, n=1)
+            hints.append(f"{key!r}" + (f" (did you mean {match[0]!r}?)" if match else ""))
+        raise ValueError(
+            f"Unknown hyperparameter {', '.join(hints)} for {algo} in {source}. "
+            f"Fix the key, or see {ALGORITHMS[algo].__name__ if algo in ALGORITHMS else algo}'s arguments."
+        )
+
+
+class ContinuousTimeExperimentManager(ExperimentManager):
+    """
+    rl_zoo3's ``ExperimentManager`` with this package's fixes:
+
+    - ``--trial-id 0`` loads trial 0 (rl_zoo3 tests ``if self.trial_id``, which skips it);
+    - a YAML file without an entry for the env (and no ``default``) fails with a message naming the file;
+    - an entry with a key the algorithm does not take fails before anything is built.
+    """
+
+    def read_hyperparameters(self) -> tuple[dict[str, Any], dict[str, Any]]:
+        self._check_config_has_entry()
+        trial_zero = self.trial_id == 0 and bool(self.storage) and bool(self.study_name)
+        hyperparams, _ = super().read_hyperparameters()
+        if trial_zero:
+            assert self.storage is not None and self.study_name is not None
+            hyperparams.update(self.load_trial(self.storage, self.study_name, 0))
+            if self.custom_hyperparams is not None:
+                hyperparams.update(self.custom_hyperparams)
+        if self.algo in ALGORITHMS or Path(str(self.config)).resolve().parent == ZOO_CONFIGS.resolve():
+            check_hyperparameters(self.algo, hyperparams, str(self.config))
+        saved_hyperparams = OrderedDict([(key, hyperparams[key]) for key in sorted(hyperparams.keys())])
+        return hyperparams, saved_hyperparams
+
+    def _check_config_has_entry(self) -> None:
+        if not str(self.config).endswith((".yml", ".yaml")):
+            return
+        import yaml
+
+        path = Path(self.config)
+        if not path.is_file():
+            raise FileNotFoundError(f"Hyperparameter file {path} does not exist: pass an existing file to --conf-file.")
+        with open(path) as file:
+            entries = yaml.safe_load(file) or {}
+        if not isinstance(entries, dict):
+            raise ValueError(f"{path} must map env IDs (or 'default') to hyperparameters, got {type(entries).__name__}.")
+        if self.env_name.gym_id not in entries and "default" not in entries:
+            raise ValueError(
+                f"{path} has no entry for {self.env_name.gym_id} and no 'default' entry: "
+                f"add one (its keys: {', '.join(sorted(entries)) or 'none'})."
+            )
+
+
+def register() -> None:
+    """Register this package's algorithms, samplers and experiment manager with rl_zoo3 (idempotent)."""
+    import rl_zoo3.train
+    from rl_zoo3 import hyperparams_opt, utils
+
+    utils.ALGOS.update(ALGORITHMS)
+    hyperparams_opt.HYPERPARAMS_SAMPLER.update(HYPERPARAMS_SAMPLER)
+    hyperparams_opt.HYPERPARAMS_CONVERTER.update(HYPERPARAMS_CONVERTER)
+    rl_zoo3.train.ExperimentManager = ContinuousTimeExperimentManager  # type: ignore[misc]

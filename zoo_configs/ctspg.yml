@@ -1,0 +1,139 @@
+# CT-SPG (Jia & Zhou), L = 1 as the original
+# rl-zoo hyperparameters for this package's envs; the paper's settings (SPEC Section 2, paper Section 5).
+# Rewards are rates and the discount is a rate (discount_rate: beta = 0.8, per-step exp(-beta h)).
+
+default:
+  n_timesteps: !!float 1e6
+  policy: 'MlpPolicy'
+  n_envs: 8
+  learning_rate: !!float 3e-4
+  batch_size: 256
+  buffer_size: 1000000
+  learning_starts: 10000
+  tau: 0.005
+  train_freq: 1
+  gradient_steps: 1
+  policy_kwargs: "dict(net_arch=[400, 400])"
+  discount_rate: 0.8
+  terminal_weight: 0.002
+  window_length: 1
+  temperature: 0.1
+  n_action_samples: 20
+
+sb3_ct/Pendulum-v1:
+  n_timesteps: !!float 1e5
+  policy: 'MlpPolicy'
+  n_envs: 8
+  learning_rate: !!float 3e-3
+  batch_size: 256
+  buffer_size: 1000000
+  learning_starts: 1000
+  tau: 0.005
+  train_freq: 1
+  gradient_steps: 1
+  policy_kwargs: "dict(net_arch=[64, 64])"
+  discount_rate: 0.8
+  terminal_weight: 0.002
+  window_length: 1
+  temperature: 0.1
+  n_action_samples: 20
+
+sb3_ct/HalfCheetah-v5:
+  n_timesteps: !!float 1e6
+  policy: 'MlpPolicy'
+  n_envs: 8
+  learning_rate: !!float 3e-4
+  batch_size: 256
+  buffer_size: 1000000
+  learning_starts: 10000
+  tau: 0.005
+  train_freq: 1
+  gradient_steps: 1
+  policy_kwargs: "dict(net_arch=[400, 400])"
+  discount_rate: 0.8
+  terminal_weight: 0.002
+  window_length: 1
+  temperature: 0.1
+  n_action_samples: 20
+
+sb3_ct/Hopper-v5:
+  n_timesteps: !!float 1e6
+  policy: 'MlpPolicy'
+  n_envs: 8
+  learning_rate: !!float 3e-4
+  batch_size: 256
+  buffer_size: 1000000
+  learning_starts: 10000
+  tau: 0.005
+  train_freq: 1
+  gradient_steps: 1
+  policy_kwargs: "dict(net_arch=[400, 400])"
+  discount_rate: 0.8
+  terminal_weight: 0.002
+  window_length: 1
+  temperature: 0.1
+  n_action_samples: 20
+
+sb3_ct/Walker2d-v5:
+  n_timesteps: !!float 1e6
+  policy: 'MlpPolicy'
+  n_envs: 8
+  learning_rate: !!float 3e-4
+  batch_size: 256
+  buffer_size: 1000000
+  learning_starts: 10000
+  tau: 0.005
+  train_freq: 1
+  gradient_steps: 1
+  policy_kwargs: "dict(net_arch=[400, 400])"
+  discount_rate: 0.8
+  terminal_weight: 0.002
+  window_length: 1
+  temperature: 0.1
+  n_action_samples: 20
+
+sb3_ct/LQ-v0:
+  n_timesteps: !!float 3e4
+  policy: 'MlpPolicy'
+  n_envs: 8
+  learning_rate: !!float 1e-3
+  batch_size: 256
+  learning_starts: 1000
+  tau: 0.005
+  train_freq: 1
+  gradient_steps: 4
+  policy_kwargs: "dict(net_arch=[32, 32])"
+  discount_rate: 0.0  # the LQ problems' J* is undiscounted (beta = 0)
+  terminal_weight: 1.0
+  window_length: 1
+  temperature: 0.1
+
+sb3_ct/ModelAgnosticLQ-v0:
+  n_timesteps: !!float 3e4
+  policy: 'MlpPolicy'
+  n_envs: 8
+  learning_rate: !!float 1e-3
+  batch_size: 256
+  learning_starts: 1000
+  tau: 0.005
+  train_freq: 1
+  gradient_steps: 4
+  policy_kwargs: "dict(net_arch=[32, 32])"
+  discount_rate: 0.0  # the LQ problems' J* is undiscounted (beta = 0)
+  terminal_weight: 1.0
+  window_length: 1
+  temperature: 0.1
+
+sb3_ct/ModelAwareLQ-v0:
+  n_timesteps: !!float 3e4
+  policy: 'MlpPolicy'
+  n_envs: 8
+  learning_rate: !!float 1e-3
+  batch_size: 256
+  learning_starts: 1000
+  gradient_steps: 4
+  policy_kwargs: "dict(net_arch=[32, 32])"
+  discount_rate: 0.0
+  terminal_weight: 1.0
+  window_length: 1
+  temperature: 0.1
