@@ -21,6 +21,9 @@ from sb3_ct.ctddpg.policies import CTDDPGPolicy
 class _ScaledActions(nn.Module):
     """Maps between actions in the env's box and SB3's scaled actions in [-1, 1]."""
 
+    low: th.Tensor
+    high: th.Tensor
+
     def __init__(self, action_space: spaces.Box):
         super().__init__()
         self.register_buffer("low", th.as_tensor(action_space.low, dtype=th.float32))

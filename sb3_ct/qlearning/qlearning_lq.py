@@ -114,14 +114,15 @@ class QLearningLQ:
             episodes = tqdm(episodes, desc="q-learning")
         h, horizon, beta = self.dt, self.problem.T, self.problem.beta
         for _ in episodes:
-            obs = self.env.reset()
+            obs = np.asarray(self.env.reset())
             theta_step, psi_step = np.zeros(3), np.zeros(3)
             for k in range(self.env.horizon_steps):
                 remaining = horizon - k * h
                 x = obs[:, 0].astype(np.float64)
                 mean = -self.psi[1] * (x - self.target)
                 action = mean + math.sqrt(self.policy_variance(remaining)) * self.rng.standard_normal(len(x))
-                obs, reward, dones, infos = self.env.step(action[:, None])
+                step_obs, reward, dones, infos = self.env.step(action[:, None])
+                obs = np.asarray(step_obs)
                 if dones[0]:
                     next_value = np.array([info["terminal_reward"] for info in infos])
                 else:

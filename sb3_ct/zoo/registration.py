@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from rl_zoo3.exp_manager import ExperimentManager
+from stable_baselines3.common.base_class import BaseAlgorithm
 
 import sb3_ct.envs  # noqa: F401  (registers the sb3_ct/... envs)
 from sb3_ct.ctddpg import CTDDPG
@@ -23,7 +24,7 @@ from sb3_ct.ctspg import CTSPG
 from sb3_ct.dau import DAU
 from sb3_ct.zoo.hyperparams_opt import HYPERPARAMS_CONVERTER, HYPERPARAMS_SAMPLER
 
-ALGORITHMS = {"ctddpg": CTDDPG, "dau": DAU, "ctspg": CTSPG}
+ALGORITHMS: dict[str, type[BaseAlgorithm]] = {"ctddpg": CTDDPG, "dau": DAU, "ctspg": CTSPG}
 ZOO_CONFIGS = Path(__file__).resolve().parent.parent / "zoo_configs"
 
 # Keys of an rl_zoo3 YAML entry that rl_zoo3 itself consumes, not the algorithm
