@@ -251,6 +251,7 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
     # --- integral return of each episode -------------------------------------------------
 
     def _setup_learn(self, total_timesteps, callback=None, reset_num_timesteps=True, tb_log_name="run", progress_bar=False):
+        self._check_window_fits_episode()
         result = super()._setup_learn(total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar)
         assert self.env is not None
         if reset_num_timesteps or self._episode_integral is None or len(self._episode_integral) != self.env.num_envs:
@@ -258,7 +259,48 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
             self._episode_integral = np.zeros((self.env.num_envs, 3))
         return result
 
+    def _episode_steps(self) -> int | None:
+        """Steps in an episode of the training env, where it says (time limit or LQ horizon)."""
+        assert self.env is not None
+        for attribute in ("horizon_steps", "_max_episode_steps"):
+            try:
+                steps = self.env.get_attr(attribute)[0]
+            except AttributeError:
+                continue
+            if isinstance(steps, int) and steps > 0:
+                return steps
+        return None
+
+    def _check_window_fits_episode(self) -> None:
+        assert self._window_range is not None
+        shortest_window = self._window_range[0]
+        steps = self._episode_steps() if self.env is not None else None
+        if steps is not None and shortest_window > steps:
+            raise ValueError(
+                f"window_length {shortest_window} is longer than the env's episodes ({steps} steps of h={self.dt} s): "
+                f"every window would be cut at the episode end. Use window_length <= {steps} "
+                f"(or window_time <= {steps * self.dt:g} s)."
+            )
+
+    def _check_finite_transition(self, new_obs: Any, reward: np.ndarray) -> None:
+        """Reject NaN or infinite rewards and observations before they reach the buffer."""
+        observations = new_obs.values() if isinstance(new_obs, dict) else [new_obs]
+        if np.all(np.isfinite(reward)) and all(np.all(np.isfinite(obs)) for obs in observations):
+            return
+        assert self.env is not None
+        try:
+            name = self.env.get_attr("spec")[0].id
+        except (AttributeError, IndexError):
+            name = type(self.env.unwrapped).__name__
+        what = "reward" if not np.all(np.isfinite(reward)) else "observation"
+        raise ValueError(
+            f"The env {name} returned a non-finite {what} at timestep {self.num_timesteps} "
+            f"(rewards {reward}); {type(self).__name__} stopped before storing it. "
+            "Fix the env, or clip its outputs with a wrapper."
+        )
+
     def _store_transition(self, replay_buffer, buffer_action, new_obs, reward, dones, infos) -> None:
+        self._check_finite_transition(new_obs, reward)
         original_reward = self._vec_normalize_env.get_original_reward() if self._vec_normalize_env is not None else reward
         self._accumulate_integral_return(np.asarray(original_reward, dtype=np.float64), dones, infos)
         super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)
