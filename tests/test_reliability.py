@@ -67,7 +67,7 @@ def test_non_finite_loss_stops_training_and_names_it(algorithm):
     with th.no_grad():
         model.critic.value.value_net[0].weight.fill_(float("nan"))
     before = [p.clone() for p in model.actor.parameters()]
-    with pytest.raises(FloatingPointError, match="critic loss .* at gradient step"):
+    with pytest.raises(FloatingPointError, match=r"critic loss .* at gradient step"):
         model.train(gradient_steps=1, batch_size=8)
     for old, new in zip(before, model.actor.parameters(), strict=True):
         th.testing.assert_close(old, new)  # the actor was not touched

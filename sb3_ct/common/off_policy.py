@@ -272,7 +272,7 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
         return None
 
     def _check_window_fits_episode(self) -> None:
-        assert self._window_range is not None
+        assert self._window_range is not None and self.dt is not None
         shortest_window = self._window_range[0]
         steps = self._episode_steps() if self.env is not None else None
         if steps is not None and shortest_window > steps:
