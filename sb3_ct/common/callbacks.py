@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import torch as th
 from stable_baselines3.common.callbacks import BaseCallback
 
 from sb3_ct.common.off_policy import ContinuousTimeAlgorithm
@@ -43,3 +44,82 @@ class IntegralReturnCallback(BaseCallback):
 
     def _on_training_end(self) -> None:
         self._collect()
+
+
+def value_gradient_samples(model, n_batches: int, batch_size: int, scale_by_inverse_h: bool = False) -> th.Tensor:
+    """
+    ``n_batches`` stochastic gradients of the martingale loss w.r.t. the value network's parameters.
+
+    Each is the semi-gradient ``dV/dtheta (V(x_k) - target)`` averaged over a minibatch of
+    ``batch_size`` windows (one window when ``batch_size=1``), with the target held fixed. With
+    ``scale_by_inverse_h`` it is divided by ``h``, as the one-step semi-gradient of Theorem 4.2.
+
+    :param model: a trained or untrained :class:`~sb3_ct.CTDDPG` (or DAU) with a filled buffer
+    :return: ``(n_batches, n_parameters)`` gradients
+    """
+    parameters = [p for p in model.critic.value.parameters() if p.requires_grad]
+    gradients = []
+    for _ in range(n_batches):
+        _, windows, _ = model._sample_windows_and_terminals(batch_size)
+        states = windows.observations[:, 0]
+        with th.no_grad():
+            target = model.martingale_target(windows, model.actor(states))
+        residual = model.critic.value(states) - target
+        loss = (residual**2).mean() / 2  # gradient: dV/dtheta (V - target)
+        grads = th.autograd.grad(loss, parameters)
+        gradient = th.cat([g.reshape(-1) for g in grads])
+        gradients.append(gradient / model.dt if scale_by_inverse_h else gradient)
+    return th.stack(gradients)
+
+
+def noise_to_signal_ratio(gradients: th.Tensor) -> float:
+    """Variance over squared norm of a stochastic gradient, from samples ``(n, n_parameters)``."""
+    mean = gradients.mean(dim=0)
+    variance = ((gradients - mean) ** 2).sum(dim=1).mean()
+    return float(variance / mean.pow(2).sum().clamp_min(1e-30))
+
+
+class GradientNoiseRatioCallback(BaseCallback):
+    """
+    Log the noise-to-signal ratio (NSR) of the value network's stochastic gradient, as in Figure 5.
+
+    Every ``log_freq`` calls after learning has started, it draws ``n_batches`` minibatch gradients of
+    the martingale loss w.r.t. the value parameters (see :func:`value_gradient_samples`), and logs
+    ``train/value_grad_nsr`` (this estimate) and ``train/value_grad_nsr_avg`` (its exponential moving
+    average). ``self.history`` keeps ``(timesteps, nsr, moving average)``.
+
+    :param log_freq: callback calls (vector env steps) between two estimates
+    :param n_batches: minibatch gradients per estimate
+    :param batch_size: windows per minibatch (default: the model's ``batch_size``)
+    :param smoothing: weight of the past in the moving average
+    :param verbose: Verbosity level
+    """
+
+    def __init__(
+        self, log_freq: int = 1000, n_batches: int = 16, batch_size: int | None = None, smoothing: float = 0.9, verbose=0
+    ):
+        super().__init__(verbose)
+        self.log_freq = log_freq
+        self.n_batches = n_batches
+        self.batch_size = batch_size
+        self.smoothing = smoothing
+        self.moving_average: float | None = None
+        self.history: list[tuple[int, float, float]] = []
+
+    def _on_training_start(self) -> None:
+        if not hasattr(self.model, "martingale_target") or not hasattr(self.model.critic, "value"):
+            raise TypeError(f"GradientNoiseRatioCallback needs CTDDPG or DAU, got {type(self.model).__name__}.")
+
+    def _on_step(self) -> bool:
+        model = self.model
+        if self.n_calls % self.log_freq != 0 or model.num_timesteps <= model.learning_starts:
+            return True
+        gradients = value_gradient_samples(model, self.n_batches, self.batch_size or model.batch_size)
+        nsr = noise_to_signal_ratio(gradients)
+        self.moving_average = (
+            nsr if self.moving_average is None else (self.smoothing * self.moving_average + (1 - self.smoothing) * nsr)
+        )
+        self.history.append((model.num_timesteps, nsr, self.moving_average))
+        self.logger.record("train/value_grad_nsr", nsr)
+        self.logger.record("train/value_grad_nsr_avg", self.moving_average)
+        return True
