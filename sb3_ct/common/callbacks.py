@@ -107,11 +107,14 @@ class GradientNoiseRatioCallback(BaseCallback):
         self.history: list[tuple[int, float, float]] = []
 
     def _on_training_start(self) -> None:
-        if not hasattr(self.model, "martingale_target") or not hasattr(self.model.critic, "value"):
+        from sb3_ct.ctddpg import CTDDPG
+
+        if not isinstance(self.model, CTDDPG):
             raise TypeError(f"GradientNoiseRatioCallback needs CTDDPG or DAU, got {type(self.model).__name__}.")
 
     def _on_step(self) -> bool:
         model = self.model
+        assert isinstance(model, ContinuousTimeAlgorithm)
         if self.n_calls % self.log_freq != 0 or model.num_timesteps <= model.learning_starts:
             return True
         gradients = value_gradient_samples(model, self.n_batches, self.batch_size or model.batch_size)
