@@ -17,7 +17,8 @@ from stable_baselines3.common.type_aliases import GymEnv, Schedule
 from stable_baselines3.common.utils import safe_mean
 from stable_baselines3.common.vec_env import VecEnv
 
-from sb3_ct.common.buffers import TERMINAL_REWARD_KEY, SequenceReplayBuffer, TerminalSamples, WindowSamples
+from sb3_ct.common.buffers import SequenceReplayBuffer, TerminalSamples, WindowSamples
+from sb3_ct.common.integral_return import IntegralReturnAccumulator
 
 WindowLength = int | tuple[int, int]
 
@@ -135,7 +136,7 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
         self._window_range: tuple[int, int] | None = None
         if self.dt is not None:
             self._window_range = self._resolve_window_range()
-        self._episode_integral: np.ndarray | None = None
+        self._episode_integral: IntegralReturnAccumulator | None = None
         # integral returns of the last finished episodes, and how many episodes finished in all
         self.ep_integral_buffer: deque[dict[str, float]] = deque(maxlen=stats_window_size)
         self.n_integral_episodes = 0
@@ -254,9 +255,9 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
         self._check_window_fits_episode()
         result = super()._setup_learn(total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar)
         assert self.env is not None
-        if reset_num_timesteps or self._episode_integral is None or len(self._episode_integral) != self.env.num_envs:
-            # columns: step index k, discounted integral, undiscounted integral
-            self._episode_integral = np.zeros((self.env.num_envs, 3))
+        if reset_num_timesteps or self._episode_integral is None or self._episode_integral.n_envs != self.env.num_envs:
+            assert self.dt is not None
+            self._episode_integral = IntegralReturnAccumulator(self.env.num_envs, self.dt, self.discount_rate)
         return result
 
     def _episode_steps(self) -> int | None:
@@ -306,24 +307,16 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
         super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)
 
     def _accumulate_integral_return(self, reward: np.ndarray, dones: np.ndarray, infos: list[dict[str, Any]]) -> None:
-        assert self._episode_integral is not None and self.dt is not None
-        acc = self._episode_integral
-        time = acc[:, 0] * self.dt
-        acc[:, 1] += np.exp(-self.discount_rate * time) * reward * self.dt
-        acc[:, 2] += reward * self.dt
-        acc[:, 0] += 1
-        for idx in np.flatnonzero(dones):
-            payoff = float(infos[idx].get(TERMINAL_REWARD_KEY, 0.0))
-            end_time = acc[idx, 0] * self.dt
+        assert self._episode_integral is not None
+        for episode in self._episode_integral.step(reward, dones, infos):
             self.ep_integral_buffer.append(
                 {
-                    "integral_return": acc[idx, 1] + math.exp(-self.discount_rate * end_time) * payoff,
-                    "undiscounted_return": acc[idx, 2] + payoff,
+                    "integral_return": episode["integral_return"],
+                    "undiscounted_return": episode["undiscounted_return"],
                     "timesteps": self.num_timesteps,
                 }
             )
             self.n_integral_episodes += 1
-            acc[idx] = 0.0
 
     def dump_logs(self) -> None:
         if len(self.ep_integral_buffer) > 0:

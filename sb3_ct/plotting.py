@@ -1,0 +1,142 @@
+"""
+Figures of the paper from result tables (matplotlib).
+
+    sb3-ct-plot results/cpu_small/results.csv --output results/cpu_small/figures
+
+- :func:`plot_sweep`: one panel per task x (h, sigma), mean integral return against training
+  episodes with a standard-deviation band over seeds, one line per algorithm (Figures 3 and 4);
+- :func:`plot_lq_curves`: LQ learning curves with the exact optimum ``J*`` as a line (Figures 1 and 2);
+- :func:`plot_nsr`: the value-gradient noise-to-signal ratio against training steps for several ``h`` (Figure 5).
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+CELL_KEYS = ["task", "h", "sigma"]
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def seed_statistics(table: pd.DataFrame, value: str = "integral_return", x: str = "episode") -> pd.DataFrame:
+    """Mean and standard deviation over seeds of ``value`` at each ``x``, per algorithm and cell."""
+    keys = [key for key in ["algorithm", *CELL_KEYS] if key in table.columns]
+    grouped = table.groupby([*keys, x])[value]
+    return grouped.agg(["mean", "std", "count"]).reset_index().fillna({"std": 0.0})
+
+
+def _band(ax, frame: pd.DataFrame, x: str, label: str, smoothing: int) -> None:
+    mean = frame["mean"].rolling(smoothing, min_periods=1).mean()
+    std = frame["std"].rolling(smoothing, min_periods=1).mean()
+    (line,) = ax.plot(frame[x], mean, label=label, lw=1.6)
+    ax.fill_between(frame[x], mean - std, mean + std, color=line.get_color(), alpha=0.2, lw=0)
+
+
+def plot_sweep(table: pd.DataFrame, path: str | Path, value: str = "integral_return", smoothing: int = 5) -> Path:
+    """
+    The paper's grid: a panel per task x (h, sigma), mean ``value`` against episodes, std band over seeds.
+
+    :param table: a sweep's tidy table (``sb3_ct.sweep`` columns)
+    :param path: the PNG (or PDF) file to write
+    :param value: the column to plot
+    :param smoothing: moving-average window over episodes
+    :return: the path written
+    """
+    plt = _pyplot()
+    statistics = seed_statistics(table, value)
+    panels = statistics[CELL_KEYS].drop_duplicates().sort_values(CELL_KEYS).to_numpy().tolist()
+    columns = min(len(panels), 4)
+    rows = int(np.ceil(len(panels) / columns))
+    fig, axes = plt.subplots(rows, columns, figsize=(4.2 * columns, 3.2 * rows), squeeze=False)
+    for ax, (task, h, sigma) in zip(axes.ravel(), panels, strict=False):
+        panel = statistics[(statistics.task == task) & (statistics.h == h) & (statistics.sigma == sigma)]
+        for algorithm, frame in panel.groupby("algorithm"):
+            _band(ax, frame.sort_values("episode"), "episode", str(algorithm), smoothing)
+        ax.set_title(f"{task.split('/')[-1]}, h={h:g}, sigma={sigma:g}", fontsize=9)
+        ax.set_xlabel("training episode")
+        ax.set_ylabel(value.replace("_", " "))
+    for ax in axes.ravel()[len(panels) :]:
+        ax.axis("off")
+    handles, labels = axes.ravel()[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), 6), frameon=False)
+    fig.tight_layout(rect=(0, 0.06, 1, 1))
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def plot_lq_curves(table: pd.DataFrame, j_star: float, path: str | Path, x: str = "env_steps", smoothing: int = 5) -> Path:
+    """
+    LQ learning curves (mean and std over seeds, one line per algorithm and ``h``) with ``J*`` as a line.
+
+    :param table: columns ``algorithm``, ``h``, ``seed``, ``x`` and ``integral_return``
+    :param j_star: the exact optimal value
+    :param path: the file to write
+    """
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6, 4))
+    statistics = table.groupby(["algorithm", "h", x])["integral_return"].agg(["mean", "std"]).reset_index().fillna(0.0)
+    for (algorithm, h), frame in statistics.groupby(["algorithm", "h"]):
+        _band(ax, frame.sort_values(x), x, f"{algorithm}, h={h:g}", smoothing)
+    ax.axhline(j_star, color="k", ls="--", lw=1, label=f"J* = {j_star:.4g}")
+    ax.set_xlabel(x.replace("_", " "))
+    ax.set_ylabel("integral return")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def plot_nsr(history: pd.DataFrame, path: str | Path) -> Path:
+    """
+    Noise-to-signal ratio of the value gradient against training steps, one line per algorithm and ``h``.
+
+    :param history: columns ``algorithm``, ``h``, ``timesteps`` and ``nsr`` (the moving average)
+    :param path: the file to write
+    """
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for (algorithm, h), frame in history.groupby(["algorithm", "h"]):
+        ax.plot(frame["timesteps"], frame["nsr"], label=f"{algorithm}, h={h:g}")
+    ax.set_yscale("log")
+    ax.set_xlabel("env steps")
+    ax.set_ylabel("NSR of the value gradient (moving average)")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("results", type=Path, help="a sweep's results.csv")
+    parser.add_argument("--output", type=Path, default=None, help="folder of the figures (default: beside the table)")
+    parser.add_argument("--value", default="integral_return", help="column to plot")
+    args = parser.parse_args(argv)
+    table = pd.read_csv(args.results)
+    output = args.output or args.results.parent / "figures"
+    path = plot_sweep(table, output / f"sweep_{args.value}.png", value=args.value)
+    print(f"Wrote {path}")
+
+
+if __name__ == "__main__":
+    main()

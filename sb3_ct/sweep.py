@@ -1,0 +1,360 @@
+"""
+Sweeps over tasks, step sizes, noise levels, algorithms and seeds, written to one tidy table.
+
+    sb3-ct-sweep sweeps/cpu_small.yml --n-jobs 2 --output results/cpu_small
+    python -m sb3_ct.sweep sweeps/cpu_small.yml --storage results/sweep.log   # several workers, one sweep
+
+A sweep file::
+
+    tasks: [sb3_ct/Pendulum-v1, sb3_ct/HalfCheetah-v5]
+    step_sizes: [native, 0.2]          # seconds, or "native", or a factor of the native h: "x0.2"
+    noise_levels: [0.0, 1.0]
+    noise_scaling: per_step            # or brownian
+    algorithms: [ctddpg, dau, ctspg, ddpg, ddpg_nstep, sac]
+    seeds: [0, 1, 2]
+    budget: {env_steps: 20000}         # per cell; or {seconds: 200} of physical time per env
+    n_step: 5                          # the n of ddpg_nstep (SB3's n_steps)
+    hyperparams: {ctddpg: {learning_starts: 1000}}   # optional overrides of zoo_configs/
+
+Each cell (task, h, sigma, algorithm, seed) trains with the hyperparameters of ``zoo_configs/<algo>.yml``
+for its task and writes its episodes atomically to ``<output>/cells/<cell>.csv``; a sweep started
+again skips the cells already written. With ``--storage`` (an Optuna storage: a ``.log`` journal
+file, or an RDB URL such as ``postgresql://user@host/db``) the cells are handed out by a grid study,
+so workers on several machines share one sweep. ``results.csv`` (and ``results.parquet`` where
+pyarrow is installed) collects every cell: algorithm, task, h, sigma, seed, episode, env_steps,
+wall_seconds, integral_return, undiscounted_return, plain_return.
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import math
+import os
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import pandas as pd
+import yaml
+from stable_baselines3.common.callbacks import BaseCallback
+
+SB3_ALGORITHMS = ("ddpg", "ddpg_nstep", "sac", "td3")
+PACKAGE_ALGORITHMS = ("ctddpg", "dau", "ctspg")
+SWEEP_KEYS = {
+    "tasks",
+    "step_sizes",
+    "noise_levels",
+    "noise_scaling",
+    "algorithms",
+    "seeds",
+    "budget",
+    "n_step",
+    "hyperparams",
+    "name",
+}
+COLUMNS = [
+    "algorithm",
+    "task",
+    "h",
+    "sigma",
+    "seed",
+    "episode",
+    "env_steps",
+    "wall_seconds",
+    "integral_return",
+    "undiscounted_return",
+    "plain_return",
+]
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One run of a sweep."""
+
+    task: str
+    h: float
+    sigma: float
+    algorithm: str
+    seed: int
+
+    @property
+    def name(self) -> str:
+        task = self.task.replace("/", "-")
+        return f"{self.algorithm}_{task}_h{self.h:g}_sigma{self.sigma:g}_seed{self.seed}"
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    """A parsed and checked sweep file."""
+
+    cells: tuple[Cell, ...]
+    noise_scaling: str
+    budget: dict[str, float]
+    n_step: int
+    hyperparams: dict[str, dict[str, Any]]
+
+    @classmethod
+    def from_file(cls, path: str | os.PathLike) -> SweepSpec:
+        with open(path) as file:
+            raw = yaml.safe_load(file) or {}
+        return cls.from_dict(raw, source=str(path))
+
+    @classmethod
+    def from_dict(cls, raw: dict[str, Any], source: str = "the sweep") -> SweepSpec:
+        import sb3_ct.envs  # noqa: F401  (registers the tasks)
+
+        unknown = set(raw) - SWEEP_KEYS
+        if unknown:
+            raise ValueError(f"Unknown keys {sorted(unknown)} in {source}; a sweep file takes {sorted(SWEEP_KEYS)}.")
+        for key in ("tasks", "algorithms", "budget"):
+            if key not in raw:
+                raise ValueError(f"{source} needs a '{key}' entry.")
+        tasks = list(raw["tasks"])
+        for task in tasks:
+            if task not in gym.registry:
+                import difflib
+
+                close = difflib.get_close_matches(task, list(gym.registry), n=1)
+                hint = f" Did you mean {close[0]!r}?" if close else ""
+                raise ValueError(f"Unknown task {task!r} in {source}: it is not a registered Gymnasium ID.{hint}")
+        algorithms = list(raw["algorithms"])
+        for algorithm in algorithms:
+            if algorithm not in PACKAGE_ALGORITHMS + SB3_ALGORITHMS:
+                raise ValueError(
+                    f"Unknown algorithm {algorithm!r} in {source}: use one of {PACKAGE_ALGORITHMS + SB3_ALGORITHMS}."
+                )
+        budget = dict(raw["budget"])
+        if set(budget) not in ({"env_steps"}, {"seconds"}) or not all(v > 0 for v in budget.values()):
+            raise ValueError(f"budget in {source} must be {{env_steps: N}} or {{seconds: T}} with a positive value.")
+        noise_scaling = raw.get("noise_scaling", "per_step")
+        if noise_scaling not in ("per_step", "brownian"):
+            raise ValueError(f"noise_scaling in {source} must be 'per_step' or 'brownian', got {noise_scaling!r}.")
+        step_sizes = list(raw.get("step_sizes", ["native"]))
+        cells = []
+        for task, step_size, sigma, algorithm, seed in itertools.product(
+            tasks, step_sizes, raw.get("noise_levels", [0.0]), algorithms, raw.get("seeds", [0])
+        ):
+            cells.append(Cell(task, resolve_step_size(task, step_size, source), float(sigma), algorithm, int(seed)))
+        return cls(tuple(cells), noise_scaling, budget, int(raw.get("n_step", 5)), dict(raw.get("hyperparams", {})))
+
+
+def resolve_step_size(task: str, step_size: float | str, source: str) -> float:
+    """``native`` (the task's own ``dt``), ``x<factor>`` (a factor of it) or seconds."""
+    if isinstance(step_size, str):
+        native = float(gym.make(task).unwrapped.dt)  # type: ignore[attr-defined]
+        if step_size == "native":
+            return native
+        if step_size.startswith("x"):
+            return native * float(step_size[1:])
+        raise ValueError(f"Step size {step_size!r} in {source}: use seconds, 'native' or 'x<factor>' such as 'x0.2'.")
+    if not step_size > 0:
+        raise ValueError(f"Step size {step_size!r} in {source} must be positive.")
+    return float(step_size)
+
+
+class EpisodeRecorder(BaseCallback):
+    """Record every finished training episode's integral and plain returns, for any SB3 algorithm."""
+
+    def __init__(self, dt: float, discount_rate: float):
+        super().__init__()
+        self.dt = dt
+        self.discount_rate = discount_rate
+        self.rows: list[dict[str, float]] = []
+        self._start = time.time()
+
+    def _on_training_start(self) -> None:
+        from sb3_ct.common.integral_return import IntegralReturnAccumulator
+
+        assert self.training_env is not None
+        self._accumulator = IntegralReturnAccumulator(self.training_env.num_envs, self.dt, self.discount_rate)
+        self._start = time.time()
+
+    def _on_step(self) -> bool:
+        for episode in self._accumulator.step(self.locals["rewards"], self.locals["dones"], self.locals["infos"]):
+            self.rows.append(
+                dict(
+                    episode=len(self.rows) + 1,
+                    env_steps=self.num_timesteps,
+                    wall_seconds=time.time() - self._start,
+                    integral_return=episode["integral_return"],
+                    undiscounted_return=episode["undiscounted_return"],
+                    plain_return=episode["plain_return"],
+                )
+            )
+        return True
+
+
+def cell_hyperparameters(cell: Cell, spec: SweepSpec) -> tuple[str, dict[str, Any], int]:
+    """The zoo_configs hyperparameters of a cell: (algorithm file name, kwargs, n_envs)."""
+    from sb3_ct.zoo.registration import default_config
+
+    config_name = "ddpg" if cell.algorithm == "ddpg_nstep" else cell.algorithm
+    path = default_config(config_name)
+    if not path.is_file():
+        raise ValueError(f"No zoo_configs/{config_name}.yml for {cell.algorithm}: add one to run it in a sweep.")
+    entries = yaml.safe_load(path.read_text())
+    hyperparams = dict(entries.get(cell.task, entries["default"]))
+    hyperparams.update(spec.hyperparams.get(cell.algorithm, {}))
+    for key in ("n_timesteps", "env_kwargs"):
+        hyperparams.pop(key, None)
+    n_envs = int(hyperparams.pop("n_envs", 1))
+    if "policy_kwargs" in hyperparams and isinstance(hyperparams["policy_kwargs"], str):
+        hyperparams["policy_kwargs"] = eval(hyperparams["policy_kwargs"])  # rl_zoo3's convention
+    if isinstance(hyperparams.get("window_length"), list):
+        hyperparams["window_length"] = tuple(hyperparams["window_length"])
+    if cell.algorithm in SB3_ALGORITHMS:
+        # The discount is a rate: the file's gamma is exp(-beta h) at the task's native h, and
+        # the per-step gamma of this cell follows its own h.
+        native_h = resolve_step_size(cell.task, "native", "the task")
+        beta = -math.log(hyperparams.get("gamma", 0.99)) / native_h
+        hyperparams["gamma"] = math.exp(-beta * cell.h)
+        if cell.algorithm == "ddpg_nstep":
+            hyperparams["n_steps"] = spec.n_step
+    return config_name, hyperparams, n_envs
+
+
+def discount_rate_of(model: Any, dt: float) -> float:
+    """beta of a model: its discount_rate, or its per-step gamma turned into a rate."""
+    if hasattr(model, "discount_rate"):
+        return float(model.discount_rate)
+    return -math.log(model.gamma) / dt
+
+
+def _action_noise(hyperparams: dict[str, Any], n_actions: int) -> dict[str, Any]:
+    import numpy as np
+    from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckActionNoise
+
+    noise_type, noise_std = hyperparams.pop("noise_type", None), hyperparams.pop("noise_std", 0.1)
+    if noise_type == "normal":
+        hyperparams["action_noise"] = NormalActionNoise(np.zeros(n_actions), noise_std * np.ones(n_actions))
+    elif noise_type == "ornstein-uhlenbeck":
+        hyperparams["action_noise"] = OrnsteinUhlenbeckActionNoise(np.zeros(n_actions), noise_std * np.ones(n_actions))
+    return hyperparams
+
+
+def run_cell(cell: Cell, spec: SweepSpec, output: Path) -> Path:
+    """Train one cell and write its episodes to ``output/cells/<cell>.csv`` (atomically)."""
+    import torch as th
+    from stable_baselines3 import DDPG, SAC, TD3
+    from stable_baselines3.common.base_class import BaseAlgorithm
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.preprocessing import get_action_dim
+
+    from sb3_ct.zoo.registration import ALGORITHMS
+
+    th.set_num_threads(1)
+    config_name, hyperparams, n_envs = cell_hyperparameters(cell, spec)
+    env_kwargs = dict(h=cell.h, sigma=cell.sigma, noise_scaling=spec.noise_scaling)
+    if "LQ" in cell.task:  # LQ problems take no noise level: their noise is the model's
+        env_kwargs = dict(h=cell.h)
+    env = make_vec_env(cell.task, n_envs=n_envs, seed=cell.seed, env_kwargs=env_kwargs)
+    hyperparams = _action_noise(hyperparams, get_action_dim(env.action_space))
+    algorithms: dict[str, type[BaseAlgorithm]] = {**ALGORITHMS, "ddpg": DDPG, "sac": SAC, "td3": TD3}
+    algorithm = algorithms[config_name]
+    policy = hyperparams.pop("policy", "MlpPolicy")
+    model = algorithm(policy, env, seed=cell.seed, **hyperparams)
+    recorder = EpisodeRecorder(cell.h, discount_rate_of(model, cell.h))
+    if "env_steps" in spec.budget:
+        total = int(spec.budget["env_steps"])
+    else:  # physical seconds per env
+        total = round(spec.budget["seconds"] / cell.h) * n_envs
+    model.learn(total, callback=recorder)
+    table = pd.DataFrame(recorder.rows)
+    for key, value in asdict(cell).items():
+        table[key] = value
+    table = table.reindex(columns=COLUMNS)
+    path = output / "cells" / f"{cell.name}.csv"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    partial = path.with_suffix(f".csv.{os.getpid()}.tmp")
+    table.to_csv(partial, index=False)
+    os.replace(partial, path)  # a killed sweep never leaves a half-written cell
+    return path
+
+
+def pending_cells(spec: SweepSpec, output: Path) -> list[Cell]:
+    return [cell for cell in spec.cells if not (output / "cells" / f"{cell.name}.csv").is_file()]
+
+
+def collect(output: Path) -> pd.DataFrame:
+    """Concatenate every finished cell into ``results.csv`` (and ``results.parquet`` where possible)."""
+    files = sorted((output / "cells").glob("*.csv"))
+    table = pd.concat([pd.read_csv(file) for file in files], ignore_index=True) if files else pd.DataFrame(columns=COLUMNS)
+    table.to_csv(output / "results.csv", index=False)
+    try:
+        table.to_parquet(output / "results.parquet", index=False)
+    except ImportError:
+        pass
+    return table
+
+
+def run_local(spec: SweepSpec, output: Path, n_jobs: int, progress: bool = True) -> None:
+    """Run the pending cells in ``n_jobs`` processes."""
+    cells = pending_cells(spec, output)
+    from tqdm.auto import tqdm
+
+    with tqdm(total=len(spec.cells), initial=len(spec.cells) - len(cells), desc="sweep cells", disable=not progress) as bar:
+        if n_jobs <= 1:
+            for cell in cells:
+                run_cell(cell, spec, output)
+                bar.update(1)
+            return
+        with ProcessPoolExecutor(max_workers=n_jobs) as pool:
+            futures = [pool.submit(run_cell, cell, spec, output) for cell in cells]
+            for future in as_completed(futures):
+                future.result()
+                bar.update(1)
+
+
+def run_shared(spec: SweepSpec, output: Path, storage: str, study_name: str) -> None:
+    """Take cells from an Optuna grid study shared by every worker, until none is left."""
+    import optuna
+
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    backend: Any = storage
+    if storage.endswith(".log"):
+        backend = optuna.storages.JournalStorage(optuna.storages.journal.JournalFileBackend(storage))  # type: ignore[attr-defined]
+    names = [cell.name for cell in spec.cells]
+    study = optuna.create_study(
+        study_name=study_name, storage=backend, load_if_exists=True, sampler=optuna.samplers.GridSampler({"cell": names})
+    )
+    by_name = {cell.name: cell for cell in spec.cells}
+
+    def objective(trial: optuna.Trial) -> float:
+        cell = by_name[trial.suggest_categorical("cell", names)]
+        if not (output / "cells" / f"{cell.name}.csv").is_file():  # a cell a crashed worker finished
+            run_cell(cell, spec, output)
+        return 0.0
+
+    # The grid sampler hands each cell to one worker and stops every worker once all are taken
+    study.optimize(objective)
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("spec", type=Path, help="the sweep YAML file")
+    parser.add_argument("--output", type=Path, default=None, help="results folder (default: results/<spec name>)")
+    parser.add_argument("--n-jobs", type=int, default=1, help="cells run in parallel processes")
+    parser.add_argument("--storage", default=None, help="Optuna storage shared by several workers (.log file or RDB URL)")
+    parser.add_argument("--study-name", default=None, help="name of the shared study (default: the spec's name)")
+    parser.add_argument("--no-progress", action="store_true")
+    args = parser.parse_args(argv)
+    spec = SweepSpec.from_file(args.spec)  # checked before anything is written
+    output = args.output or Path("results") / args.spec.stem
+    output.mkdir(parents=True, exist_ok=True)
+    if args.storage:
+        run_shared(spec, output, args.storage, args.study_name or args.spec.stem)
+    else:
+        run_local(spec, output, args.n_jobs, progress=not args.no_progress)
+    table = collect(output)
+    print(
+        f"{len(table)} episodes from {table[['algorithm', 'task', 'h', 'sigma', 'seed']].drop_duplicates().shape[0]} "
+        f"cells in {output / 'results.csv'}"
+    )
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,123 @@
+"""The sweep runner: cells, parallel jobs, resuming, shared storage and its errors."""
+
+import os
+import subprocess
+import sys
+
+import pandas as pd
+import pytest
+import yaml
+
+from sb3_ct.sweep import COLUMNS, SweepSpec, cell_hyperparameters, main
+
+FAST = {"learning_starts": 60, "batch_size": 16, "n_envs": 1, "policy_kwargs": "dict(net_arch=[8])"}
+SPEC = {
+    "tasks": ["sb3_ct/ModelAgnosticLQ-v0", "sb3_ct/Pendulum-v1"],
+    "step_sizes": ["x2"],
+    "noise_levels": [0.5],
+    "algorithms": ["ctddpg", "ddpg_nstep"],
+    "seeds": [0],
+    "budget": {"env_steps": 250},
+    "n_step": 3,
+    "hyperparams": {"ctddpg": FAST, "ddpg_nstep": FAST},
+}
+
+
+def write_spec(tmp_path, spec=SPEC):
+    path = tmp_path / "sweep.yml"
+    path.write_text(yaml.safe_dump(spec))
+    return path
+
+
+def test_sweep_runs_in_parallel_and_resumes(tmp_path):
+    path = write_spec(tmp_path)
+    output = tmp_path / "out"
+    main([str(path), "--output", str(output), "--n-jobs", "2", "--no-progress"])
+    table = pd.read_csv(output / "results.csv")
+    assert list(table.columns) == COLUMNS
+    cells = table[["algorithm", "task", "h", "sigma", "seed"]].drop_duplicates()
+    assert len(cells) == 4
+    assert set(table["h"].round(6)) == {0.02, 0.1}  # x2 of the native 0.01 (LQ) and 0.05 (Pendulum)
+    assert (table["episode"] >= 1).all() and table["integral_return"].notna().all()
+    # started again, it skips finished cells and loses nothing
+    cell_files = sorted((output / "cells").glob("*.csv"))
+    stamps = {file: file.stat().st_mtime_ns for file in cell_files}
+    cell_files[0].unlink()  # as if the sweep had been killed before this cell
+    main([str(path), "--output", str(output), "--no-progress"])
+    for file in cell_files[1:]:
+        assert file.stat().st_mtime_ns == stamps[file]
+    assert cell_files[0].is_file()
+    assert len(pd.read_csv(output / "results.csv")) >= len(table) - 50
+    assert not list((output / "cells").glob("*.tmp"))
+
+
+def test_shared_storage_workers_run_every_cell_once(tmp_path):
+    spec = {**SPEC, "tasks": ["sb3_ct/ModelAgnosticLQ-v0"], "seeds": [0, 1]}
+    path = write_spec(tmp_path, spec)
+    output = tmp_path / "shared"
+    command = [sys.executable, "-m", "sb3_ct.sweep", str(path), "--output", str(output), "--no-progress"]
+    command += ["--storage", str(tmp_path / "sweep.log")]
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    workers = [subprocess.Popen(command, env=env, stderr=subprocess.PIPE, text=True) for _ in range(2)]
+    for worker in workers:
+        _, stderr = worker.communicate(timeout=300)
+        assert worker.returncode == 0, stderr[-2000:]
+    assert len(list((output / "cells").glob("*.csv"))) == 4
+
+
+def test_sweep_file_errors(tmp_path):
+    with pytest.raises(ValueError, match=r"Unknown task 'sb3_ct/Pendulm-v1'.*Did you mean 'sb3_ct/Pendulum-v1'"):
+        SweepSpec.from_dict({**SPEC, "tasks": ["sb3_ct/Pendulm-v1"]})
+    with pytest.raises(ValueError, match="Unknown algorithm 'ppo'"):
+        SweepSpec.from_dict({**SPEC, "algorithms": ["ppo"]})
+    with pytest.raises(ValueError, match="Unknown keys"):
+        SweepSpec.from_dict({**SPEC, "seed": [0]})
+    with pytest.raises(ValueError, match="budget"):
+        SweepSpec.from_dict({**SPEC, "budget": {"episodes": 3}})
+    # an existing results folder is left as it is
+    output = tmp_path / "kept"
+    (output / "cells").mkdir(parents=True)
+    (output / "results.csv").write_text("old")
+    with pytest.raises(ValueError):
+        main([str(write_spec(tmp_path, {**SPEC, "tasks": ["nope"]})), "--output", str(output)])
+    assert (output / "results.csv").read_text() == "old"
+
+
+def test_sb3_gamma_follows_the_step_size():
+    spec = SweepSpec.from_dict({**SPEC, "tasks": ["sb3_ct/Pendulum-v1"], "step_sizes": [0.01], "hyperparams": {}})
+    cell = next(cell for cell in spec.cells if cell.algorithm == "ddpg_nstep")
+    _, hyperparams, n_envs = cell_hyperparameters(cell, spec)
+    assert hyperparams["gamma"] == pytest.approx(pytest.importorskip("math").exp(-0.8 * 0.01), rel=1e-4)
+    assert hyperparams["n_steps"] == 3 and n_envs == 8
+
+
+def test_plots_from_a_results_table(tmp_path):
+    import numpy as np
+
+    from sb3_ct.plotting import plot_lq_curves, plot_nsr, plot_sweep, seed_statistics
+
+    rng = np.random.default_rng(0)
+    rows = [
+        dict(
+            algorithm=algorithm,
+            task=task,
+            h=h,
+            sigma=0.0,
+            seed=seed,
+            episode=episode,
+            env_steps=episode * 100,
+            integral_return=-1.0 / episode + rng.normal(0, 0.1),
+        )
+        for algorithm in ("ctddpg", "ddpg")
+        for task in ("sb3_ct/Pendulum-v1", "sb3_ct/HalfCheetah-v5")
+        for h in (0.05, 0.01)
+        for seed in range(3)
+        for episode in range(1, 11)
+    ]
+    table = pd.DataFrame(rows)
+    statistics = seed_statistics(table)
+    assert (statistics["count"] == 3).all()
+    assert plot_sweep(table, tmp_path / "grid.png").stat().st_size > 10_000
+    assert plot_lq_curves(table[table.task == "sb3_ct/Pendulum-v1"], 0.0, tmp_path / "lq.png").is_file()
+    history = pd.DataFrame(dict(algorithm=["dau", "dau"], h=[0.01, 0.01], timesteps=[1, 2], nsr=[3.0, 2.0]))
+    assert plot_nsr(history, tmp_path / "nsr.png").is_file()
