@@ -137,7 +137,7 @@ def model_agnostic(h: float, quick: bool, seed: int, n_eval_paths: int) -> list[
                 algorithm=name,
                 h=h,
                 updates=updates,
-                integral_return=f"{mean:.4f} ± {standard_error:.4f}",
+                integral_return=f"{mean:.4f} ± {standard_error:.1e}",
                 j_star="0",
                 seconds=f"{time.time() - start:.0f}",
             )

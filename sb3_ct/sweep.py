@@ -28,6 +28,7 @@ wall_seconds, integral_return, undiscounted_return, plain_return.
 from __future__ import annotations
 
 import argparse
+import functools
 import itertools
 import math
 import os
@@ -142,10 +143,16 @@ class SweepSpec:
         return cls(tuple(cells), noise_scaling, budget, int(raw.get("n_step", 5)), dict(raw.get("hyperparams", {})))
 
 
+@functools.cache
+def native_step_size(task: str) -> float:
+    """The task's own ``dt`` (made once per task and process)."""
+    return float(gym.make(task).unwrapped.dt)  # type: ignore[attr-defined]
+
+
 def resolve_step_size(task: str, step_size: float | str, source: str) -> float:
     """``native`` (the task's own ``dt``), ``x<factor>`` (a factor of it) or seconds."""
     if isinstance(step_size, str):
-        native = float(gym.make(task).unwrapped.dt)  # type: ignore[attr-defined]
+        native = native_step_size(task)
         if step_size == "native":
             return native
         if step_size.startswith("x"):
@@ -209,7 +216,7 @@ def cell_hyperparameters(cell: Cell, spec: SweepSpec) -> tuple[str, dict[str, An
     if cell.algorithm in SB3_ALGORITHMS:
         # The discount is a rate: the file's gamma is exp(-beta h) at the task's native h, and
         # the per-step gamma of this cell follows its own h.
-        native_h = resolve_step_size(cell.task, "native", "the task")
+        native_h = native_step_size(cell.task)
         beta = -math.log(hyperparams.get("gamma", 0.99)) / native_h
         hyperparams["gamma"] = math.exp(-beta * cell.h)
         if cell.algorithm == "ddpg_nstep":
