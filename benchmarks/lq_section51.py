@@ -17,7 +17,6 @@ import argparse
 import time
 from pathlib import Path
 
-import numpy as np
 import torch as th
 from stable_baselines3.common.env_util import make_vec_env
 
@@ -25,6 +24,7 @@ from sb3_ct import CTDDPG, CTSPG, DAU
 from sb3_ct.ctddpg.lq_policies import LinearQuadraticPolicy
 from sb3_ct.envs import LQVecEnv
 from sb3_ct.envs.lq import MODEL_AGNOSTIC, MODEL_AWARE, LQProblem
+from sb3_ct.envs.lq_vec import evaluate_integral_return
 from sb3_ct.qlearning import QLearningLQ
 
 TRUE_GAIN = MODEL_AWARE["B"] / MODEL_AWARE["D"] ** 2
@@ -95,19 +95,6 @@ def model_aware(h: float, quick: bool, seed: int) -> list[dict]:
     return rows
 
 
-def monte_carlo_return(model, h: float, n_paths: int, seed: int = 12345) -> tuple[float, float]:
-    env = LQVecEnv(num_envs=n_paths, h=h, seed=seed, **MODEL_AGNOSTIC)
-    obs = env.reset()
-    total = np.zeros(n_paths)
-    while True:
-        action, _ = model.predict(obs, deterministic=True)
-        obs, reward, done, infos = env.step(action)
-        total += reward * h
-        if done[0]:
-            total += np.array([info["terminal_reward"] for info in infos])
-            return float(total.mean()), float(total.std() / np.sqrt(n_paths))
-
-
 def model_agnostic(h: float, quick: bool, seed: int, n_eval_paths: int) -> list[dict]:
     updates = 2_000 if quick else 20_000
     n_envs = 8
@@ -131,7 +118,8 @@ def model_agnostic(h: float, quick: bool, seed: int, n_eval_paths: int) -> list[
         model = algorithm("MlpPolicy", env, gradient_steps=4, **common, **kwargs)
         start = time.time()
         model.learn(updates // 4 * n_envs + 1000)
-        mean, standard_error = monte_carlo_return(model, h, n_eval_paths)
+        paths = LQVecEnv(num_envs=n_eval_paths, h=h, seed=12345, **MODEL_AGNOSTIC)
+        mean, standard_error = evaluate_integral_return(model, paths)
         rows.append(
             dict(
                 algorithm=name,

@@ -14,7 +14,6 @@ import argparse
 import os
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
 from stable_baselines3.common.env_util import make_vec_env
 
@@ -22,27 +21,7 @@ from sb3_ct import CTDDPG
 from sb3_ct.common.callbacks import IntegralReturnCallback
 from sb3_ct.envs import LQVecEnv
 from sb3_ct.envs.lq import MODEL_AGNOSTIC, LQProblem
-
-
-def evaluate_lq_policy(model: CTDDPG, h: float, n_paths: int = 2000, seed: int = 12345) -> tuple[float, float]:
-    """
-    Monte-Carlo integral return of the deterministic policy on the model-agnostic LQ problem.
-
-    :return: mean and standard error over ``n_paths`` paths
-    """
-    env = LQVecEnv(num_envs=n_paths, h=h, seed=seed, **MODEL_AGNOSTIC)
-    beta = env.problem.beta
-    obs = np.asarray(env.reset())
-    total, k = np.zeros(n_paths), 0
-    while True:
-        action, _ = model.predict(obs, deterministic=True)
-        step_obs, reward, done, infos = env.step(action)
-        obs = np.asarray(step_obs)
-        total += np.exp(-beta * k * h) * reward * h
-        k += 1
-        if done[0]:
-            total += np.exp(-beta * k * h) * np.array([info["terminal_reward"] for info in infos])
-            return float(total.mean()), float(total.std() / np.sqrt(n_paths))
+from sb3_ct.envs.lq_vec import evaluate_integral_return
 
 
 def plot_learning_curve(episodes: pd.DataFrame, j_star: float, path: Path, title: str) -> None:
@@ -91,7 +70,8 @@ def main(argv: list[str] | None = None) -> None:
     model.learn(args.timesteps, callback=recorder, progress_bar=not args.no_progress_bar)
 
     j_star = round(LQProblem(**MODEL_AGNOSTIC).optimal_value(), 10) + 0.0  # + 0.0 turns -0.0 into 0.0
-    mean, standard_error = evaluate_lq_policy(model, args.h)
+    evaluation_paths = LQVecEnv(num_envs=2000, h=args.h, seed=12345, **MODEL_AGNOSTIC)
+    mean, standard_error = evaluate_integral_return(model, evaluation_paths)
     model_path = args.output_dir / "ctddpg_lq.zip"
     model.save(model_path)
     episodes = pd.DataFrame(recorder.episodes)

@@ -29,6 +29,14 @@ def _pyplot():
     return plt
 
 
+def _save(fig, path: str | Path) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120)
+    _pyplot().close(fig)
+    return path
+
+
 def seed_statistics(table: pd.DataFrame, value: str = "integral_return", x: str = "episode") -> pd.DataFrame:
     """Mean and standard deviation over seeds of ``value`` at each ``x``, per algorithm and cell."""
     keys = [key for key in ["algorithm", *CELL_KEYS] if key in table.columns]
@@ -71,11 +79,7 @@ def plot_sweep(table: pd.DataFrame, path: str | Path, value: str = "integral_ret
     handles, labels = axes.ravel()[0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), 6), frameon=False)
     fig.tight_layout(rect=(0, 0.06, 1, 1))
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def plot_lq_curves(table: pd.DataFrame, j_star: float, path: str | Path, x: str = "env_steps", smoothing: int = 5) -> Path:
@@ -96,11 +100,7 @@ def plot_lq_curves(table: pd.DataFrame, j_star: float, path: str | Path, x: str 
     ax.set_ylabel("integral return")
     ax.legend(fontsize=8)
     fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def plot_nsr(history: pd.DataFrame, path: str | Path) -> Path:
@@ -119,11 +119,7 @@ def plot_nsr(history: pd.DataFrame, path: str | Path) -> Path:
     ax.set_ylabel("NSR of the value gradient (moving average)")
     ax.legend(fontsize=8)
     fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def main(argv: list[str] | None = None) -> None:

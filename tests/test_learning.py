@@ -1,24 +1,16 @@
 """Learning tests: fixed seeds, cheap tasks, loose thresholds."""
 
-import numpy as np
 from stable_baselines3.common.env_util import make_vec_env
 
 from sb3_ct import CTDDPG
 from sb3_ct.envs import LQVecEnv
 from sb3_ct.envs.lq import MODEL_AGNOSTIC
+from sb3_ct.envs.lq_vec import evaluate_integral_return
 
 
-def integral_return(model, h: float, n_paths: int = 256, seed: int = 123) -> float:
-    """Mean undiscounted integral return of the deterministic policy over ``n_paths`` LQ paths."""
-    env = LQVecEnv(num_envs=n_paths, h=h, seed=seed, **MODEL_AGNOSTIC)
-    obs = env.reset()
-    total = np.zeros(n_paths)
-    while True:
-        action, _ = model.predict(obs, deterministic=True)
-        obs, reward, done, _ = env.step(action)
-        total += reward * h
-        if done[0]:
-            return float(total.mean())
+def integral_return(model, h: float) -> float:
+    """Mean integral return (J* = 0) of the deterministic policy over 256 LQ paths."""
+    return evaluate_integral_return(model, LQVecEnv(num_envs=256, h=h, seed=123, **MODEL_AGNOSTIC))[0]
 
 
 def test_ctddpg_learns_model_agnostic_lq():

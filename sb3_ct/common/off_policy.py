@@ -200,6 +200,10 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
                 f"(or a subclass), got {self.replay_buffer_class.__name__}."
             )
         super()._setup_model()
+        # every policy of the package has an actor, a critic (advantage or q, and value) and a target value
+        self.actor = self.policy.actor  # type: ignore[assignment]
+        self.critic = self.policy.critic  # type: ignore[assignment]
+        self.value_target = self.policy.value_target  # type: ignore[assignment]
 
     def draw_window_length(self) -> int:
         """Window length ``L`` for one gradient step, uniform on the configured range."""
@@ -325,4 +329,7 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
         super().dump_logs()
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "_episode_integral"]
+        return [*super()._excluded_save_params(), "actor", "critic", "value_target", "_episode_integral"]
+
+    def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
+        return ["policy", "actor.optimizer", "critic.optimizer"], []

@@ -152,15 +152,6 @@ class CTDDPG(ContinuousTimeAlgorithm):
             return NormalActionNoise(np.zeros(n_actions), DEFAULT_EXPLORATION_STD * np.ones(n_actions))
         return action_noise
 
-    def _setup_model(self) -> None:
-        super()._setup_model()
-        self._create_aliases()
-
-    def _create_aliases(self) -> None:
-        self.actor = self.policy.actor
-        self.critic = self.policy.critic
-        self.value_target = self.policy.value_target
-
     def _advantage_rates(self, windows: WindowSamples, start_policy_actions: th.Tensor) -> th.Tensor:
         """
         ``q_psi(x~, a) = qbar_psi(x~, a) - qbar_psi(x~, mu_phi(x~))`` on every window step (eq. 4.1),
@@ -268,9 +259,3 @@ class CTDDPG(ContinuousTimeAlgorithm):
             reset_num_timesteps=reset_num_timesteps,
             progress_bar=progress_bar,
         )
-
-    def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "actor", "critic", "value_target"]
-
-    def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
-        return ["policy", "actor.optimizer", "critic.optimizer"], []

@@ -119,12 +119,6 @@ class CTSPG(ContinuousTimeAlgorithm):
         if _init_setup_model:
             self._setup_model()
 
-    def _setup_model(self) -> None:
-        super()._setup_model()
-        self.actor = self.policy.actor
-        self.critic = self.policy.critic
-        self.value_target = self.policy.value_target
-
     def martingale_target(self, windows: WindowSamples) -> th.Tensor:
         """Target of ``V(x_k)`` in the martingale loss, with ``q_psi`` of the taken actions (differentiable)."""
         assert self.dt is not None
@@ -221,9 +215,3 @@ class CTSPG(ContinuousTimeAlgorithm):
             reset_num_timesteps=reset_num_timesteps,
             progress_bar=progress_bar,
         )
-
-    def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "actor", "critic", "value_target"]
-
-    def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
-        return ["policy", "actor.optimizer", "critic.optimizer"], []

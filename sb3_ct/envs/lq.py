@@ -100,6 +100,10 @@ class LQProblem:
     def terminal_payoff(self, x):
         return -self.G * (x - self.w) ** 2
 
+    def euler_step(self, x, a, h: float, xi):
+        """One Euler-Maruyama step ``x + (A x + B a) h + (C x + D a) sqrt(h) xi``."""
+        return x + (self.A * x + self.B * a) * h + (self.C * x + self.D * a) * math.sqrt(h) * xi
+
     # --- Riccati solution -----------------------------------------------------------------
 
     def _riccati_rhs(self, k: np.ndarray) -> np.ndarray:
@@ -284,20 +288,13 @@ class LQEnv(gym.Env):
         render_mode: str | None = None,
         **problem_kwargs: float,
     ):
-        unknown = set(problem_kwargs) - set(PROBLEM_FIELDS)
-        if unknown:
-            raise TypeError(f"Unknown LQ kwargs {sorted(unknown)}; the problem's coefficients are {PROBLEM_FIELDS}.")
-        self.problem = LQProblem(**problem_kwargs)
-        check_step_size(h, self.problem.T)
-        if not action_bound > 0:
-            raise ValueError(f"action_bound must be positive, got {action_bound}.")
+        self.problem, self.observation_space, self.action_space = make_lq_problem_and_spaces(
+            h, action_bound, time_features, problem_kwargs
+        )
         self.dt = float(h)
         self.horizon_steps = round(self.problem.T / self.dt)
         self.time_feature_kind = time_features
         self.action_bound = float(action_bound)
-        n_obs = 1 + time_feature_size(time_features)
-        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(n_obs,), dtype=np.float32)
-        self.action_space = spaces.Box(-self.action_bound, self.action_bound, shape=(1,), dtype=np.float32)
         self.render_mode = render_mode
         self._x = 0.0
         self._k = 0
@@ -321,12 +318,28 @@ class LQEnv(gym.Env):
         a = float(np.clip(np.asarray(action, dtype=np.float64).reshape(-1)[0], -self.action_bound, self.action_bound))
         x = self._x
         reward = float(p.reward_rate(x, a))
-        xi = self.np_random.standard_normal()
-        self._x = x + (p.A * x + p.B * a) * h + (p.C * x + p.D * a) * math.sqrt(h) * xi
+        self._x = float(p.euler_step(x, a, h, self.np_random.standard_normal()))
         self._k += 1
         truncated = self._k >= self.horizon_steps
         info = {TERMINAL_REWARD_KEY: float(p.terminal_payoff(self._x))} if truncated else {}
         return self._obs(), reward, False, truncated, info
+
+
+def make_lq_problem_and_spaces(
+    h: float, action_bound: float, time_features: str | None, problem_kwargs: dict[str, Any]
+) -> tuple[LQProblem, spaces.Box, spaces.Box]:
+    """Check an LQ env's arguments; return its problem, observation space ``(x, time features)`` and action box."""
+    unknown = set(problem_kwargs) - set(PROBLEM_FIELDS)
+    if unknown:
+        raise TypeError(f"Unknown LQ kwargs {sorted(unknown)}; the problem's coefficients are {PROBLEM_FIELDS}.")
+    problem = LQProblem(**problem_kwargs)
+    check_step_size(h, problem.T)
+    if not (isinstance(action_bound, (int, float)) and action_bound > 0):
+        raise ValueError(f"action_bound must be a positive number, got {action_bound!r}.")
+    n_obs = 1 + time_feature_size(time_features)
+    observation_space = spaces.Box(-np.inf, np.inf, shape=(n_obs,), dtype=np.float32)
+    action_space = spaces.Box(-float(action_bound), float(action_bound), shape=(1,), dtype=np.float32)
+    return problem, observation_space, action_space
 
 
 def check_step_size(h: float, horizon: float) -> None:

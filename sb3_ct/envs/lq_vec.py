@@ -9,12 +9,11 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from gymnasium import spaces
 from stable_baselines3.common.vec_env import VecEnv
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvStepReturn
 
 from sb3_ct.common.buffers import TERMINAL_REWARD_KEY
-from sb3_ct.envs.lq import PROBLEM_FIELDS, LQProblem, check_step_size
+from sb3_ct.envs.lq import make_lq_problem_and_spaces
 from sb3_ct.envs.wrappers import DEFAULT_TIME_FEATURES, TimeFeatureKind, time_feature_size, time_features
 
 
@@ -46,19 +45,14 @@ class LQVecEnv(VecEnv):
         seed: int | None = None,
         **problem_kwargs: float,
     ):
-        unknown = set(problem_kwargs) - set(PROBLEM_FIELDS)
-        if unknown:
-            raise TypeError(f"Unknown LQ kwargs {sorted(unknown)}; the problem's coefficients are {PROBLEM_FIELDS}.")
-        self.problem = LQProblem(**problem_kwargs)
-        check_step_size(h, self.problem.T)
+        self.problem, observation_space, action_space = make_lq_problem_and_spaces(
+            h, action_bound, time_features, problem_kwargs
+        )
         self.dt = float(h)
         self.horizon_steps = round(self.problem.T / self.dt)
         self.time_feature_kind = time_features
         self.action_bound = float(action_bound)
         self.render_mode = None
-        n_obs = 1 + time_feature_size(time_features)
-        observation_space = spaces.Box(-np.inf, np.inf, shape=(n_obs,), dtype=np.float32)
-        action_space = spaces.Box(-self.action_bound, self.action_bound, shape=(1,), dtype=np.float32)
         super().__init__(num_envs, observation_space, action_space)
         self._rng = np.random.default_rng(seed)
         self._x = np.zeros(num_envs)
@@ -66,7 +60,6 @@ class LQVecEnv(VecEnv):
         self._returns = np.zeros(num_envs)
         self._episode_start = time.time()
         self._actions = np.zeros(num_envs)
-        self._sqrt_h = math.sqrt(self.dt)
 
     def _obs(self) -> np.ndarray:
         obs = np.empty((self.num_envs, 1 + time_feature_size(self.time_feature_kind)), dtype=np.float32)
@@ -95,8 +88,7 @@ class LQVecEnv(VecEnv):
     def step_wait(self) -> VecEnvStepReturn:
         p, h, x, a = self.problem, self.dt, self._x, self._actions
         rewards = p.reward_rate(x, a)
-        xi = self._rng.standard_normal(self.num_envs)
-        self._x = x + (p.A * x + p.B * a) * h + (p.C * x + p.D * a) * self._sqrt_h * xi
+        self._x = p.euler_step(x, a, h, self._rng.standard_normal(self.num_envs))
         self._k += 1
         self._returns += rewards
         if self._k < self.horizon_steps:
@@ -132,3 +124,24 @@ class LQVecEnv(VecEnv):
 
     def env_is_wrapped(self, wrapper_class: type[gym.Wrapper], indices: VecEnvIndices = None) -> list[bool]:
         return [False for _ in self._get_indices(indices)]
+
+
+def evaluate_integral_return(model: Any, env: LQVecEnv, deterministic: bool = True) -> tuple[float, float]:
+    """
+    Monte-Carlo integral return of a policy over one episode of all the env's paths.
+
+    :param model: anything with SB3's ``predict(obs, deterministic=...)``
+    :param env: the paths to run (reset first)
+    :param deterministic: use the deterministic action
+    :return: mean and standard error of ``sum_k e^{-beta t_k} r_k h + e^{-beta T} g(x_T)``
+    """
+    beta, h = env.problem.beta, env.dt
+    obs = np.asarray(env.reset())
+    total = np.zeros(env.num_envs)
+    for k in range(env.horizon_steps):
+        action, _ = model.predict(obs, deterministic=deterministic)
+        step_obs, reward, _, infos = env.step(action)
+        obs = np.asarray(step_obs)
+        total += math.exp(-beta * k * h) * reward * h
+    total += math.exp(-beta * env.horizon_steps * h) * np.array([info["terminal_reward"] for info in infos])
+    return float(total.mean()), float(total.std() / math.sqrt(env.num_envs))
