@@ -17,7 +17,7 @@ from stable_baselines3.td3.policies import Actor
 from sb3_ct.common.buffers import WindowSamples
 from sb3_ct.common.martingale import windowed_martingale_target
 from sb3_ct.common.off_policy import ContinuousTimeAlgorithm, WindowLength
-from sb3_ct.common.policies import ValueNetwork
+from sb3_ct.common.policies import ValueNetwork, frozen
 from sb3_ct.ctddpg.lq_policies import LinearQuadraticPolicy
 from sb3_ct.ctddpg.policies import AdvantageValueCritic, CTDDPGPolicy, MlpPolicy
 
@@ -222,13 +222,12 @@ class CTDDPG(ContinuousTimeAlgorithm):
 
             # Actor: maximize h * mean qbar_psi(x, mu_phi(x)) with the critic frozen; freezing its
             # parameters also skips their gradients in this backward pass
-            self.critic.advantage.requires_grad_(False)
-            actor_loss = -self.dt * self.critic.advantage_rate(states, policy_actions).mean()
-            self._check_finite(actor_loss, "actor loss")
-            self.actor.optimizer.zero_grad()
-            actor_loss.backward()
-            self.actor.optimizer.step()
-            self.critic.advantage.requires_grad_(True)
+            with frozen(self.critic.advantage):
+                actor_loss = -self.dt * self.critic.advantage_rate(states, policy_actions).mean()
+                self._check_finite(actor_loss, "actor loss")
+                self.actor.optimizer.zero_grad()
+                actor_loss.backward()
+                self.actor.optimizer.step()
 
             polyak_update(self.critic.value.parameters(), self.value_target.parameters(), self.tau)
 

@@ -14,7 +14,7 @@ from stable_baselines3.sac.policies import Actor as GaussianActor
 from sb3_ct.common.buffers import WindowSamples
 from sb3_ct.common.martingale import windowed_martingale_target
 from sb3_ct.common.off_policy import ContinuousTimeAlgorithm, WindowLength
-from sb3_ct.common.policies import ValueNetwork
+from sb3_ct.common.policies import ValueNetwork, frozen
 from sb3_ct.ctddpg.policies import AdvantageValueCritic
 from sb3_ct.ctspg.policies import CTSPGPolicy, MlpPolicy
 
@@ -179,14 +179,14 @@ class CTSPG(ContinuousTimeAlgorithm):
             self.critic.optimizer.step()
 
             # Policy towards exp(q / gamma): minimize h E[gamma log pi - q], critic frozen
-            self.critic.advantage.requires_grad_(False)
-            actions, log_prob = self.actor.action_log_prob(states)
-            actor_loss = self.dt * (self.temperature * log_prob - self.critic.advantage_rate(states, actions)).mean()
-            self._check_finite(actor_loss, "actor loss")
-            self.actor.optimizer.zero_grad()
-            actor_loss.backward()
-            self.actor.optimizer.step()
-            self.critic.advantage.requires_grad_(True)
+            with frozen(self.critic.advantage):
+                actions, log_prob = self.actor.action_log_prob(states)
+                q_values = self.critic.advantage_rate(states, actions)
+                actor_loss = self.dt * (self.temperature * log_prob - q_values).mean()
+                self._check_finite(actor_loss, "actor loss")
+                self.actor.optimizer.zero_grad()
+                actor_loss.backward()
+                self.actor.optimizer.step()
 
             polyak_update(self.critic.value.parameters(), self.value_target.parameters(), self.tau)
 
