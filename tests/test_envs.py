@@ -8,7 +8,7 @@ import pytest
 from stable_baselines3.common.env_checker import check_env
 
 import sb3_ct  # noqa: F401  (registers the IDs)
-from sb3_ct.envs import LQVecEnv, make_ct_env, time_features
+from sb3_ct.envs import ENV_IDS, LQVecEnv, make_ct_env, time_features
 from sb3_ct.envs.lq import MODEL_AGNOSTIC, MODEL_AWARE, LQEnv, LQProblem
 
 REGISTERED = [
@@ -22,6 +22,11 @@ REGISTERED = [
 ]
 MUJOCO_TASKS = ["HalfCheetah-v5", "Hopper-v5", "Walker2d-v5"]
 MODEL_AWARE_J_STAR = -0.2596003
+
+
+def test_the_package_registers_every_id():
+    assert list(ENV_IDS) == REGISTERED
+    assert all(env_id in gym.registry for env_id in REGISTERED)
 
 
 # --- exact LQ solution -------------------------------------------------------------------

@@ -11,6 +11,7 @@ import yaml
 from optuna.trial import TrialState
 
 from sb3_ct import CTDDPG, CTSPG, DAU
+from sb3_ct.envs import ENV_IDS
 from sb3_ct.train import with_package_defaults
 from sb3_ct.zoo.hyperparams_opt import convert_ct_params
 from sb3_ct.zoo.registration import ZOO_CONFIGS, check_hyperparameters, register
@@ -122,15 +123,7 @@ def test_every_config_entry_is_valid():
     for algo in ("ctddpg", "dau", "ctspg", "ddpg", "sac"):
         entries = yaml.safe_load((ZOO_CONFIGS / f"{algo}.yml").read_text())
         assert "default" in entries
-        for env_id in (
-            "sb3_ct/LQ-v0",
-            "sb3_ct/ModelAwareLQ-v0",
-            "sb3_ct/ModelAgnosticLQ-v0",
-            "sb3_ct/Pendulum-v1",
-            "sb3_ct/HalfCheetah-v5",
-            "sb3_ct/Hopper-v5",
-            "sb3_ct/Walker2d-v5",
-        ):
+        for env_id in ENV_IDS:
             assert env_id in entries, (algo, env_id)
             check_hyperparameters(algo, entries[env_id], f"{algo}.yml")
             assert entries[env_id]["policy"] in ALGOS[algo].policy_aliases or entries[env_id]["policy"] == "MlpPolicy"

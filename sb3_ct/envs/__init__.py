@@ -28,15 +28,15 @@ from sb3_ct.envs.wrappers import (
 
 ROBOTIC_TASKS = ("Pendulum-v1", "HalfCheetah-v5", "Hopper-v5", "Walker2d-v5")
 NAMESPACE = "sb3_ct"
+LQ_IDS = (f"{NAMESPACE}/LQ-v0", f"{NAMESPACE}/ModelAwareLQ-v0", f"{NAMESPACE}/ModelAgnosticLQ-v0")
+ENV_IDS = (*LQ_IDS, *(f"{NAMESPACE}/{task}" for task in ROBOTIC_TASKS))
 
 
 def register_envs() -> None:
     """Register the package's Gymnasium IDs (idempotent)."""
-    ids: dict[str, Callable[..., gym.Env]] = {
-        f"{NAMESPACE}/LQ-v0": LQEnv,
-        f"{NAMESPACE}/ModelAwareLQ-v0": make_model_aware_lq,
-        f"{NAMESPACE}/ModelAgnosticLQ-v0": make_model_agnostic_lq,
-    }
+    ids: dict[str, Callable[..., gym.Env]] = dict(
+        zip(LQ_IDS, (LQEnv, make_model_aware_lq, make_model_agnostic_lq), strict=True)
+    )
     ids.update({f"{NAMESPACE}/{task}": partial(make_ct_env, task) for task in ROBOTIC_TASKS})
     for env_id, entry_point in ids.items():
         if env_id not in gym.registry:
@@ -46,6 +46,7 @@ def register_envs() -> None:
 register_envs()
 
 __all__ = [
+    "ENV_IDS",
     "ROBOTIC_TASKS",
     "LQEnv",
     "LQProblem",
