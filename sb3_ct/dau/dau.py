@@ -2,19 +2,18 @@
 
 from __future__ import annotations
 
-from typing import Any, ClassVar, Literal, TypeVar
+from typing import Any, Literal, TypeVar
 
 import numpy as np
 import torch as th
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.noise import ActionNoise, OrnsteinUhlenbeckActionNoise
-from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.preprocessing import get_action_dim
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
 
 from sb3_ct.common.schedules import StepScaledSchedule
 from sb3_ct.ctddpg.ctddpg import CTDDPG
-from sb3_ct.ctddpg.policies import CTDDPGPolicy, MlpPolicy
+from sb3_ct.ctddpg.policies import CTDDPGPolicy
 
 SelfDAU = TypeVar("SelfDAU", bound="DAU")
 
@@ -48,8 +47,6 @@ class DAU(CTDDPG):
     :param action_noise: ``"default"`` (Gaussian 0.1, as CT-DDPG), ``"ou"`` (the original's), ``None``
         or any SB3 ``ActionNoise``
     """
-
-    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": MlpPolicy}
 
     def __init__(
         self,
