@@ -44,3 +44,17 @@ def test_gradient_flows_through_advantage():
     target.sum().backward()
     assert q.grad is not None
     th.testing.assert_close(q.grad, th.tensor([[-0.1, -0.1]]))
+
+
+def test_advantage_gradient_test_functions():
+    from sb3_ct.common.martingale import restrict_advantage_gradient
+
+    for advantage_gradient, expected in (("window_start", [[-0.1, 0.0, 0.0]]), ("window", [[-0.1, -0.1, -0.1]])):
+        q = th.tensor([[0.3, 0.1, -0.2]], requires_grad=True)
+        restricted = restrict_advantage_gradient(q, advantage_gradient)
+        th.testing.assert_close(restricted, q)  # the values are the same
+        target = windowed_martingale_target(
+            th.zeros(1, 3), restricted, th.ones(1, 3), th.zeros(1), th.zeros(1), th.zeros(1), dt=0.1, discount_rate=0.0
+        )
+        target.sum().backward()
+        th.testing.assert_close(q.grad, th.tensor(expected))

@@ -119,6 +119,8 @@ def test_bad_input_errors_say_what_to_do():
         CTDDPG("MlpPolicy", env, window_length=(5, 2))
     with pytest.raises(ValueError, match="window_time"):
         CTDDPG("MlpPolicy", env, window_time=0.01)
+    with pytest.raises(ValueError, match="advantage_gradient"):
+        CTDDPG("MlpPolicy", env, advantage_gradient="all")
     with pytest.raises(ValueError, match="discount_rate"):
         CTDDPG("MlpPolicy", env, discount_rate=-0.1)
     with pytest.raises(ValueError, match="positive"):

@@ -26,8 +26,9 @@ def windowed_martingale_target(
     (target) value network at the bootstrap state otherwise (truncation at ``T``, or a full window).
     With ``L = 1`` this is DAU's one-step target ``(r - A) h + exp(-beta h) V(x')``.
 
-    Gradients flow through ``advantage_rates`` (the paper's loss does not detach ``q``) and
-    through ``bootstrap_values`` if the caller passes a tensor that requires them.
+    Gradients flow through ``advantage_rates`` where they carry one (see
+    :func:`restrict_advantage_gradient` for which steps do) and through ``bootstrap_values`` if the
+    caller passes a tensor that requires them.
 
     :param reward_rates: ``(B, L)`` reward rates ``r``
     :param advantage_rates: ``(B, L)`` advantage rates ``q`` of the taken actions
@@ -46,3 +47,25 @@ def windowed_martingale_target(
     n_valid = mask.sum(dim=1)
     bootstrap = th.where(terminated > 0.5, terminal_rewards, bootstrap_values)
     return running_reward + th.exp(-discount_rate * dt * n_valid) * bootstrap
+
+
+ADVANTAGE_GRADIENTS = ("window_start", "window")
+
+
+def restrict_advantage_gradient(advantage_rates: th.Tensor, advantage_gradient: str) -> th.Tensor:
+    """
+    Choose the test function of the advantage-rate update.
+
+    - ``"window_start"``: the martingale orthogonality condition with the test function
+      ``d q_psi(t, x_t, a_t) / d psi`` of Section 4 (the paper's update of ``psi``): only ``q`` at the
+      window's first step carries a gradient, the later ones enter the target as values;
+    - ``"window"``: the gradient of ``L_M`` through every ``q`` of the window (Algorithm 1 read literally).
+
+    Both coincide for one-step windows.
+
+    :param advantage_rates: ``(B, L)`` advantage rates of the window's steps
+    :param advantage_gradient: ``"window_start"`` or ``"window"``
+    """
+    if advantage_gradient == "window":
+        return advantage_rates
+    return th.cat([advantage_rates[:, :1], advantage_rates[:, 1:].detach()], dim=1)

@@ -19,6 +19,7 @@ from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_ct.common.buffers import SequenceReplayBuffer, TerminalSamples, WindowSamples
 from sb3_ct.common.integral_return import IntegralReturnAccumulator
+from sb3_ct.common.martingale import ADVANTAGE_GRADIENTS
 
 WindowLength = int | tuple[int, int]
 
@@ -83,6 +84,7 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
         window_time: float | None,
         discount_rate: float,
         terminal_weight: float,
+        advantage_gradient: str,
         dt: float | None,
         policy_kwargs: dict[str, Any] | None,
         stats_window_size: int,
@@ -100,6 +102,8 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
             raise ValueError(
                 f"discount_rate is the discount rate beta per second and must be >= 0 (paper: 0.8), got {discount_rate}."
             )
+        if advantage_gradient not in ADVANTAGE_GRADIENTS:
+            raise ValueError(f"advantage_gradient must be one of {ADVANTAGE_GRADIENTS}, got {advantage_gradient!r}.")
         if terminal_weight < 0:
             raise ValueError(f"terminal_weight (alpha) must be >= 0 (paper: 0.002), got {terminal_weight}.")
         super().__init__(
@@ -130,6 +134,7 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
         self._check_spaces(getattr(self, "observation_space", None), getattr(self, "action_space", None))
         self.discount_rate = float(discount_rate)
         self.terminal_weight = float(terminal_weight)
+        self.advantage_gradient = advantage_gradient
         self.dt = resolve_dt(self.env, dt, name)
         self.window_length = window_length
         self.window_time = window_time

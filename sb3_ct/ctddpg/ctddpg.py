@@ -15,7 +15,7 @@ from stable_baselines3.common.utils import polyak_update
 from stable_baselines3.td3.policies import Actor
 
 from sb3_ct.common.buffers import WindowSamples
-from sb3_ct.common.martingale import windowed_martingale_target
+from sb3_ct.common.martingale import restrict_advantage_gradient, windowed_martingale_target
 from sb3_ct.common.off_policy import ContinuousTimeAlgorithm, WindowLength
 from sb3_ct.common.policies import ValueNetwork, frozen
 from sb3_ct.ctddpg.lq_policies import LinearQuadraticPolicy
@@ -65,6 +65,10 @@ class CTDDPG(ContinuousTimeAlgorithm):
         ``L = round(delta / h)``, which keeps ``L h`` fixed as ``h`` changes
     :param discount_rate: discount rate ``beta`` per second; the per-step factor is ``exp(-beta h)``
     :param terminal_weight: weight ``alpha`` of the terminal value constraint ``(V(x_T) - g(x_T))^2``
+    :param advantage_gradient: which advantage rates of a window carry the gradient of the critic
+        loss: ``"window_start"`` (default, the test function ``dq(t, x_t, a_t)/dpsi`` of the paper's
+        Section 4 update) or ``"window"`` (through every step of the window, Algorithm 1 read literally;
+        unstable in our runs when window lengths vary, see docs/results.md)
     :param dt: step size ``h`` in seconds; overrides the env's ``dt``
     :param stats_window_size: Window size for the rollout logging, specifying the number of episodes
         to average the reported returns over
@@ -104,6 +108,7 @@ class CTDDPG(ContinuousTimeAlgorithm):
         window_time: float | None = None,
         discount_rate: float = 0.8,
         terminal_weight: float = 0.002,
+        advantage_gradient: str = "window_start",
         dt: float | None = None,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
@@ -130,6 +135,7 @@ class CTDDPG(ContinuousTimeAlgorithm):
             window_time=window_time,
             discount_rate=discount_rate,
             terminal_weight=terminal_weight,
+            advantage_gradient=advantage_gradient,
             dt=dt,
             policy_kwargs=policy_kwargs,
             stats_window_size=stats_window_size,
@@ -188,7 +194,7 @@ class CTDDPG(ContinuousTimeAlgorithm):
             bootstrap_values = self.value_target(windows.next_observations)
         return windowed_martingale_target(
             windows.rewards,
-            self._advantage_rates(windows, start_policy_actions),
+            restrict_advantage_gradient(self._advantage_rates(windows, start_policy_actions), self.advantage_gradient),
             windows.mask,
             bootstrap_values,
             windows.terminated,

@@ -12,7 +12,7 @@ from stable_baselines3.common.utils import polyak_update
 from stable_baselines3.sac.policies import Actor as GaussianActor
 
 from sb3_ct.common.buffers import WindowSamples
-from sb3_ct.common.martingale import windowed_martingale_target
+from sb3_ct.common.martingale import restrict_advantage_gradient, windowed_martingale_target
 from sb3_ct.common.off_policy import ContinuousTimeAlgorithm, WindowLength
 from sb3_ct.common.policies import ValueNetwork, frozen
 from sb3_ct.ctddpg.policies import AdvantageValueCritic
@@ -40,6 +40,7 @@ class CTSPG(ContinuousTimeAlgorithm):
 
     Parameters shared with :class:`~sb3_ct.ctddpg.CTDDPG` are documented there; in addition:
 
+    :param advantage_gradient: ``"window_start"`` (default) or ``"window"``, as CT-DDPG's
     :param temperature: entropy temperature ``gamma`` (paper: 0.1)
     :param n_action_samples: actions per state ``n`` in the consistency penalty (paper: 20)
     :param consistency_weight: weight of the consistency penalty in the critic loss
@@ -70,6 +71,7 @@ class CTSPG(ContinuousTimeAlgorithm):
         window_time: float | None = None,
         discount_rate: float = 0.8,
         terminal_weight: float = 0.002,
+        advantage_gradient: str = "window_start",
         temperature: float = 0.1,
         n_action_samples: int = 20,
         consistency_weight: float = 1.0,
@@ -105,6 +107,7 @@ class CTSPG(ContinuousTimeAlgorithm):
             window_time=window_time,
             discount_rate=discount_rate,
             terminal_weight=terminal_weight,
+            advantage_gradient=advantage_gradient,
             dt=dt,
             policy_kwargs=policy_kwargs,
             stats_window_size=stats_window_size,
@@ -129,7 +132,7 @@ class CTSPG(ContinuousTimeAlgorithm):
             bootstrap_values = self.value_target(windows.next_observations)
         return windowed_martingale_target(
             windows.rewards,
-            q_taken,
+            restrict_advantage_gradient(q_taken, self.advantage_gradient),
             windows.mask,
             bootstrap_values,
             windows.terminated,
