@@ -52,6 +52,9 @@ def model_aware(h: float, quick: bool, seed: int) -> list[dict]:
         env,
         learning_rate=3e-3,
         window_length=100,
+        # a long fixed window: the gradient through every q of it learned the gain much faster here
+        # (2.67 against 0.07 after 256 episodes at h = 1e-3, docs/results.md)
+        advantage_gradient="window",
         discount_rate=problem.beta,
         terminal_weight=1.0,
         train_freq=train_freq,

@@ -29,7 +29,7 @@ def test_ctddpg_learns_model_agnostic_lq():
     model.learn(6000)
     after = integral_return(model, h)
     # J* = 0. Seen with these settings: the untrained policy scores -2.6 (seed 0), and after
-    # 6000 steps seeds 0-4 score -0.30, -0.33, -0.32, -0.71, -0.30.
+    # 6000 steps seeds 0-4 score -0.06, -0.12, -0.07, -0.31, -0.08.
     assert before < -1.0
     assert after > -1.0
     assert after > before + 1.0

@@ -137,6 +137,7 @@ sb3_ct/ModelAwareLQ-v0:
   train_freq: 1
   gradient_steps: 1
   window_length: 10  # L h = 0.1 s at the default h = 0.01; the paper uses L = 100 at h = 1e-3
+  advantage_gradient: 'window'  # faster for a fixed window here, see docs/results.md
   discount_rate: 0.0
   terminal_weight: 1.0
   noise_type: 'normal'
