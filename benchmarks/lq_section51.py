@@ -37,9 +37,23 @@ def markdown_table(rows: list[dict], columns: list[str]) -> str:
     return "\n".join(lines)
 
 
+def gain_row(algorithm: str, h: float, episodes: float, gain: float, start: float) -> dict:
+    """A row of the model-aware table: the learned gain and the exact value of ``a = -gain (x - w)``."""
+    problem = LQProblem(**MODEL_AWARE)
+    return dict(
+        algorithm=algorithm,
+        h=h,
+        episodes=f"{episodes:.0f}",
+        gain=f"{gain:.3f}",
+        gain_error=f"{abs(gain - TRUE_GAIN) / TRUE_GAIN:.1%}",
+        value=f"{problem.linear_policy_value(-gain, gain * MODEL_AWARE['w']):.5f}",
+        j_star=f"{problem.optimal_value():.5f}",
+        seconds=f"{time.time() - start:.0f}",
+    )
+
+
 def model_aware(h: float, quick: bool, seed: int) -> list[dict]:
     problem = LQProblem(**MODEL_AWARE)
-    j_star = problem.optimal_value()
     rows = []
     # CT-DDPG, L = 100, one gradient step every `train_freq` vector steps of all paths
     n_paths = 16
@@ -64,37 +78,14 @@ def model_aware(h: float, quick: bool, seed: int) -> list[dict]:
     )
     start = time.time()
     model.learn(vector_steps * n_paths)
-    gain = model.actor.gain.item()
-    rows.append(
-        dict(
-            algorithm="CT-DDPG (L=100)",
-            h=h,
-            episodes=f"{vector_steps * n_paths / horizon_steps:.0f}",
-            gain=f"{gain:.3f}",
-            gain_error=f"{abs(gain - TRUE_GAIN) / TRUE_GAIN:.1%}",
-            value=f"{problem.linear_policy_value(-gain, gain * MODEL_AWARE['w']):.5f}",
-            j_star=f"{j_star:.5f}",
-            seconds=f"{time.time() - start:.0f}",
-        )
-    )
+    rows.append(gain_row("CT-DDPG (L=100)", h, vector_steps * n_paths / horizon_steps, model.actor.gain.item(), start))
     # q-learning: one update per episode of all paths
     n_episodes = (40 if quick else 200) if h >= 1e-3 else (3 if quick else 20)
     env = LQVecEnv(num_envs=256, h=h, seed=seed, **MODEL_AWARE)
     qlearning = QLearningLQ(env, value_learning_rate=0.5, q_learning_rate=10.0, seed=seed)
     start = time.time()
     qlearning.learn(n_episodes, log_interval=0)
-    rows.append(
-        dict(
-            algorithm="q-learning (Jia & Zhou)",
-            h=h,
-            episodes=f"{n_episodes * 256}",
-            gain=f"{qlearning.gain:.3f}",
-            gain_error=f"{abs(qlearning.gain - TRUE_GAIN) / TRUE_GAIN:.1%}",
-            value=f"{qlearning.exact_value():.5f}",
-            j_star=f"{j_star:.5f}",
-            seconds=f"{time.time() - start:.0f}",
-        )
-    )
+    rows.append(gain_row("q-learning (Jia & Zhou)", h, n_episodes * 256, qlearning.gain, start))
     return rows
 
 
