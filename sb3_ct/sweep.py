@@ -231,18 +231,6 @@ def discount_rate_of(model: Any, dt: float) -> float:
     return -math.log(model.gamma) / dt
 
 
-def _action_noise(hyperparams: dict[str, Any], n_actions: int) -> dict[str, Any]:
-    import numpy as np
-    from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckActionNoise
-
-    noise_type, noise_std = hyperparams.pop("noise_type", None), hyperparams.pop("noise_std", 0.1)
-    if noise_type == "normal":
-        hyperparams["action_noise"] = NormalActionNoise(np.zeros(n_actions), noise_std * np.ones(n_actions))
-    elif noise_type == "ornstein-uhlenbeck":
-        hyperparams["action_noise"] = OrnsteinUhlenbeckActionNoise(np.zeros(n_actions), noise_std * np.ones(n_actions))
-    return hyperparams
-
-
 def run_cell(cell: Cell, spec: SweepSpec, output: Path) -> Path:
     """Train one cell and write its episodes to ``output/cells/<cell>.csv`` (atomically)."""
     import torch as th
@@ -251,6 +239,7 @@ def run_cell(cell: Cell, spec: SweepSpec, output: Path) -> Path:
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.preprocessing import get_action_dim
 
+    from sb3_ct.zoo.hyperparams_opt import with_action_noise
     from sb3_ct.zoo.registration import ALGORITHMS
 
     th.set_num_threads(1)
@@ -259,7 +248,7 @@ def run_cell(cell: Cell, spec: SweepSpec, output: Path) -> Path:
     if "LQ" in cell.task:  # LQ problems take no noise level: their noise is the model's
         env_kwargs = dict(h=cell.h)
     env = make_vec_env(cell.task, n_envs=n_envs, seed=cell.seed, env_kwargs=env_kwargs)
-    hyperparams = _action_noise(hyperparams, get_action_dim(env.action_space))
+    hyperparams = with_action_noise(hyperparams, get_action_dim(env.action_space), default_std=0.1)
     algorithms: dict[str, type[BaseAlgorithm]] = {**ALGORITHMS, "ddpg": DDPG, "sac": SAC, "td3": TD3}
     algorithm = algorithms[config_name]
     policy = hyperparams.pop("policy", "MlpPolicy")

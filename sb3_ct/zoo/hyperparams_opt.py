@@ -63,10 +63,17 @@ def convert_ct_params(params: dict[str, Any]) -> dict[str, Any]:
     return hyperparams
 
 
-def _with_noise_object(hyperparams: dict[str, Any], n_actions: int) -> dict[str, Any]:
-    """In a trial, the model is built straight from the sampled kwargs: make the noise an object."""
+def with_action_noise(hyperparams: dict[str, Any], n_actions: int, default_std: float = 0.0) -> dict[str, Any]:
+    """
+    Replace rl_zoo3's ``noise_type`` / ``noise_std`` by an ``action_noise`` object, for code that builds
+    the model straight from the kwargs (a tuning trial, a sweep cell) instead of through rl_zoo3.
+
+    :param hyperparams: the kwargs; ``noise_type`` and ``noise_std`` are removed from them
+    :param n_actions: size of the action space
+    :param default_std: the standard deviation when ``noise_std`` is absent
+    """
     noise_type = hyperparams.pop("noise_type", None)
-    noise_std = hyperparams.pop("noise_std", 0.0)
+    noise_std = hyperparams.pop("noise_std", default_std)
     if noise_type == "normal":
         hyperparams["action_noise"] = NormalActionNoise(np.zeros(n_actions), noise_std * np.ones(n_actions))
     elif noise_type == "ornstein-uhlenbeck":
@@ -77,13 +84,13 @@ def _with_noise_object(hyperparams: dict[str, Any], n_actions: int) -> dict[str,
 def sample_ctddpg_params(trial: optuna.Trial, n_actions: int, n_envs: int, additional_args: dict) -> dict[str, Any]:
     """Sampler for CT-DDPG: learning rate, batch size, width, tau, train_freq, terminal weight, window, noise."""
     _sample_common(trial, window=True, noise=True)
-    return _with_noise_object(convert_ct_params(trial.params), n_actions)
+    return with_action_noise(convert_ct_params(trial.params), n_actions)
 
 
 def sample_dau_params(trial: optuna.Trial, n_actions: int, n_envs: int, additional_args: dict) -> dict[str, Any]:
     """Sampler for DAU: CT-DDPG's without the window (always one step)."""
     _sample_common(trial, window=False, noise=True)
-    return _with_noise_object(convert_ct_params(trial.params), n_actions)
+    return with_action_noise(convert_ct_params(trial.params), n_actions)
 
 
 def sample_ctspg_params(trial: optuna.Trial, n_actions: int, n_envs: int, additional_args: dict) -> dict[str, Any]:
