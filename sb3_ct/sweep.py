@@ -14,27 +14,33 @@ A sweep file::
     seeds: [0, 1, 2]
     budget: {env_steps: 20000}         # per cell; or {seconds: 200} of physical time per env
     n_step: 5                          # the n of ddpg_nstep (SB3's n_steps)
-    hyperparams: {ctddpg: {learning_starts: 1000}}   # optional overrides of zoo_configs/
+    step_size_hyperparams: {x0.2: {train_freq: 5}}   # optional, every algorithm at that step size
+    hyperparams: {ctddpg: {learning_starts: 1000}}   # optional overrides of zoo_configs/, per algorithm
 
 Each cell (task, h, sigma, algorithm, seed) trains with the hyperparameters of ``zoo_configs/<algo>.yml``
-for its task and writes its episodes atomically to ``<output>/cells/<cell>.csv``; a sweep started
+for its task (then ``step_size_hyperparams`` of its step size, then ``hyperparams`` of its algorithm:
+the more specific entry wins) and writes its episodes atomically to ``<output>/cells/<cell>.csv``; a sweep started
 again skips the cells already written. With ``--storage`` (an Optuna storage: a ``.log`` journal
 file, or an RDB URL such as ``postgresql://user@host/db``) the cells are handed out by a grid study,
 so workers on several machines share one sweep. ``results.csv`` (and ``results.parquet`` where
 pyarrow is installed) collects every cell: algorithm, task, h, sigma, seed, episode, env_steps,
 wall_seconds, integral_return, undiscounted_return, plain_return.
+
+A task whose environment takes no ``sigma`` kwarg (the LQ problems: their noise is part of the model)
+runs once per step size, algorithm and seed, recorded with ``sigma = 0``, whatever ``noise_levels`` say.
 """
 
 from __future__ import annotations
 
 import argparse
 import functools
+import inspect
 import itertools
 import math
 import os
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -55,6 +61,7 @@ SWEEP_KEYS = {
     "budget",
     "n_step",
     "hyperparams",
+    "step_size_hyperparams",
     "name",
 }
 COLUMNS = [
@@ -97,6 +104,8 @@ class SweepSpec:
     budget: dict[str, float]
     n_step: int
     hyperparams: dict[str, dict[str, Any]]
+    step_size_hyperparams: dict[tuple[str, float], dict[str, Any]] = field(default_factory=dict)
+    """Overrides for every algorithm of the cells of one ``(task, h)``."""
 
     @classmethod
     def from_file(cls, path: str | os.PathLike) -> SweepSpec:
@@ -135,12 +144,43 @@ class SweepSpec:
         if noise_scaling not in ("per_step", "brownian"):
             raise ValueError(f"noise_scaling in {source} must be 'per_step' or 'brownian', got {noise_scaling!r}.")
         step_sizes = list(raw.get("step_sizes", ["native"]))
+        by_step_size = dict(raw.get("step_size_hyperparams") or {})
+        unmatched = [key for key in by_step_size if key not in step_sizes]
+        if unmatched:
+            raise ValueError(
+                f"step_size_hyperparams in {source} has {unmatched}, which are not in step_sizes {step_sizes}: "
+                "write each key exactly as in step_sizes (for example 'x0.2')."
+            )
+        noise_levels = [float(sigma) for sigma in raw.get("noise_levels", [0.0])]
         cells = []
-        for task, step_size, sigma, algorithm, seed in itertools.product(
-            tasks, step_sizes, raw.get("noise_levels", [0.0]), algorithms, raw.get("seeds", [0])
-        ):
-            cells.append(Cell(task, resolve_step_size(task, step_size, source), float(sigma), algorithm, int(seed)))
-        return cls(tuple(cells), noise_scaling, budget, int(raw.get("n_step", 5)), dict(raw.get("hyperparams", {})))
+        step_size_hyperparams: dict[tuple[str, float], dict[str, Any]] = {}
+        for task, step_size in itertools.product(tasks, step_sizes):
+            h = resolve_step_size(task, step_size, source)
+            step_size_hyperparams[(task, h)] = dict(by_step_size.get(step_size) or {})
+            for sigma, algorithm, seed in itertools.product(
+                noise_levels if takes_noise_level(task) else [0.0], algorithms, raw.get("seeds", [0])
+            ):
+                cell = Cell(task, h, sigma, algorithm, int(seed))
+                if cell not in cells:
+                    cells.append(cell)
+        return cls(
+            tuple(cells),
+            noise_scaling,
+            budget,
+            int(raw.get("n_step", 5)),
+            dict(raw.get("hyperparams", {})),
+            step_size_hyperparams,
+        )
+
+
+@functools.cache
+def takes_noise_level(task: str) -> bool:
+    """Whether the task's environment takes the ``sigma`` (and ``noise_scaling``) kwargs."""
+    creator = gym.spec(task).entry_point
+    if isinstance(creator, str):
+        creator = gym.envs.registration.load_env_creator(creator)
+    assert creator is not None
+    return "sigma" in inspect.signature(creator).parameters
 
 
 @functools.cache
@@ -205,6 +245,7 @@ def cell_hyperparameters(cell: Cell, spec: SweepSpec) -> tuple[str, dict[str, An
         raise ValueError(f"No zoo_configs/{config_name}.yml for {cell.algorithm}: add one to run it in a sweep.")
     entries = yaml.safe_load(path.read_text())
     hyperparams = dict(entries.get(cell.task, entries["default"]))
+    hyperparams.update(spec.step_size_hyperparams.get((cell.task, cell.h), {}))
     hyperparams.update(spec.hyperparams.get(cell.algorithm, {}))
     for key in ("n_timesteps", "env_kwargs"):
         hyperparams.pop(key, None)
@@ -244,9 +285,9 @@ def run_cell(cell: Cell, spec: SweepSpec, output: Path) -> Path:
 
     th.set_num_threads(1)
     config_name, hyperparams, n_envs = cell_hyperparameters(cell, spec)
-    env_kwargs = dict(h=cell.h, sigma=cell.sigma, noise_scaling=spec.noise_scaling)
-    if "LQ" in cell.task:  # LQ problems take no noise level: their noise is the model's
-        env_kwargs = dict(h=cell.h)
+    env_kwargs: dict[str, Any] = dict(h=cell.h)
+    if takes_noise_level(cell.task):
+        env_kwargs.update(sigma=cell.sigma, noise_scaling=spec.noise_scaling)
     env = make_vec_env(cell.task, n_envs=n_envs, seed=cell.seed, env_kwargs=env_kwargs)
     hyperparams = with_action_noise(hyperparams, get_action_dim(env.action_space), default_std=0.1)
     algorithms: dict[str, type[BaseAlgorithm]] = {**ALGORITHMS, "ddpg": DDPG, "sac": SAC, "td3": TD3}

@@ -1,4 +1,4 @@
-# CPU-scale preset of the paper's robotic comparison (Section 5.2): about 2-3 hours on 2 cores
+# CPU-scale preset of the paper's robotic comparison (Section 5.2): about 1.5 hours on 2 cores
 #   sb3-ct-sweep sweeps/cpu_small.yml --n-jobs 2 && sb3-ct-plot results/cpu_small/results.csv
 name: cpu_small
 tasks: [sb3_ct/Pendulum-v1, sb3_ct/HalfCheetah-v5]
@@ -7,8 +7,10 @@ noise_levels: [0.0, 2.0]
 noise_scaling: per_step            # the paper's literal scaling
 algorithms: [ctddpg, dau, ctspg, ddpg, ddpg_nstep, sac]
 seeds: [0, 1, 2]
-budget: {env_steps: 20000}         # per cell, over its 8 envs
+budget: {seconds: 125}             # physical seconds per env, at every h (20k env steps at the native h)
 n_step: 5
+step_size_hyperparams:             # the paper's update frequency m = 5 for the smaller h
+  x0.2: {train_freq: 5}
 hyperparams:
   ctddpg: {learning_starts: 2000}
   dau: {learning_starts: 2000}

@@ -11,3 +11,6 @@ algorithms: [ctddpg, dau, ctspg, ddpg, ddpg_nstep, sac]
 seeds: [0, 1, 2, 3, 4]
 budget: {seconds: 2500}            # physical seconds per env: the same simulated time at every h
 n_step: 5
+step_size_hyperparams:             # the paper's update frequency m = 5 for the smaller h
+  x0.2: {train_freq: 5}
+  x0.04: {train_freq: 5}

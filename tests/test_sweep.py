@@ -91,6 +91,32 @@ def test_sb3_gamma_follows_the_step_size():
     assert hyperparams["n_steps"] == 3 and n_envs == 8
 
 
+def test_step_size_hyperparams_and_tasks_without_a_noise_level():
+    spec = SweepSpec.from_dict(
+        {
+            **SPEC,
+            "step_sizes": ["native", "x0.2"],
+            "noise_levels": [0.0, 2.0],
+            "step_size_hyperparams": {"x0.2": {"train_freq": 5}},
+            "hyperparams": {"ctddpg": {"gradient_steps": 2}, "ddpg_nstep": {"train_freq": 3}},
+        }
+    )
+    # the LQ problem's noise is its model's: one noise level, recorded as 0
+    lq_cells = [cell for cell in spec.cells if "LQ" in cell.task]
+    assert {cell.sigma for cell in lq_cells} == {0.0} and len(lq_cells) == 2 * 2
+    pendulum_cells = [cell for cell in spec.cells if "Pendulum" in cell.task]
+    assert {cell.sigma for cell in pendulum_cells} == {0.0, 2.0} and len(pendulum_cells) == 2 * 2 * 2
+    for cell in spec.cells:
+        _, hyperparams, _ = cell_hyperparameters(cell, spec)
+        small_h = cell.h < 0.009 if "LQ" in cell.task else cell.h < 0.04
+        expected = 3 if cell.algorithm == "ddpg_nstep" else (5 if small_h else 1)  # the algorithm's entry wins
+        assert hyperparams["train_freq"] == expected, cell
+        if cell.algorithm == "ctddpg":
+            assert hyperparams["gradient_steps"] == 2
+    with pytest.raises(ValueError, match=r"\['x0.5'\].*not in step_sizes"):
+        SweepSpec.from_dict({**SPEC, "step_size_hyperparams": {"x0.5": {"train_freq": 5}}})
+
+
 def test_plots_from_a_results_table(tmp_path):
     import numpy as np
 
