@@ -103,19 +103,21 @@ def plot_lq_curves(table: pd.DataFrame, j_star: float, path: str | Path, x: str 
     return _save(fig, path)
 
 
-def plot_nsr(history: pd.DataFrame, path: str | Path) -> Path:
+def plot_nsr(history: pd.DataFrame, path: str | Path, x: str = "timesteps") -> Path:
     """
     Noise-to-signal ratio of the value gradient against training steps, one line per algorithm and ``h``.
 
-    :param history: columns ``algorithm``, ``h``, ``timesteps`` and ``nsr`` (the moving average)
+    :param history: columns ``algorithm``, ``h``, ``nsr`` (the moving average) and ``x``
     :param path: the file to write
+    :param x: the column on the horizontal axis: ``timesteps`` (env steps), or ``seconds`` (physical
+        time per env, which compares step sizes at equal simulated time)
     """
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(6, 4))
     for (algorithm, h), frame in history.groupby(["algorithm", "h"]):
-        ax.plot(frame["timesteps"], frame["nsr"], label=f"{algorithm}, h={h:g}")
+        ax.plot(frame[x], frame["nsr"], label=f"{algorithm}, h={h:g}")
     ax.set_yscale("log")
-    ax.set_xlabel("env steps")
+    ax.set_xlabel({"timesteps": "env steps", "seconds": "physical seconds per env"}.get(x, x))
     ax.set_ylabel("NSR of the value gradient (moving average)")
     ax.legend(fontsize=8)
     fig.tight_layout()

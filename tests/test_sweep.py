@@ -3,6 +3,7 @@
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import pandas as pd
 import pytest
@@ -147,3 +148,11 @@ def test_plots_from_a_results_table(tmp_path):
     assert plot_lq_curves(table[table.task == "sb3_ct/Pendulum-v1"], 0.0, tmp_path / "lq.png").is_file()
     history = pd.DataFrame(dict(algorithm=["dau", "dau"], h=[0.01, 0.01], timesteps=[1, 2], nsr=[3.0, 2.0]))
     assert plot_nsr(history, tmp_path / "nsr.png").is_file()
+
+
+@pytest.mark.parametrize("path", sorted((Path(__file__).parents[1] / "sweeps").glob("*.yml")), ids=lambda path: path.name)
+def test_committed_sweep_files_are_valid(path):
+    spec = SweepSpec.from_file(path)
+    assert spec.cells
+    for cell in spec.cells[:: max(1, len(spec.cells) // 20)]:
+        cell_hyperparameters(cell, spec)  # every algorithm has a zoo_configs entry for every task
