@@ -6,7 +6,9 @@ Figures of the paper from result tables (matplotlib).
 - :func:`plot_sweep`: one panel per task x (h, sigma), mean integral return against training
   episodes with a standard-deviation band over seeds, one line per algorithm (Figures 3 and 4);
 - :func:`plot_lq_curves`: LQ learning curves with the exact optimum ``J*`` as a line (Figures 1 and 2);
-- :func:`plot_nsr`: the value-gradient noise-to-signal ratio against training steps for several ``h`` (Figure 5).
+- :func:`plot_nsr`: the value-gradient noise-to-signal ratio against training steps for several ``h`` (Figure 5);
+- :func:`final_performance` and :func:`final_performance_markdown`: the mean over seeds of each run's
+  return over its last training episodes, one table per task (``summary.md`` beside the figures).
 """
 
 from __future__ import annotations
@@ -124,16 +126,70 @@ def plot_nsr(history: pd.DataFrame, path: str | Path, x: str = "timesteps") -> P
     return _save(fig, path)
 
 
+def final_performance(table: pd.DataFrame, value: str = "integral_return", fraction: float = 0.2) -> pd.DataFrame:
+    """
+    Each run's mean ``value`` over its last ``fraction`` of training episodes, then mean, std and count over seeds.
+
+    :param table: a sweep's tidy table
+    :param value: the column to summarize
+    :param fraction: the share of each run's episodes (the last ones) that is averaged
+    :return: one row per algorithm and cell, columns ``mean``, ``std`` and ``n`` (seeds)
+    """
+    if not 0 < fraction <= 1:
+        raise ValueError(f"fraction must be in (0, 1], got {fraction}.")
+    keys = ["algorithm", *CELL_KEYS]
+    last_episode = table.groupby([*keys, "seed"])["episode"].transform("max")
+    late = table[table["episode"] > (1 - fraction) * last_episode]
+    per_seed = late.groupby([*keys, "seed"])[value].mean()
+    return per_seed.groupby(keys).agg(mean="mean", std="std", n="count").reset_index()
+
+
+def final_performance_markdown(table: pd.DataFrame, value: str = "integral_return", fraction: float = 0.2) -> str:
+    """
+    :func:`final_performance` as Markdown: a table per task, a column per ``(h, sigma)``, the best mean in bold.
+    """
+    summary = final_performance(table, value, fraction)
+    parts = []
+    for task, frame in summary.groupby("task"):
+        cells = frame[["h", "sigma"]].drop_duplicates().sort_values(["h", "sigma"], ascending=[False, True])
+        header = [f"h={h:g}, sigma={sigma:g}" for h, sigma in cells.itertuples(index=False)]
+        lines = [
+            f"**{task}**: mean ± std over seeds of each run's mean {value.replace('_', ' ')} over its last "
+            f"{fraction:.0%} of training episodes (n = seeds)",
+            "",
+            "| algorithm | " + " | ".join(header) + " |",
+            "|---|" + "---|" * len(header),
+        ]
+        best = frame.loc[frame.groupby(["h", "sigma"])["mean"].idxmax()].set_index(["h", "sigma"])["algorithm"]
+        for algorithm, rows in frame.groupby("algorithm"):
+            entries = []
+            for h, sigma in cells.itertuples(index=False):
+                row = rows[(rows.h == h) & (rows.sigma == sigma)]
+                if row.empty:
+                    entries.append("not run")
+                    continue
+                mean, std, n = row.iloc[0][["mean", "std", "n"]]
+                text = f"{mean:.2f} ± {std:.2f} (n={n:.0f})" if n > 1 else f"{mean:.2f} (n=1)"
+                entries.append(f"**{text}**" if best.get((h, sigma)) == algorithm else text)
+            lines.append(f"| {algorithm} | " + " | ".join(entries) + " |")
+        parts.append("\n".join(lines))
+    return "\n\n".join(parts) + "\n"
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("results", type=Path, help="a sweep's results.csv")
     parser.add_argument("--output", type=Path, default=None, help="folder of the figures (default: beside the table)")
     parser.add_argument("--value", default="integral_return", help="column to plot")
+    parser.add_argument("--fraction", type=float, default=0.2, help="share of the last episodes in summary.md")
     args = parser.parse_args(argv)
     table = pd.read_csv(args.results)
     output = args.output or args.results.parent / "figures"
     path = plot_sweep(table, output / f"sweep_{args.value}.png", value=args.value)
-    print(f"Wrote {path}")
+    summary = final_performance_markdown(table, args.value, args.fraction)
+    (output / "summary.md").write_text(summary)
+    print(summary)
+    print(f"Wrote {path} and {output / 'summary.md'}")
 
 
 if __name__ == "__main__":

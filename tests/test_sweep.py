@@ -156,3 +156,24 @@ def test_committed_sweep_files_are_valid(path):
     assert spec.cells
     for cell in spec.cells[:: max(1, len(spec.cells) // 20)]:
         cell_hyperparameters(cell, spec)  # every algorithm has a zoo_configs entry for every task
+
+
+def test_final_performance_averages_the_last_episodes_then_the_seeds():
+    from sb3_ct.plotting import final_performance, final_performance_markdown
+
+    rows = []
+    for algorithm, offset in (("ctddpg", 0.0), ("ddpg", -1.0)):
+        for seed in range(2):
+            for episode in range(1, 11):  # returns 1..10 (+ offset + seed): the last 20% are episodes 9 and 10
+                rows.append(
+                    dict(algorithm=algorithm, task="t", h=0.05, sigma=0.0, seed=seed, episode=episode,
+                         integral_return=episode + offset + seed)
+                )  # fmt: skip
+    summary = final_performance(pd.DataFrame(rows), fraction=0.2).set_index("algorithm")
+    assert summary.loc["ctddpg", "mean"] == pytest.approx((9.5 + 10.5) / 2)
+    assert summary.loc["ddpg", "mean"] == pytest.approx((8.5 + 9.5) / 2)
+    assert summary.loc["ctddpg", "std"] == pytest.approx(2**-0.5) and summary.loc["ctddpg", "n"] == 2
+    markdown = final_performance_markdown(pd.DataFrame(rows), fraction=0.2)
+    assert "| ctddpg | **10.00 ± 0.71 (n=2)** |" in markdown and "| ddpg | 9.00 ± 0.71 (n=2) |" in markdown
+    with pytest.raises(ValueError, match="fraction"):
+        final_performance(pd.DataFrame(rows), fraction=0.0)
