@@ -46,10 +46,10 @@ def seed_statistics(table: pd.DataFrame, value: str = "integral_return", x: str 
     return grouped.agg(["mean", "std", "count"]).reset_index().fillna({"std": 0.0})
 
 
-def _band(ax, frame: pd.DataFrame, x: str, label: str, smoothing: int) -> None:
+def _band(ax, frame: pd.DataFrame, x: str, label: str, smoothing: int, colour: str | None = None) -> None:
     mean = frame["mean"].rolling(smoothing, min_periods=1).mean()
     std = frame["std"].rolling(smoothing, min_periods=1).mean()
-    (line,) = ax.plot(frame[x], mean, label=label, lw=1.6)
+    (line,) = ax.plot(frame[x], mean, label=label, lw=1.6, color=colour)
     ax.fill_between(frame[x], mean - std, mean + std, color=line.get_color(), alpha=0.2, lw=0)
 
 
@@ -65,20 +65,25 @@ def plot_sweep(table: pd.DataFrame, path: str | Path, value: str = "integral_ret
     """
     plt = _pyplot()
     statistics = seed_statistics(table, value)
-    panels = statistics[CELL_KEYS].drop_duplicates().sort_values(CELL_KEYS).to_numpy().tolist()
+    # the native (largest) h first, as in the paper's figures
+    panels = statistics[CELL_KEYS].drop_duplicates().sort_values(CELL_KEYS, ascending=[True, False, True]).to_numpy().tolist()
+    # one colour per algorithm in every panel, also where a panel lacks some algorithms
+    algorithms = sorted(statistics["algorithm"].unique())
+    colours = {algorithm: f"C{i % 10}" for i, algorithm in enumerate(algorithms)}
     columns = min(len(panels), 4)
     rows = int(np.ceil(len(panels) / columns))
     fig, axes = plt.subplots(rows, columns, figsize=(4.2 * columns, 3.2 * rows), squeeze=False)
     for ax, (task, h, sigma) in zip(axes.ravel(), panels, strict=False):
         panel = statistics[(statistics.task == task) & (statistics.h == h) & (statistics.sigma == sigma)]
         for algorithm, frame in panel.groupby("algorithm"):
-            _band(ax, frame.sort_values("episode"), "episode", str(algorithm), smoothing)
+            _band(ax, frame.sort_values("episode"), "episode", str(algorithm), smoothing, colours[str(algorithm)])
         ax.set_title(f"{task.split('/')[-1]}, h={h:g}, sigma={sigma:g}", fontsize=9)
         ax.set_xlabel("training episode")
         ax.set_ylabel(value.replace("_", " "))
     for ax in axes.ravel()[len(panels) :]:
         ax.axis("off")
-    handles, labels = axes.ravel()[0].get_legend_handles_labels()
+    handles = [plt.Line2D([], [], color=colours[algorithm], lw=1.6) for algorithm in algorithms]
+    labels = algorithms
     fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), 6), frameon=False)
     fig.tight_layout(rect=(0, 0.06, 1, 1))
     return _save(fig, path)
