@@ -10,14 +10,16 @@ A sweep file::
     step_sizes: [native, 0.2]          # seconds, or "native", or a factor of the native h: "x0.2"
     noise_levels: [0.0, 1.0]
     noise_scaling: per_step            # or brownian
-    algorithms: [ctddpg, dau, ctspg, ddpg, ddpg_nstep, sac]
+    algorithms: [ctddpg, dau, ctspg, ctspg_window, ddpg, ddpg_nstep, sac]
     seeds: [0, 1, 2]
     budget: {env_steps: 20000}         # per cell; or {seconds: 200} of physical time per env
     n_step: 5                          # the n of ddpg_nstep (SB3's n_steps)
     step_size_hyperparams: {x0.2: {train_freq: 5}}   # optional, every algorithm at that step size
     hyperparams: {ctddpg: {learning_starts: 1000}}   # optional overrides of zoo_configs/, per algorithm
 
-Each cell (task, h, sigma, algorithm, seed) trains with the hyperparameters of ``zoo_configs/<algo>.yml``
+``ddpg_nstep`` is SB3's DDPG with ``n_steps = n_step`` and ``ctspg_window`` is CT-SPG with
+``L ~ U[2, 10]`` (``ctspg`` has ``L = 1``), the paper's two variants. Each cell (task, h, sigma,
+algorithm, seed) trains with the hyperparameters of ``zoo_configs/<algo>.yml``
 for its task (then ``step_size_hyperparams`` of its step size, then ``hyperparams`` of its algorithm:
 the more specific entry wins) and writes its episodes atomically to ``<output>/cells/<cell>.csv``; a sweep started
 again skips the cells already written. With ``--storage`` (an Optuna storage: a ``.log`` journal
@@ -50,7 +52,12 @@ import yaml
 from stable_baselines3.common.callbacks import BaseCallback
 
 SB3_ALGORITHMS = ("ddpg", "ddpg_nstep", "sac", "td3")
-PACKAGE_ALGORITHMS = ("ctddpg", "dau", "ctspg")
+PACKAGE_ALGORITHMS = ("ctddpg", "dau", "ctspg", "ctspg_window")
+# Sweep names of an algorithm with one setting changed: the zoo_configs file they read
+VARIANT_CONFIGS = {
+    "ddpg_nstep": "ddpg",  # n_steps = the sweep's n_step: the paper's DDPG-TD(L)
+    "ctspg_window": "ctspg",  # window_length = (2, 10): the paper's CT-SPG with L > 1
+}
 SWEEP_KEYS = {
     "tasks",
     "step_sizes",
@@ -239,12 +246,14 @@ def cell_hyperparameters(cell: Cell, spec: SweepSpec) -> tuple[str, dict[str, An
     """The zoo_configs hyperparameters of a cell: (algorithm file name, kwargs, n_envs)."""
     from sb3_ct.zoo.registration import default_config
 
-    config_name = "ddpg" if cell.algorithm == "ddpg_nstep" else cell.algorithm
+    config_name = VARIANT_CONFIGS.get(cell.algorithm, cell.algorithm)
     path = default_config(config_name)
     if not path.is_file():
         raise ValueError(f"No zoo_configs/{config_name}.yml for {cell.algorithm}: add one to run it in a sweep.")
     entries = yaml.safe_load(path.read_text())
     hyperparams = dict(entries.get(cell.task, entries["default"]))
+    if cell.algorithm == "ctspg_window":
+        hyperparams["window_length"] = (2, 10)
     hyperparams.update(spec.step_size_hyperparams.get((cell.task, cell.h), {}))
     hyperparams.update(spec.hyperparams.get(cell.algorithm, {}))
     for key in ("n_timesteps", "env_kwargs"):

@@ -7,7 +7,7 @@ tasks: [sb3_ct/Pendulum-v1, sb3_ct/HalfCheetah-v5, sb3_ct/Hopper-v5, sb3_ct/Walk
 step_sizes: [native, x0.2, x0.04]
 noise_levels: [0.0, 1.0, 5.0]
 noise_scaling: per_step
-algorithms: [ctddpg, dau, ctspg, ddpg, ddpg_nstep, sac]
+algorithms: [ctddpg, dau, ctspg, ctspg_window, ddpg, ddpg_nstep, sac]
 seeds: [0, 1, 2, 3, 4]
 budget: {seconds: 2500}            # physical seconds per env: the same simulated time at every h
 n_step: 5

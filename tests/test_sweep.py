@@ -84,6 +84,14 @@ def test_sweep_file_errors(tmp_path):
     assert (output / "results.csv").read_text() == "old"
 
 
+def test_ctspg_window_is_ctspg_with_windows_of_2_to_10():
+    spec = SweepSpec.from_dict({**SPEC, "tasks": ["sb3_ct/Pendulum-v1"], "algorithms": ["ctspg", "ctspg_window"]})
+    lengths = {cell.algorithm: cell_hyperparameters(cell, spec) for cell in spec.cells}
+    assert lengths["ctspg"][0] == lengths["ctspg_window"][0] == "ctspg"
+    assert lengths["ctspg"][1]["window_length"] == 1
+    assert lengths["ctspg_window"][1]["window_length"] == (2, 10)
+
+
 def test_sb3_gamma_follows_the_step_size():
     spec = SweepSpec.from_dict({**SPEC, "tasks": ["sb3_ct/Pendulum-v1"], "step_sizes": [0.01], "hyperparams": {}})
     cell = next(cell for cell in spec.cells if cell.algorithm == "ddpg_nstep")
