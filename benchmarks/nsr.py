@@ -1,12 +1,13 @@
 """
 Noise-to-signal ratio of the value network's stochastic gradient during training (paper Figure 5).
 
-    python benchmarks/nsr.py [--seconds 100] [--step-sizes 0.05 0.01 0.002] [--output docs/figures]
+    python benchmarks/nsr.py [--seconds 100] [--step-sizes 0.05 0.01 0.002] [--output results/nsr]
 
 Trains DAU (``L = 1``), CT-DDPG with the paper's ``L ~ U[2, 10]`` and CT-DDPG with a window of fixed
-duration (``window_time``, ``L h`` held fixed: Theorem 4.3's regime) on the stochastic Pendulum at each
-step size, for the same physical time per env (so every ``h`` sees as many episodes), with the paper's
-update frequency (``m = 1`` at the native ``h``, ``m = 5`` below it). ``GradientNoiseRatioCallback``
+duration (``window_time``, ``L h`` held fixed: Theorem 4.3's regime) on the Pendulum with Brownian force
+noise at each step size, for the same physical time per env (so every ``h`` sees as many episodes) and
+one gradient step per 0.05 s of physical time (``train_freq = 0.05 / h``), so every ``h`` gets as many
+updates and the runs differ only in how finely the same time is cut. ``GradientNoiseRatioCallback``
 estimates the NSR (variance over squared norm of the minibatch semi-gradient w.r.t. the value
 parameters, 16 minibatches) every ``--estimates-every`` physical seconds. Writes ``nsr_history.csv`` and
 ``nsr.png`` to ``--output`` and prints the median NSR of the second half of training for each run.
@@ -39,7 +40,7 @@ def train_one(name: str, h: float, args: argparse.Namespace) -> pd.DataFrame:
         learning_rate=3e-3,
         batch_size=256,
         learning_starts=1000,
-        train_freq=1 if h >= NATIVE_H else 5,
+        train_freq=max(1, round(NATIVE_H / h)),
         policy_kwargs=dict(net_arch=[64, 64]),
         seed=args.seed,
     )
@@ -65,7 +66,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--seconds", type=float, default=100.0, help="physical seconds of training per env")
     parser.add_argument("--step-sizes", type=float, nargs="+", default=[0.05, 0.01, 0.002])
     parser.add_argument("--sigma", type=float, default=1.0, help="Brownian force noise of the Pendulum")
-    parser.add_argument("--window-time", type=float, default=0.3, help="window duration of the fixed-duration CT-DDPG")
+    parser.add_argument("--window-time", type=float, default=0.1, help="window duration of the fixed-duration CT-DDPG")
     parser.add_argument("--estimates-every", type=float, default=2.0, help="physical seconds between NSR estimates")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--output", type=Path, default=Path("results/nsr"))

@@ -121,8 +121,12 @@ def plot_nsr(history: pd.DataFrame, path: str | Path, x: str = "timesteps") -> P
     """
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(6, 4))
+    # a colour per algorithm, a line style per h
+    colours = {algorithm: f"C{i % 10}" for i, algorithm in enumerate(sorted(history["algorithm"].unique()))}
+    step_sizes = sorted(history["h"].unique(), reverse=True)
+    styles = dict(zip(step_sizes, ["-", "--", ":", "-."] * len(step_sizes), strict=False))
     for (algorithm, h), frame in history.groupby(["algorithm", "h"]):
-        ax.plot(frame[x], frame["nsr"], label=f"{algorithm}, h={h:g}")
+        ax.plot(frame[x], frame["nsr"], label=f"{algorithm}, h={h:g}", color=colours[algorithm], ls=styles[h])
     ax.set_yscale("log")
     ax.set_xlabel({"timesteps": "env steps", "seconds": "physical seconds per env"}.get(x, x))
     ax.set_ylabel("NSR of the value gradient (moving average)")
