@@ -6,7 +6,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install demo test lint pytest benchmark clean
+.PHONY: install demo test lint pytest benchmark notebooks clean
 
 $(STAMP): setup.cfg pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -32,6 +32,9 @@ test: lint pytest
 
 benchmark: $(STAMP)
 	$(BIN)/python benchmarks/throughput.py
+
+notebooks: $(STAMP)
+	$(BIN)/python benchmarks/execute_notebooks.py
 
 clean:
 	rm -rf $(VENV) demo_output .pytest_cache .mypy_cache .ruff_cache
