@@ -183,11 +183,9 @@ class SweepSpec:
 @functools.cache
 def takes_noise_level(task: str) -> bool:
     """Whether the task's environment takes the ``sigma`` (and ``noise_scaling``) kwargs."""
-    creator = gym.spec(task).entry_point
-    if isinstance(creator, str):
-        creator = gym.envs.registration.load_env_creator(creator)
-    assert creator is not None
-    return "sigma" in inspect.signature(creator).parameters
+    entry_point = gym.spec(task).entry_point
+    creator: Any = gym.envs.registration.load_env_creator(entry_point) if isinstance(entry_point, str) else entry_point
+    return callable(creator) and "sigma" in inspect.signature(creator).parameters
 
 
 @functools.cache
