@@ -41,6 +41,7 @@ import itertools
 import math
 import os
 import time
+from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -53,10 +54,10 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 SB3_ALGORITHMS = ("ddpg", "ddpg_nstep", "sac", "td3")
 PACKAGE_ALGORITHMS = ("ctddpg", "dau", "ctspg", "ctspg_window")
-# Sweep names of an algorithm with one setting changed: the zoo_configs file they read
-VARIANT_CONFIGS = {
-    "ddpg_nstep": "ddpg",  # n_steps = the sweep's n_step: the paper's DDPG-TD(L)
-    "ctspg_window": "ctspg",  # window_length = (2, 10): the paper's CT-SPG with L > 1
+# Sweep names of an algorithm with settings changed: (the zoo_configs file they read, the settings)
+VARIANTS: dict[str, tuple[str, Callable[[SweepSpec], dict[str, Any]]]] = {
+    "ddpg_nstep": ("ddpg", lambda spec: {"n_steps": spec.n_step}),  # the paper's DDPG-TD(L)
+    "ctspg_window": ("ctspg", lambda spec: {"window_length": (2, 10)}),  # the paper's CT-SPG with L > 1
 }
 SWEEP_KEYS = {
     "tasks",
@@ -167,11 +168,9 @@ class SweepSpec:
             for sigma, algorithm, seed in itertools.product(
                 noise_levels if takes_noise_level(task) else [0.0], algorithms, raw.get("seeds", [0])
             ):
-                cell = Cell(task, h, sigma, algorithm, int(seed))
-                if cell not in cells:
-                    cells.append(cell)
+                cells.append(Cell(task, h, sigma, algorithm, int(seed)))
         return cls(
-            tuple(cells),
+            tuple(dict.fromkeys(cells)),  # once each, also where two step sizes name the same h
             noise_scaling,
             budget,
             int(raw.get("n_step", 5)),
@@ -244,14 +243,13 @@ def cell_hyperparameters(cell: Cell, spec: SweepSpec) -> tuple[str, dict[str, An
     """The zoo_configs hyperparameters of a cell: (algorithm file name, kwargs, n_envs)."""
     from sb3_ct.zoo.registration import default_config
 
-    config_name = VARIANT_CONFIGS.get(cell.algorithm, cell.algorithm)
+    config_name, variant_settings = VARIANTS.get(cell.algorithm, (cell.algorithm, lambda spec: {}))
     path = default_config(config_name)
     if not path.is_file():
         raise ValueError(f"No zoo_configs/{config_name}.yml for {cell.algorithm}: add one to run it in a sweep.")
     entries = yaml.safe_load(path.read_text())
     hyperparams = dict(entries.get(cell.task, entries["default"]))
-    if cell.algorithm == "ctspg_window":
-        hyperparams["window_length"] = (2, 10)
+    hyperparams.update(variant_settings(spec))
     hyperparams.update(spec.step_size_hyperparams.get((cell.task, cell.h), {}))
     hyperparams.update(spec.hyperparams.get(cell.algorithm, {}))
     for key in ("n_timesteps", "env_kwargs"):
@@ -267,8 +265,6 @@ def cell_hyperparameters(cell: Cell, spec: SweepSpec) -> tuple[str, dict[str, An
         native_h = native_step_size(cell.task)
         beta = -math.log(hyperparams.get("gamma", 0.99)) / native_h
         hyperparams["gamma"] = math.exp(-beta * cell.h)
-        if cell.algorithm == "ddpg_nstep":
-            hyperparams["n_steps"] = spec.n_step
     return config_name, hyperparams, n_envs
 
 
