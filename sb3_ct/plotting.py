@@ -53,18 +53,20 @@ def _band(ax, frame: pd.DataFrame, x: str, label: str, smoothing: int, colour: s
     ax.fill_between(frame[x], mean - std, mean + std, color=line.get_color(), alpha=0.2, lw=0)
 
 
-def plot_sweep(table: pd.DataFrame, path: str | Path, value: str = "integral_return", smoothing: int = 5) -> Path:
+def plot_sweep(table: pd.DataFrame, path: str | Path, value: str = "integral_return", smoothing: int | None = None) -> Path:
     """
     The paper's grid: a panel per task x (h, sigma), mean ``value`` against episodes, std band over seeds.
 
     :param table: a sweep's tidy table (``sb3_ct.sweep`` columns)
     :param path: the PNG (or PDF) file to write
     :param value: the column to plot
-    :param smoothing: moving-average window over episodes
+    :param smoothing: moving-average window over episodes (default: 5, or a 30th of the longest run)
     :return: the path written
     """
     plt = _pyplot()
     statistics = seed_statistics(table, value)
+    if smoothing is None:
+        smoothing = max(5, int(statistics["episode"].max()) // 30)
     # the native (largest) h first, as in the paper's figures
     panels = statistics[CELL_KEYS].drop_duplicates().sort_values(CELL_KEYS, ascending=[True, False, True]).to_numpy().tolist()
     # one colour per algorithm in every panel, also where a panel lacks some algorithms
@@ -84,8 +86,8 @@ def plot_sweep(table: pd.DataFrame, path: str | Path, value: str = "integral_ret
         ax.axis("off")
     handles = [plt.Line2D([], [], color=colours[algorithm], lw=1.6) for algorithm in algorithms]
     labels = algorithms
-    fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), 6), frameon=False)
-    fig.tight_layout(rect=(0, 0.06, 1, 1))
+    fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), 8), frameon=False)
+    fig.tight_layout(rect=(0, 0.45 / fig.get_figheight(), 1, 1))  # room for the legend: about half an inch
     return _save(fig, path)
 
 
