@@ -8,7 +8,10 @@ Figures of the paper from result tables (matplotlib).
 - :func:`plot_lq_curves`: LQ learning curves with the exact optimum ``J*`` as a line (Figures 1 and 2);
 - :func:`plot_nsr`: the value-gradient noise-to-signal ratio against training steps for several ``h`` (Figure 5);
 - :func:`final_performance` and :func:`final_performance_markdown`: the mean over seeds of each run's
-  return over its last training episodes, one table per task (``summary.md`` beside the figures).
+  return over its last training episodes, one table per task (``summary.md`` beside the figures);
+- :func:`robustness` and :func:`robustness_markdown` (with ``--threshold``): per algorithm and cell, the
+  share of seeds whose final return reaches a threshold, and the experience and wall time until the
+  moving average of the training returns first reaches it (``robustness.md``).
 """
 
 from __future__ import annotations
@@ -187,12 +190,93 @@ def final_performance_markdown(table: pd.DataFrame, value: str = "integral_retur
     return "\n\n".join(parts) + "\n"
 
 
+def first_reach(run: pd.DataFrame, threshold: float, value: str = "integral_return", smoothing: int = 10) -> pd.Series:
+    """
+    Where the moving average over ``smoothing`` episodes of one run's ``value`` first reaches ``threshold``.
+
+    :param run: one run's episodes (``episode``, ``env_steps``, ``wall_seconds``, ``h``, ``value``)
+    :return: ``experience_seconds`` (env steps over all envs times ``h``: physical seconds of experience)
+        and ``wall_seconds`` at that episode, NaN for both if it never does
+    """
+    run = run.sort_values("episode")
+    average = run[value].rolling(smoothing, min_periods=smoothing).mean()
+    reached = run[average >= threshold]
+    if reached.empty:
+        return pd.Series({"experience_seconds": np.nan, "wall_seconds": np.nan})
+    first = reached.iloc[0]
+    return pd.Series({"experience_seconds": first["env_steps"] * first["h"], "wall_seconds": first["wall_seconds"]})
+
+
+def robustness(
+    table: pd.DataFrame, threshold: float, value: str = "integral_return", fraction: float = 0.2, smoothing: int = 10
+) -> pd.DataFrame:
+    """
+    Success rate and time to a return threshold, per algorithm and cell, over seeds.
+
+    A run succeeds when its final performance (its mean ``value`` over the last ``fraction`` of its
+    episodes, as :func:`final_performance`) is at least ``threshold``.
+
+    :return: one row per algorithm and cell: ``n`` (seeds), ``successes``, ``mean``, ``std`` and ``min``
+        of the final performance, and the median over the seeds that reach the threshold (moving
+        average over ``smoothing`` episodes) of ``experience_seconds`` and ``wall_seconds`` to reach it
+        (``reached``: how many seeds did)
+    """
+    keys = ["algorithm", *CELL_KEYS]
+    last_episode = table.groupby([*keys, "seed"])["episode"].transform("max")
+    late = table[table["episode"] > (1 - fraction) * last_episode]
+    final = late.groupby([*keys, "seed"])[value].mean().rename("final")
+    times = table.groupby([*keys, "seed"])[["episode", "env_steps", "wall_seconds", "h", value]].apply(
+        lambda run: first_reach(run, threshold, value, smoothing)
+    )
+    per_seed = pd.concat([final, times], axis=1).reset_index()
+    per_seed["success"] = per_seed["final"] >= threshold
+    grouped = per_seed.groupby(keys)
+    return pd.DataFrame(
+        {
+            "n": grouped["final"].count(),
+            "successes": grouped["success"].sum(),
+            "mean": grouped["final"].mean(),
+            "std": grouped["final"].std(),
+            "min": grouped["final"].min(),
+            "reached": grouped["experience_seconds"].count(),
+            "experience_seconds": grouped["experience_seconds"].median(),
+            "wall_seconds": grouped["wall_seconds"].median(),
+        }
+    ).reset_index()
+
+
+def robustness_markdown(table: pd.DataFrame, threshold: float, value: str = "integral_return", fraction: float = 0.2) -> str:
+    """:func:`robustness` as one Markdown table, cells in rows, the native (largest) ``h`` first."""
+    summary = robustness(table, threshold, value, fraction).sort_values(
+        ["task", "h", "sigma", "mean"], ascending=[True, False, True, False]
+    )
+    lines = [
+        f"Success: final {value.replace('_', ' ')} (mean over the last {fraction:.0%} of training episodes) "
+        f">= {threshold:g}. Time to {threshold:g}: median over the seeds that reach it of where the moving "
+        "average over 10 training episodes first does; experience in physical seconds summed over all envs.",
+        "",
+        "| task | h | sigma | algorithm | successes | final mean ± std | final min | reached | experience s | wall s |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for row in summary.itertuples(index=False):
+        std = 0.0 if np.isnan(row.std) else row.std
+        timing = ("—", "—") if row.reached == 0 else (f"{row.experience_seconds:.0f}", f"{row.wall_seconds:.0f}")
+        lines.append(
+            f"| {row.task.split('/')[-1]} | {row.h:g} | {row.sigma:g} | {row.algorithm} | {row.successes}/{row.n} "
+            f"| {row.mean:.2f} ± {std:.2f} | {row.min:.2f} | {row.reached}/{row.n} | {timing[0]} | {timing[1]} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("results", type=Path, help="a sweep's results.csv")
     parser.add_argument("--output", type=Path, default=None, help="folder of the figures (default: beside the table)")
     parser.add_argument("--value", default="integral_return", help="column to plot")
     parser.add_argument("--fraction", type=float, default=0.2, help="share of the last episodes in summary.md")
+    parser.add_argument(
+        "--threshold", type=float, default=None, help="also write robustness.md: success rate and time to this return"
+    )
     args = parser.parse_args(argv)
     table = pd.read_csv(args.results)
     output = args.output or args.results.parent / "figures"
@@ -201,6 +285,11 @@ def main(argv: list[str] | None = None) -> None:
     (output / "summary.md").write_text(summary)
     print(summary)
     print(f"Wrote {path} and {output / 'summary.md'}")
+    if args.threshold is not None:
+        report = robustness_markdown(table, args.threshold, args.value, args.fraction)
+        (output / "robustness.md").write_text(report)
+        print(report)
+        print(f"Wrote {output / 'robustness.md'}")
 
 
 if __name__ == "__main__":

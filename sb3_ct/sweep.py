@@ -18,7 +18,10 @@ A sweep file::
     hyperparams: {ctddpg: {learning_starts: 1000}}   # optional overrides of zoo_configs/, per algorithm
 
 ``ddpg_nstep`` is SB3's DDPG with ``n_steps = n_step`` and ``ctspg_window`` is CT-SPG with
-``L ~ U[2, 10]`` (``ctspg`` has ``L = 1``), the paper's two variants. Each cell (task, h, sigma,
+``L ~ U[2, 10]`` (``ctspg`` has ``L = 1``), the paper's two variants; ``ctddpg_no_warmup`` is CT-DDPG
+with the paper's actor schedule (``critic_warmup_steps=0``) and ``ctddpg_tail`` CT-DDPG with
+``advantage_gradient="tail"``. ``--only FIELD=VALUES`` runs a part of a sweep (a later run of the
+whole sweep skips what that part wrote). Each cell (task, h, sigma,
 algorithm, seed) trains with the hyperparameters of ``zoo_configs/<algo>.yml``
 for its task (then ``step_size_hyperparams`` of its step size, then ``hyperparams`` of its algorithm:
 the more specific entry wins) and writes its episodes atomically to ``<output>/cells/<cell>.csv``; a sweep started
@@ -43,7 +46,7 @@ import os
 import time
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -53,11 +56,13 @@ import yaml
 from stable_baselines3.common.callbacks import BaseCallback
 
 SB3_ALGORITHMS = ("ddpg", "ddpg_nstep", "sac", "td3")
-PACKAGE_ALGORITHMS = ("ctddpg", "dau", "ctspg", "ctspg_window")
+PACKAGE_ALGORITHMS = ("ctddpg", "ctddpg_no_warmup", "ctddpg_tail", "dau", "ctspg", "ctspg_window")
 # Sweep names of an algorithm with settings changed: (the zoo_configs file they read, the settings)
 VARIANTS: dict[str, tuple[str, Callable[[SweepSpec], dict[str, Any]]]] = {
     "ddpg_nstep": ("ddpg", lambda spec: {"n_steps": spec.n_step}),  # the paper's DDPG-TD(L)
     "ctspg_window": ("ctspg", lambda spec: {"window_length": (2, 10)}),  # the paper's CT-SPG with L > 1
+    "ctddpg_no_warmup": ("ctddpg", lambda spec: {"critic_warmup_steps": 0}),  # the paper's actor schedule
+    "ctddpg_tail": ("ctddpg", lambda spec: {"advantage_gradient": "tail"}),  # tail sub-window estimator
 }
 SWEEP_KEYS = {
     "tasks",
@@ -319,6 +324,35 @@ def pending_cells(spec: SweepSpec, output: Path) -> list[Cell]:
     return [cell for cell in spec.cells if not (output / "cells" / f"{cell.name}.csv").is_file()]
 
 
+def select_cells(spec: SweepSpec, only: list[str]) -> SweepSpec:
+    """
+    The sweep restricted to the cells that match every ``FIELD=VALUE[,VALUE...]`` filter.
+
+    :param spec: the sweep
+    :param only: filters such as ``algorithm=ctddpg,ddpg_nstep`` or ``seed=0,1,2``; a field is one of
+        :class:`Cell`'s (``task``, ``h``, ``sigma``, ``algorithm``, ``seed``), numbers compare as numbers
+    """
+    fields = {name: type(getattr(spec.cells[0], name)) for name in asdict(spec.cells[0])} if spec.cells else {}
+    cells = list(spec.cells)
+    for condition in only:
+        name, _, values = condition.partition("=")
+        if name not in fields or not values:
+            raise ValueError(f"--only takes FIELD=VALUE[,VALUE...] with FIELD one of {sorted(fields)}, got {condition!r}.")
+        wanted = [fields[name](value) for value in values.split(",")]
+        # step sizes such as 0.05 * 0.2 match 0.01: floats compare to a relative 1e-9
+        cells = [
+            cell
+            for cell in cells
+            if any(
+                math.isclose(getattr(cell, name), value, rel_tol=1e-9)
+                if isinstance(value, float)
+                else getattr(cell, name) == value
+                for value in wanted
+            )
+        ]
+    return replace(spec, cells=tuple(cells))
+
+
 def collect(output: Path) -> pd.DataFrame:
     """Concatenate every finished cell into ``results.csv`` (and ``results.parquet`` where possible)."""
     files = sorted((output / "cells").glob("*.csv"))
@@ -381,8 +415,15 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--storage", default=None, help="Optuna storage shared by several workers (.log file or RDB URL)")
     parser.add_argument("--study-name", default=None, help="name of the shared study (default: the spec's name)")
     parser.add_argument("--no-progress", action="store_true")
+    parser.add_argument(
+        "--only",
+        action="append",
+        default=[],
+        metavar="FIELD=VALUES",
+        help="run only the cells with these values, e.g. --only algorithm=ctddpg,dau --only seed=0,1 (repeatable)",
+    )
     args = parser.parse_args(argv)
-    spec = SweepSpec.from_file(args.spec)  # checked before anything is written
+    spec = select_cells(SweepSpec.from_file(args.spec), args.only)  # checked before anything is written
     output = args.output or Path("results") / args.spec.stem
     output.mkdir(parents=True, exist_ok=True)
     if args.storage:

@@ -38,6 +38,7 @@ def test_ctddpg_trains_the_linear_quadratic_policy(tmp_path):
         discount_rate=0.0,
         terminal_weight=1.0,
         learning_starts=160,
+        critic_warmup_steps=50,
         policy_kwargs=dict(target=1.0),
         seed=0,
     )

@@ -41,15 +41,22 @@ def test_ctddpg_on_vectorized_lq_vecnormalize_and_window_time(tiny_kwargs):
     assert model.draw_window_length() == 5
 
 
+SATURATION_KEYS = ["train/actions_at_bound", "train/pre_tanh_abs_mean"]
+
+
 @pytest.mark.parametrize(
     "algorithm,extra_keys",
-    [(CTDDPG, ["train/critic_loss"]), (DAU, []), (CTSPG, ["train/consistency_penalty", "train/entropy"])],
+    [
+        (CTDDPG, ["train/critic_loss", *SATURATION_KEYS]),
+        (DAU, SATURATION_KEYS),
+        (CTSPG, ["train/consistency_penalty", "train/entropy"]),
+    ],
 )
 def test_logged_keys(algorithm, extra_keys, tiny_kwargs, tmp_path):
     from stable_baselines3.common.logger import configure
 
     env = make_vec_env("sb3_ct/ModelAgnosticLQ-v0", n_envs=2, env_kwargs=dict(h=0.05))
-    model = algorithm("MlpPolicy", env, **tiny_kwargs)
+    model = algorithm("MlpPolicy", env, critic_warmup_steps=10, **tiny_kwargs)
     model.set_logger(configure(str(tmp_path), ["csv"]))
     model.learn(400, log_interval=1)
     header = (tmp_path / "progress.csv").read_text().splitlines()[0].split(",")

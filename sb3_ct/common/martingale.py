@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import torch as th
 
 
@@ -49,22 +51,66 @@ def windowed_martingale_target(
     return running_reward + th.exp(-discount_rate * dt * n_valid) * bootstrap
 
 
-ADVANTAGE_GRADIENTS = ("window_start", "window")
+ADVANTAGE_GRADIENTS = ("window_start", "window", "tail")
+
+
+def tail_martingale_targets(
+    reward_rates: th.Tensor,
+    advantage_rates: th.Tensor,
+    mask: th.Tensor,
+    bootstrap_values: th.Tensor,
+    terminated: th.Tensor,
+    terminal_rewards: th.Tensor,
+    dt: float,
+    discount_rate: float,
+) -> th.Tensor:
+    """
+    Targets of ``V(x_{k+l})`` for every tail sub-window ``l .. n-1`` of each window, built backwards::
+
+        G_n = Y,    G_l = h (r_{k+l} - q_{k+l}) + exp(-beta h) sg(G_{l+1})
+
+    where ``Y`` is the bootstrap of :func:`windowed_martingale_target` and ``sg`` stops the gradient, so
+    term ``l`` carries the gradient of ``q`` at step ``l`` only. ``G_0`` has the value of
+    :func:`windowed_martingale_target`. The test function ``dq_{k+l}/dpsi`` then multiplies only the
+    increments after step ``l``, which it is independent of: the estimator is unbiased (as
+    ``"window_start"``) and uses a test function at every step of the window (as ``"window"``).
+
+    :param reward_rates: ``(B, L)`` reward rates ``r``
+    :param advantage_rates: ``(B, L)`` advantage rates ``q`` of the taken actions, with their gradients
+    :param mask: ``(B, L)`` 1.0 for valid steps; each row is a run of ones then zeros
+    :param bootstrap_values: ``(B,)`` value of the state after the last valid step
+    :param terminated: ``(B,)`` 1.0 where the last valid step is a termination
+    :param terminal_rewards: ``(B,)`` terminal payoff ``g`` at a termination
+    :param dt: step size ``h`` in seconds
+    :param discount_rate: discount rate ``beta`` (per second)
+    :return: ``(B, L)`` targets ``G_l``; entries past a window's end hold ``Y`` and are to be masked
+    """
+    step_discount = math.exp(-discount_rate * dt)
+    tail = th.where(terminated > 0.5, terminal_rewards, bootstrap_values)
+    targets = []
+    for step in reversed(range(reward_rates.shape[1])):
+        increment = (reward_rates[:, step] - advantage_rates[:, step]) * dt
+        target = th.where(mask[:, step] > 0.5, increment + step_discount * tail.detach(), tail)
+        targets.append(target)
+        tail = target
+    return th.stack(targets[::-1], dim=1)
 
 
 def restrict_advantage_gradient(advantage_rates: th.Tensor, advantage_gradient: str) -> th.Tensor:
     """
-    Choose the test function of the advantage-rate update.
+    Choose the test function of the advantage-rate update in the full-window target.
 
     - ``"window_start"``: the martingale orthogonality condition with the test function
       ``d q_psi(t, x_t, a_t) / d psi`` of Section 4 (the paper's update of ``psi``): only ``q`` at the
       window's first step carries a gradient, the later ones enter the target as values;
-    - ``"window"``: the gradient of ``L_M`` through every ``q`` of the window (Algorithm 1 read literally).
+    - ``"window"``: the gradient of ``L_M`` through every ``q`` of the window (Algorithm 1 read literally);
+    - ``"tail"``: as ``"window_start"`` in the full-window target; the later steps' test functions
+      enter through the tail sub-windows of :func:`tail_martingale_targets`.
 
-    Both coincide for one-step windows.
+    All coincide for one-step windows.
 
     :param advantage_rates: ``(B, L)`` advantage rates of the window's steps
-    :param advantage_gradient: ``"window_start"`` or ``"window"``
+    :param advantage_gradient: one of :data:`ADVANTAGE_GRADIENTS`
     """
     if advantage_gradient == "window":
         return advantage_rates

@@ -22,6 +22,7 @@ from sb3_ct.common.integral_return import IntegralReturnAccumulator
 from sb3_ct.common.martingale import ADVANTAGE_GRADIENTS
 
 WindowLength = int | tuple[int, int]
+HORIZON_BOOTSTRAPS = ("value", "payoff")
 
 
 def resolve_dt(env: VecEnv | None, dt: float | None, algorithm: str) -> float | None:
@@ -93,6 +94,9 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
         seed: int | None,
         device: th.device | str,
         sde_support: bool = False,
+        critic_warmup_steps: int = 0,
+        policy_delay: int = 1,
+        horizon_bootstrap: str = "value",
     ):
         name = type(self).__name__
         if not isinstance(env, str) and env is not None:
@@ -106,6 +110,17 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
             raise ValueError(f"advantage_gradient must be one of {ADVANTAGE_GRADIENTS}, got {advantage_gradient!r}.")
         if terminal_weight < 0:
             raise ValueError(f"terminal_weight (alpha) must be >= 0 (paper: 0.002), got {terminal_weight}.")
+        if not (isinstance(critic_warmup_steps, int) and critic_warmup_steps >= 0):
+            raise ValueError(
+                f"critic_warmup_steps is a number of gradient steps (an int >= 0, 0 for none), got {critic_warmup_steps!r}."
+            )
+        if not (isinstance(policy_delay, int) and policy_delay >= 1):
+            raise ValueError(f"policy_delay must be an int >= 1 (1: an actor step after every critic step), got {policy_delay!r}.")
+        if horizon_bootstrap not in HORIZON_BOOTSTRAPS:
+            raise ValueError(
+                f"horizon_bootstrap must be one of {HORIZON_BOOTSTRAPS}, got {horizon_bootstrap!r}: 'value' bootstraps "
+                "a window cut by a time limit with the target value network, 'payoff' with the terminal payoff g(x_T)."
+            )
         super().__init__(
             policy,
             env,
@@ -135,6 +150,9 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
         self.discount_rate = float(discount_rate)
         self.terminal_weight = float(terminal_weight)
         self.advantage_gradient = advantage_gradient
+        self.critic_warmup_steps = critic_warmup_steps
+        self.policy_delay = policy_delay
+        self.horizon_bootstrap = horizon_bootstrap
         self.dt = resolve_dt(self.env, dt, name)
         self.window_length = window_length
         self.window_time = window_time
@@ -222,8 +240,36 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
         """Draw ``L`` and sample ``batch_size`` windows of ``L`` steps and ``batch_size`` episode ends."""
         window_length = self.draw_window_length()
         windows = self.replay_buffer.sample_windows(batch_size, window_length, env=self._vec_normalize_env)
+        if self.horizon_bootstrap == "payoff":
+            # The observation carries time, so a time limit at T is the problem's end: V(T, x) = g(x)
+            windows = windows._replace(terminated=th.clamp(windows.terminated + windows.truncated, max=1.0))
         terminal = self.replay_buffer.sample_terminal(batch_size, env=self._vec_normalize_env)
         return window_length, windows, terminal
+
+    def _actor_step_due(self) -> bool:
+        """Whether this gradient step (``self._n_updates``, counted from 1) also updates the actor."""
+        steps_after_warmup = self._n_updates - self.critic_warmup_steps
+        return steps_after_warmup > 0 and steps_after_warmup % self.policy_delay == 0
+
+    def _tail_loss(self, value_net: th.nn.Module, windows: WindowSamples, tail_targets: th.Tensor) -> th.Tensor:
+        """
+        The later tail sub-windows' part of the ``"tail"`` estimator:
+        ``mean_batch sum_{1 <= l < n} (sg V(x_{k+l}) - G_l)^2`` with ``G_l`` of
+        :func:`~sb3_ct.common.martingale.tail_martingale_targets`.
+
+        ``V`` at the later states is a baseline without gradient: a short tail has the variance of a
+        one-step target, so ``theta`` learns from the full window (``l = 0``, in ``L_M``) alone.
+
+        :return: the loss, 0 for one-step windows
+        """
+        batch, length = windows.mask.shape
+        if length == 1:
+            return th.zeros((), device=self.device)
+        later_states = windows.observations[:, 1:].reshape(batch * (length - 1), *windows.observations.shape[2:])
+        with th.no_grad():
+            later_values = value_net(later_states).reshape(batch, length - 1)
+        residuals = (later_values - tail_targets[:, 1:]) * windows.mask[:, 1:]
+        return (residuals**2).sum(dim=1).mean()
 
     def _value_losses(
         self, value_net: th.nn.Module, start_states: th.Tensor, target: th.Tensor, terminal: TerminalSamples | None

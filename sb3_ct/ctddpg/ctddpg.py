@@ -15,7 +15,11 @@ from stable_baselines3.common.utils import polyak_update
 from stable_baselines3.td3.policies import Actor
 
 from sb3_ct.common.buffers import WindowSamples
-from sb3_ct.common.martingale import restrict_advantage_gradient, windowed_martingale_target
+from sb3_ct.common.martingale import (
+    restrict_advantage_gradient,
+    tail_martingale_targets,
+    windowed_martingale_target,
+)
 from sb3_ct.common.off_policy import ContinuousTimeAlgorithm, WindowLength
 from sb3_ct.common.policies import ValueNetwork, frozen
 from sb3_ct.ctddpg.lq_policies import LinearQuadraticPolicy
@@ -24,6 +28,9 @@ from sb3_ct.ctddpg.policies import AdvantageValueCritic, CTDDPGPolicy, MlpPolicy
 SelfCTDDPG = TypeVar("SelfCTDDPG", bound="CTDDPG")
 
 DEFAULT_EXPLORATION_STD = 0.1
+DEFAULT_CRITIC_WARMUP_STEPS = 500
+# a scaled action beyond this is counted as at the bound (tanh' < 0.02)
+SATURATION_THRESHOLD = 0.99
 
 
 class CTDDPG(ContinuousTimeAlgorithm):
@@ -67,8 +74,18 @@ class CTDDPG(ContinuousTimeAlgorithm):
     :param terminal_weight: weight ``alpha`` of the terminal value constraint ``(V(x_T) - g(x_T))^2``
     :param advantage_gradient: which advantage rates of a window carry the gradient of the critic
         loss: ``"window_start"`` (default, the test function ``dq(t, x_t, a_t)/dpsi`` of the paper's
-        Section 4 update) or ``"window"`` (through every step of the window, Algorithm 1 read literally;
-        unstable in our runs when window lengths vary, see docs/results.md)
+        Section 4 update), ``"window"`` (through every step of the window, Algorithm 1 read literally;
+        biased where the diffusion depends on the action, and unstable in our runs when window lengths
+        vary) or ``"tail"`` (every step's test function against the increments after it, over the
+        tail sub-windows of each window: unbiased, see docs/ctddpg.md)
+    :param critic_warmup_steps: gradient steps that train the critic alone before the actor's first
+        step. Until the advantage network's action slope is fitted it is noise, and an actor that
+        follows it can drive its tanh into saturation, where it stays (see docs/results.md)
+    :param policy_delay: the actor is updated once every ``policy_delay`` critic updates (TD3's delay)
+    :param horizon_bootstrap: what a window cut by a time limit bootstraps with: ``"value"`` (the
+        target value network at ``x_T``, the paper's) or ``"payoff"`` (the terminal payoff ``g(x_T)``,
+        exact where the time limit is the problem's horizon ``T`` and the observation carries time,
+        as in the package's envs)
     :param dt: step size ``h`` in seconds; overrides the env's ``dt``
     :param stats_window_size: Window size for the rollout logging, specifying the number of episodes
         to average the reported returns over
@@ -109,6 +126,9 @@ class CTDDPG(ContinuousTimeAlgorithm):
         discount_rate: float = 0.8,
         terminal_weight: float = 0.002,
         advantage_gradient: str = "window_start",
+        critic_warmup_steps: int = DEFAULT_CRITIC_WARMUP_STEPS,
+        policy_delay: int = 1,
+        horizon_bootstrap: str = "value",
         dt: float | None = None,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
@@ -143,6 +163,9 @@ class CTDDPG(ContinuousTimeAlgorithm):
             verbose=verbose,
             seed=seed,
             device=device,
+            critic_warmup_steps=critic_warmup_steps,
+            policy_delay=policy_delay,
+            horizon_bootstrap=horizon_bootstrap,
         )
         self.action_noise = self._make_action_noise(action_noise)
         if _init_setup_model:
@@ -183,18 +206,21 @@ class CTDDPG(ContinuousTimeAlgorithm):
 
     def martingale_target(self, windows: WindowSamples, start_policy_actions: th.Tensor) -> th.Tensor:
         """
-        Target of ``V(x_k)`` in the martingale loss (Algorithm 1), differentiable in ``psi``.
+        Target of ``V(x_k)`` in the martingale loss (Algorithm 1), differentiable in ``psi``; with
+        ``advantage_gradient="tail"``, the targets ``G_l`` of every tail sub-window.
 
         :param windows: the sampled windows
         :param start_policy_actions: ``mu_phi`` at the window starts
-        :return: ``(B,)`` targets
+        :return: ``(B,)`` targets, or ``(B, L)`` tail targets whose column 0 is the window's target
         """
         assert self.dt is not None
         with th.no_grad():
             bootstrap_values = self.value_target(windows.next_observations)
-        return windowed_martingale_target(
+        advantage_rates = self._advantage_rates(windows, start_policy_actions)
+        target_of = tail_martingale_targets if self.advantage_gradient == "tail" else windowed_martingale_target
+        return target_of(
             windows.rewards,
-            restrict_advantage_gradient(self._advantage_rates(windows, start_policy_actions), self.advantage_gradient),
+            restrict_advantage_gradient(advantage_rates, self.advantage_gradient),
             windows.mask,
             bootstrap_values,
             windows.terminated,
@@ -203,11 +229,29 @@ class CTDDPG(ContinuousTimeAlgorithm):
             discount_rate=self.discount_rate,
         )
 
+    def _policy_actions(self, states: th.Tensor) -> tuple[th.Tensor, th.Tensor | None]:
+        """``mu_phi(x)`` and, for a tanh-squashed actor, its pre-tanh output (else ``None``)."""
+        squash = self.actor.mu[-1] if isinstance(getattr(self.actor, "mu", None), th.nn.Sequential) else None
+        if not isinstance(squash, th.nn.Tanh):
+            return self.actor(states), None
+        pre_tanh = self.actor.mu[:-1](self.actor.extract_features(states, self.actor.features_extractor))
+        return squash(pre_tanh), pre_tanh
+
     def train(self, gradient_steps: int, batch_size: int = 256) -> None:
         assert self.dt is not None
         self.policy.set_training_mode(True)
         self._update_learning_rate([self.actor.optimizer, self.critic.optimizer])
-        logs: dict[str, list[float]] = {"martingale_loss": [], "terminal_loss": [], "actor_loss": [], "window_length": []}
+        logs: dict[str, list[float]] = {
+            "martingale_loss": [],
+            "terminal_loss": [],
+            "actor_loss": [],
+            "window_length": [],
+            "actions_at_bound": [],
+            "pre_tanh_abs_mean": [],
+            "inward_slope_at_bound": [],
+        }
+        if self.advantage_gradient == "tail":
+            logs["tail_loss"] = []
 
         for _ in range(gradient_steps):
             self._n_updates += 1
@@ -215,31 +259,52 @@ class CTDDPG(ContinuousTimeAlgorithm):
             states = windows.observations[:, 0]
             # mu_phi(x_k) serves the critic's re-centring (detached) and the actor step: the critic
             # update does not change phi
-            policy_actions = self.actor(states)
+            policy_actions, pre_tanh = self._policy_actions(states)
 
-            # Critic: L_M + alpha L_C on (psi, theta)
+            # Critic: L_M + alpha L_C on (psi, theta)                        (Algorithm 1)
             target = self.martingale_target(windows, policy_actions)
+            tail_loss = None
+            if self.advantage_gradient == "tail":
+                tail_loss = self._tail_loss(self.critic.value, windows, target)
+                target = target[:, 0]
             martingale_loss, terminal_loss = self._value_losses(self.critic.value, states, target, terminal)
             critic_loss = martingale_loss + self.terminal_weight * terminal_loss
+            if tail_loss is not None:
+                critic_loss = critic_loss + tail_loss
+                logs["tail_loss"].append(tail_loss.item())
             self._check_finite(critic_loss, "critic loss (martingale + terminal)")
             self.critic.optimizer.zero_grad()
             critic_loss.backward()
             self.critic.optimizer.step()
 
-            # Actor: maximize h * mean qbar_psi(x, mu_phi(x)) with the critic frozen; freezing its
-            # parameters also skips their gradients in this backward pass
-            with frozen(self.critic.advantage):
-                actor_loss = -self.dt * self.critic.advantage_rate(states, policy_actions).mean()
-                self._check_finite(actor_loss, "actor loss")
-                self.actor.optimizer.zero_grad()
-                actor_loss.backward()
-                self.actor.optimizer.step()
+            with th.no_grad():
+                at_bound = policy_actions.abs() > SATURATION_THRESHOLD
+                logs["actions_at_bound"].append(at_bound.float().mean().item())
+                if pre_tanh is not None:
+                    logs["pre_tanh_abs_mean"].append(pre_tanh.abs().mean().item())
+
+            if self._actor_step_due():
+                # Actor: maximize h * mean qbar_psi(x, mu_phi(x)) with the critic frozen; freezing its
+                # parameters also skips their gradients in this backward pass
+                policy_actions.retain_grad()
+                with frozen(self.critic.advantage):
+                    actor_loss = -self.dt * self.critic.advantage_rate(states, policy_actions).mean()
+                    self._check_finite(actor_loss, "actor loss")
+                    self.actor.optimizer.zero_grad()
+                    actor_loss.backward()
+                    self.actor.optimizer.step()
+                logs["actor_loss"].append(actor_loss.item())
+                if at_bound.any():
+                    # the critic's action slope d qbar / d a is -grad / h up to a positive factor: does it
+                    # point back into the box where the actor is stuck at the bound?
+                    assert policy_actions.grad is not None
+                    inward = (policy_actions.grad * policy_actions.sign() > 0)[at_bound]
+                    logs["inward_slope_at_bound"].append(inward.float().mean().item())
 
             polyak_update(self.critic.value.parameters(), self.value_target.parameters(), self.tau)
 
             logs["martingale_loss"].append(martingale_loss.item())
             logs["terminal_loss"].append(terminal_loss.item())
-            logs["actor_loss"].append(actor_loss.item())
             logs["window_length"].append(window_length)
 
         logs["critic_loss"] = [

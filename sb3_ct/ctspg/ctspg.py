@@ -12,7 +12,11 @@ from stable_baselines3.common.utils import polyak_update
 from stable_baselines3.sac.policies import Actor as GaussianActor
 
 from sb3_ct.common.buffers import WindowSamples
-from sb3_ct.common.martingale import restrict_advantage_gradient, windowed_martingale_target
+from sb3_ct.common.martingale import (
+    restrict_advantage_gradient,
+    tail_martingale_targets,
+    windowed_martingale_target,
+)
 from sb3_ct.common.off_policy import ContinuousTimeAlgorithm, WindowLength
 from sb3_ct.common.policies import ValueNetwork, frozen
 from sb3_ct.ctddpg.policies import AdvantageValueCritic
@@ -40,7 +44,11 @@ class CTSPG(ContinuousTimeAlgorithm):
 
     Parameters shared with :class:`~sb3_ct.ctddpg.CTDDPG` are documented there; in addition:
 
-    :param advantage_gradient: ``"window_start"`` (default) or ``"window"``, as CT-DDPG's
+    :param advantage_gradient: ``"window_start"`` (default), ``"window"`` or ``"tail"``, as CT-DDPG's
+    :param critic_warmup_steps: gradient steps of the critic alone before the policy's first step
+        (default 0 here: the entropy term keeps the Gaussian policy from saturating; see CT-DDPG's)
+    :param policy_delay: the policy is updated once every ``policy_delay`` critic updates
+    :param horizon_bootstrap: ``"value"`` or ``"payoff"``, as CT-DDPG's
     :param temperature: entropy temperature ``gamma`` (paper: 0.1)
     :param n_action_samples: actions per state ``n`` in the consistency penalty (paper: 20)
     :param consistency_weight: weight of the consistency penalty in the critic loss
@@ -72,6 +80,9 @@ class CTSPG(ContinuousTimeAlgorithm):
         discount_rate: float = 0.8,
         terminal_weight: float = 0.002,
         advantage_gradient: str = "window_start",
+        critic_warmup_steps: int = 0,
+        policy_delay: int = 1,
+        horizon_bootstrap: str = "value",
         temperature: float = 0.1,
         n_action_samples: int = 20,
         consistency_weight: float = 1.0,
@@ -115,6 +126,9 @@ class CTSPG(ContinuousTimeAlgorithm):
             verbose=verbose,
             seed=seed,
             device=device,
+            critic_warmup_steps=critic_warmup_steps,
+            policy_delay=policy_delay,
+            horizon_bootstrap=horizon_bootstrap,
         )
         self.temperature = float(temperature)
         self.n_action_samples = int(n_action_samples)
@@ -123,14 +137,18 @@ class CTSPG(ContinuousTimeAlgorithm):
             self._setup_model()
 
     def martingale_target(self, windows: WindowSamples) -> th.Tensor:
-        """Target of ``V(x_k)`` in the martingale loss, with ``q_psi`` of the taken actions (differentiable)."""
+        """
+        Target of ``V(x_k)`` in the martingale loss, with ``q_psi`` of the taken actions (differentiable);
+        ``(B, L)`` tail targets with ``advantage_gradient="tail"``, as CT-DDPG's.
+        """
         assert self.dt is not None
         batch, length = windows.mask.shape
         obs = windows.observations.reshape(batch * length, *windows.observations.shape[2:])
         q_taken = self.critic.advantage_rate(obs, windows.actions.reshape(batch * length, -1)).reshape(batch, length)
         with th.no_grad():
             bootstrap_values = self.value_target(windows.next_observations)
-        return windowed_martingale_target(
+        target_of = tail_martingale_targets if self.advantage_gradient == "tail" else windowed_martingale_target
+        return target_of(
             windows.rewards,
             restrict_advantage_gradient(q_taken, self.advantage_gradient),
             windows.mask,
@@ -173,31 +191,38 @@ class CTSPG(ContinuousTimeAlgorithm):
 
             # Critic: L_M + alpha L_C + consistency penalty on (psi, theta)
             target = self.martingale_target(windows)
+            tail_loss = th.zeros((), device=self.device)
+            if self.advantage_gradient == "tail":
+                tail_loss = self._tail_loss(self.critic.value, windows, target)
+                target = target[:, 0]
             martingale_loss, terminal_loss = self._value_losses(self.critic.value, states, target, terminal)
             penalty = self.consistency_penalty(states)
-            critic_loss = martingale_loss + self.terminal_weight * terminal_loss + self.consistency_weight * penalty
+            critic_loss = (
+                martingale_loss + tail_loss + self.terminal_weight * terminal_loss + self.consistency_weight * penalty
+            )
             self._check_finite(critic_loss, "critic loss (martingale + terminal + consistency)")
             self.critic.optimizer.zero_grad()
             critic_loss.backward()
             self.critic.optimizer.step()
 
             # Policy towards exp(q / gamma): minimize h E[gamma log pi - q], critic frozen
-            with frozen(self.critic.advantage):
-                actions, log_prob = self.actor.action_log_prob(states)
-                q_values = self.critic.advantage_rate(states, actions)
-                actor_loss = self.dt * (self.temperature * log_prob - q_values).mean()
-                self._check_finite(actor_loss, "actor loss")
-                self.actor.optimizer.zero_grad()
-                actor_loss.backward()
-                self.actor.optimizer.step()
+            if self._actor_step_due():
+                with frozen(self.critic.advantage):
+                    actions, log_prob = self.actor.action_log_prob(states)
+                    q_values = self.critic.advantage_rate(states, actions)
+                    actor_loss = self.dt * (self.temperature * log_prob - q_values).mean()
+                    self._check_finite(actor_loss, "actor loss")
+                    self.actor.optimizer.zero_grad()
+                    actor_loss.backward()
+                    self.actor.optimizer.step()
+                logs["actor_loss"].append(actor_loss.item())
+                logs["entropy"].append(-log_prob.mean().item())
 
             polyak_update(self.critic.value.parameters(), self.value_target.parameters(), self.tau)
 
             logs["martingale_loss"].append(martingale_loss.item())
             logs["terminal_loss"].append(terminal_loss.item())
             logs["consistency_penalty"].append(penalty.item())
-            logs["actor_loss"].append(actor_loss.item())
-            logs["entropy"].append(-log_prob.mean().item())
             logs["window_length"].append(window_length)
         self._record_train_logs(logs)
 

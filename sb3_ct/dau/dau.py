@@ -12,7 +12,7 @@ from stable_baselines3.common.preprocessing import get_action_dim
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
 
 from sb3_ct.common.schedules import StepScaledSchedule
-from sb3_ct.ctddpg.ctddpg import CTDDPG
+from sb3_ct.ctddpg.ctddpg import CTDDPG, DEFAULT_CRITIC_WARMUP_STEPS
 from sb3_ct.ctddpg.policies import CTDDPGPolicy
 
 SelfDAU = TypeVar("SelfDAU", bound="DAU")
@@ -65,6 +65,9 @@ class DAU(CTDDPG):
         lr_scaling: Literal["dt"] | None = None,
         discount_rate: float = 0.8,
         terminal_weight: float = 0.002,
+        critic_warmup_steps: int = DEFAULT_CRITIC_WARMUP_STEPS,
+        policy_delay: int = 1,
+        horizon_bootstrap: str = "value",
         dt: float | None = None,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
@@ -94,6 +97,9 @@ class DAU(CTDDPG):
             window_time=None,
             discount_rate=discount_rate,
             terminal_weight=terminal_weight,
+            critic_warmup_steps=critic_warmup_steps,
+            policy_delay=policy_delay,
+            horizon_bootstrap=horizon_bootstrap,
             dt=dt,
             stats_window_size=stats_window_size,
             tensorboard_log=tensorboard_log,
