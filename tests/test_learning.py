@@ -1,5 +1,6 @@
 """Learning tests: fixed seeds, cheap tasks, loose thresholds."""
 
+import numpy as np
 from stable_baselines3.common.env_util import make_vec_env
 
 from sb3_ct import CTDDPG
@@ -33,3 +34,27 @@ def test_ctddpg_learns_model_agnostic_lq():
     assert before < -1.0
     assert after > -1.0
     assert after > before + 1.0
+
+
+def pendulum_final_return(seed: int, **kwargs) -> float:
+    """Mean integral return of the last 16 training episodes of CT-DDPG on Pendulum (h = 0.05, 16k steps)."""
+    env = make_vec_env("sb3_ct/Pendulum-v1", n_envs=8, seed=seed)
+    model = CTDDPG(
+        "MlpPolicy",
+        env,
+        learning_rate=3e-3,
+        learning_starts=2000,
+        policy_kwargs=dict(net_arch=[64, 64]),
+        seed=seed,
+        **kwargs,
+    )
+    model.learn(16_000)
+    returns = [episode["integral_return"] for episode in model.ep_integral_buffer]
+    return float(np.mean(returns[-16:]))
+
+
+def test_ctddpg_learns_pendulum_on_every_seed():
+    # A regression to all-or-nothing seeds fails here: without the critic warm-up
+    # (critic_warmup_steps=0) seed 1 saturates its actor and stays near -8 (docs/results.md).
+    finals = [pendulum_final_return(seed) for seed in (0, 1, 2)]
+    assert min(finals) > -6.0, finals

@@ -58,3 +58,44 @@ def test_advantage_gradient_test_functions():
         )
         target.sum().backward()
         th.testing.assert_close(q.grad, th.tensor(expected))
+
+
+def test_tail_targets_hand_computed_and_one_gradient_per_term():
+    from sb3_ct.common.martingale import tail_martingale_targets
+
+    h, beta = 0.5, 0.4
+    decay = math.exp(-beta * h)
+    rewards = th.tensor([[1.0, 2.0, 3.0], [4.0, 0.0, 0.0]])
+    q = th.tensor([[0.5, 1.0, -1.0], [1.0, 9.0, 9.0]], requires_grad=True)
+    mask = th.tensor([[1.0, 1.0, 1.0], [1.0, 0.0, 0.0]])
+    bootstrap, terminated, payoff = th.tensor([10.0, 30.0]), th.tensor([0.0, 1.0]), th.tensor([0.0, -7.0])
+    targets = tail_martingale_targets(rewards, q, mask, bootstrap, terminated, payoff, dt=h, discount_rate=beta)
+    last = 4.0 * h + decay * 10.0
+    middle = 1.0 * h + decay * last
+    expected = th.tensor([[0.5 * h + decay * middle, middle, last], [3.0 * h + decay * (-7.0), -7.0, -7.0]])
+    th.testing.assert_close(targets, expected)
+    # G_0 is the full window's target
+    full = windowed_martingale_target(rewards, q, mask, bootstrap, terminated, payoff, dt=h, discount_rate=beta)
+    th.testing.assert_close(targets[:, 0], full)
+    # term l carries the gradient of q_l alone: d G_l / d q_j = -h [j == l] on valid steps
+    for step in range(3):
+        (grad,) = th.autograd.grad(targets[0, step], q, retain_graph=True)
+        th.testing.assert_close(grad[0], th.tensor([-h if j == step else 0.0 for j in range(3)]))
+
+
+def test_tail_mode_keeps_only_the_window_start_gradient_in_the_full_target():
+    from sb3_ct.common.martingale import restrict_advantage_gradient
+
+    q = th.tensor([[0.3, 0.1, -0.2]], requires_grad=True)
+    target = windowed_martingale_target(
+        th.zeros(1, 3),
+        restrict_advantage_gradient(q, "tail"),
+        th.ones(1, 3),
+        th.zeros(1),
+        th.zeros(1),
+        th.zeros(1),
+        dt=0.1,
+        discount_rate=0.0,
+    )
+    target.sum().backward()
+    th.testing.assert_close(q.grad, th.tensor([[-0.1, 0.0, 0.0]]))

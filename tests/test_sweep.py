@@ -185,3 +185,37 @@ def test_final_performance_averages_the_last_episodes_then_the_seeds():
     assert "| ctddpg | **10.00 ± 0.71 (n=2)** |" in markdown and "| ddpg | 9.00 ± 0.71 (n=2) |" in markdown
     with pytest.raises(ValueError, match="fraction"):
         final_performance(pd.DataFrame(rows), fraction=0.0)
+
+
+def test_robustness_counts_successes_and_times_to_the_threshold():
+    from sb3_ct.plotting import robustness, robustness_markdown
+
+    rows = []
+    # seed 0 climbs from -10 by 1 per episode and ends at -1; seed 1 stays at -8
+    for seed, returns in ((0, [-10.0 + episode for episode in range(10)]), (1, [-8.0] * 10)):
+        for episode, value in enumerate(returns, start=1):
+            rows.append(
+                dict(algorithm="ctddpg", task="t", h=0.1, sigma=0.0, seed=seed, episode=episode,
+                     env_steps=100 * episode, wall_seconds=2.0 * episode, integral_return=value)
+            )  # fmt: skip
+    table = pd.DataFrame(rows)
+    row = robustness(table, threshold=-5.0, fraction=0.2, smoothing=2).iloc[0]
+    assert (row.n, row.successes, row.reached) == (2, 1, 1)
+    assert row["min"] == pytest.approx(-8.0) and row["mean"] == pytest.approx((-1.5 + -8.0) / 2)
+    # seed 0 scores -10 + (episode - 1): the moving average of 2 first reaches -5 at episode 7 ((-5 + -4) / 2)
+    assert row.experience_seconds == pytest.approx(700 * 0.1) and row.wall_seconds == pytest.approx(14.0)
+    assert "| t | 0.1 | 0 | ctddpg | 1/2 |" in robustness_markdown(table, threshold=-5.0)
+
+
+def test_only_runs_a_part_of_the_sweep(tmp_path):
+    from sb3_ct.sweep import select_cells
+
+    spec = SweepSpec.from_dict({**SPEC, "step_sizes": ["native", "x0.2"], "seeds": [0, 1, 2]})
+    part = select_cells(spec, ["algorithm=ctddpg", "seed=0,2", "h=0.01"])  # Pendulum's 0.05 x 0.2 matches 0.01
+    tasks = ["sb3_ct/ModelAgnosticLQ-v0", "sb3_ct/Pendulum-v1"]  # the LQ task's native h is 0.01
+    assert {(cell.task, cell.algorithm, cell.seed) for cell in part.cells} == {
+        (task, "ctddpg", seed) for task in tasks for seed in (0, 2)
+    }
+    assert {round(cell.h, 9) for cell in part.cells} == {0.01}
+    with pytest.raises(ValueError, match="FIELD=VALUE"):
+        select_cells(spec, ["algo=ctddpg"])

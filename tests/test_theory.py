@@ -12,9 +12,10 @@ import torch as th
 
 from sb3_ct import CTDDPG
 from sb3_ct.common.callbacks import GradientNoiseRatioCallback, noise_to_signal_ratio, value_gradient_samples
+from sb3_ct.common.martingale import restrict_advantage_gradient, tail_martingale_targets, windowed_martingale_target
 from sb3_ct.ctddpg.lq_policies import LinearQuadraticPolicy
 from sb3_ct.envs import LQVecEnv
-from sb3_ct.envs.lq import MODEL_AWARE
+from sb3_ct.envs.lq import MODEL_AWARE, LQProblem
 
 DELTA = 0.1  # window duration L h
 
@@ -70,3 +71,65 @@ def test_nsr_helpers_and_callback():
     timesteps = [step for step, _, _ in callback.history]
     assert timesteps == sorted(timesteps) and timesteps[0] > model.learning_starts
     assert callback.moving_average == pytest.approx(callback.history[-1][2])
+
+
+def model_aware_windows(n_windows: int, h: float, window_length: int, exploration: float, seed: int):
+    """
+    Windows of the model-aware SDE ``dX = a (B dt + D dW)`` under ``a = a*(t, x) + exploration * N(0, 1)``,
+    with the exact optimal value ``V`` at every state and three features of ``q``: with
+    ``u = a - a*``, ``-D^2 k2(t) u^2`` (the true ``q`` is exactly this: ``p = (1, 0, 0)``), ``u`` and the
+    curvature term ``u^2 x``. Holding ``a`` over a step makes the Euler step exact.
+    """
+    rng = np.random.default_rng(seed)
+    problem = LQProblem(**MODEL_AWARE, beta=0.0, T=1.0)
+    starts = rng.integers(0, round(1.0 / h) - window_length + 1, size=n_windows)
+    times = (starts[:, None] + np.arange(window_length + 1)) * h
+    states = np.empty((n_windows, window_length + 1))
+    actions = np.empty((n_windows, window_length))
+    states[:, 0] = rng.uniform(-1.0, 2.0, size=n_windows)
+    for step in range(window_length):
+        actions[:, step] = problem.optimal_action(times[:, step], states[:, step]) + exploration * rng.standard_normal(
+            n_windows
+        )
+        noise = np.sqrt(h) * rng.standard_normal(n_windows)
+        states[:, step + 1] = states[:, step] + actions[:, step] * (problem.B * h + problem.D * noise)
+    gap = actions - problem.optimal_action(times[:, :-1], states[:, :-1])
+    k2 = problem.riccati(times[:, :-1])[..., 0]
+    features = np.stack([-(problem.D**2) * k2 * gap**2, gap, gap**2 * states[:, :-1]], axis=-1)
+    return th.tensor(features), th.tensor(problem.value(times, states))
+
+
+def fixed_point(features: th.Tensor, values: th.Tensor, h: float, advantage_gradient: str) -> np.ndarray:
+    """The parameters ``p`` of ``q = features @ p`` where the estimator's gradient vanishes (it is affine in ``p``)."""
+    n_windows, window_length, n_features = features.shape
+    mask = th.ones(n_windows, window_length, dtype=th.float64)
+    zeros = th.zeros(n_windows, dtype=th.float64)
+    rewards = th.zeros(n_windows, window_length, dtype=th.float64)
+
+    def gradient(p: th.Tensor) -> th.Tensor:
+        p = p.clone().requires_grad_(True)
+        q = restrict_advantage_gradient(features @ p, advantage_gradient)
+        if advantage_gradient == "tail":
+            targets = tail_martingale_targets(rewards, q, mask, values[:, -1], zeros, zeros, dt=h, discount_rate=0.0)
+            loss = ((values[:, :-1] - targets) ** 2).sum(dim=1).mean()
+        else:
+            target = windowed_martingale_target(rewards, q, mask, values[:, -1], zeros, zeros, dt=h, discount_rate=0.0)
+            loss = ((values[:, 0] - target) ** 2).mean()
+        return th.autograd.grad(loss, p)[0]
+
+    offset = gradient(th.zeros(n_features, dtype=th.float64))
+    basis = th.eye(n_features, dtype=th.float64)
+    jacobian = th.stack([gradient(basis[i]) - offset for i in range(n_features)], dim=1)
+    return th.linalg.solve(jacobian, -offset).numpy()
+
+
+def test_tail_estimator_is_unbiased_where_the_full_window_gradient_is_not():
+    # The diffusion D a depends on the action, so the later steps' test functions of "window" correlate
+    # with the increments before them. Seen (seed 0, 400k windows): window p = (2.14, -0.00, 0.08),
+    # tail (0.84, -0.00, -0.01); seeds 1 and 2 give tail p1 = 0.93 and 0.99, window 2.16 and 2.23.
+    h = 0.01
+    features, values = model_aware_windows(400_000, h, window_length=10, exploration=2.0, seed=0)
+    window = fixed_point(features, values, h, "window")
+    tail = fixed_point(features, values, h, "tail")
+    assert abs(tail[0] - 1.0) < 0.3 and np.all(np.abs(tail[1:]) < 0.05)
+    assert window[0] > 1.8 and window[2] > 0.05

@@ -115,7 +115,9 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
                 f"critic_warmup_steps is a number of gradient steps (an int >= 0, 0 for none), got {critic_warmup_steps!r}."
             )
         if not (isinstance(policy_delay, int) and policy_delay >= 1):
-            raise ValueError(f"policy_delay must be an int >= 1 (1: an actor step after every critic step), got {policy_delay!r}.")
+            raise ValueError(
+                f"policy_delay must be an int >= 1 (1: an actor step after every critic step), got {policy_delay!r}."
+            )
         if horizon_bootstrap not in HORIZON_BOOTSTRAPS:
             raise ValueError(
                 f"horizon_bootstrap must be one of {HORIZON_BOOTSTRAPS}, got {horizon_bootstrap!r}: 'value' bootstraps "

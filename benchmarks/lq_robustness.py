@@ -1,0 +1,158 @@
+"""
+CT-DDPG on LQ problems with exact solutions, several seeds: the gap to the optimum and where the policy is wrong.
+
+    python benchmarks/lq_robustness.py --problems model_agnostic general_1 general_2 --h 1e-2 1e-3 \
+        --seeds 0 1 2 --variants ctddpg dau --output docs/figures/lq_robustness.csv
+
+Each run trains with the shipped ``zoo_configs/<algo>.yml`` entry of its env (``sb3_ct/ModelAgnosticLQ-v0``
+or ``sb3_ct/LQ-v0``: 8 envs, its ``n_timesteps``), then scores the deterministic policy on 4,096 paths
+against the optimal feedback ``a*(t, x)`` run on the same paths (common random numbers: the difference
+has a small standard error). ``gap`` is the learned policy's integral return minus the optimal one's on
+the Euler grid of ``h`` (0 is optimal). It also prints the policy's error on a grid of ``(t, x)``.
+
+``general_1`` and ``general_2`` are general LQ problems (every coefficient non-zero, a terminal payoff,
+``general_1`` discounted) whose optimal gain and offset vary with time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import torch as th
+import yaml
+from stable_baselines3.common.env_util import make_vec_env
+
+from sb3_ct import CTDDPG, DAU
+from sb3_ct.envs import LQVecEnv
+from sb3_ct.envs.lq import MODEL_AGNOSTIC, LQProblem
+from sb3_ct.envs.lq_vec import evaluate_integral_return
+from sb3_ct.zoo.registration import default_config
+
+# (env ID of the zoo entry, problem coefficients); the optimal gain goes from -1.06 to -3.41 (general_1)
+# and from -2.69 to -1.92 (general_2) over [0, T]
+PROBLEMS: dict[str, tuple[str, dict[str, float]]] = {
+    "model_agnostic": ("sb3_ct/ModelAgnosticLQ-v0", dict(MODEL_AGNOSTIC, beta=0.0)),
+    "general_1": ("sb3_ct/LQ-v0", dict(A=-0.5, B=1.0, C=0.2, D=0.3, Q=1.0, R=0.5, S=0.2, G=2.0, w=0.5, beta=0.5)),
+    "general_2": ("sb3_ct/LQ-v0", dict(A=0.5, B=0.5, C=0.3, D=0.2, Q=0.5, R=0.2, S=-0.1, G=1.0, w=-0.5, beta=0.0)),
+}
+# algorithm, zoo file, settings over the zoo entry
+VARIANTS: dict[str, tuple[type, str, dict[str, Any]]] = {
+    "ctddpg": (CTDDPG, "ctddpg", {}),
+    "ctddpg_no_warmup": (CTDDPG, "ctddpg", dict(critic_warmup_steps=0)),
+    "ctddpg_tail": (CTDDPG, "ctddpg", dict(advantage_gradient="tail")),
+    "ctddpg_payoff": (CTDDPG, "ctddpg", dict(horizon_bootstrap="payoff")),
+    "dau": (DAU, "dau", {}),
+}
+
+
+class OptimalFeedback:
+    """``a*(t, x)`` of an LQ problem, read from the observation ``(x, cos, sin, 1 - t/T)``, with SB3's ``predict``."""
+
+    def __init__(self, problem: LQProblem):
+        self.problem = problem
+
+    def predict(self, obs: np.ndarray, deterministic: bool = True) -> tuple[np.ndarray, None]:
+        t = (1.0 - obs[:, -1]) * self.problem.T
+        return self.problem.optimal_action(t, obs[:, 0]).reshape(-1, 1), None
+
+
+def zoo_entry(config: str, env_id: str) -> dict[str, Any]:
+    entries = yaml.safe_load(default_config(config).read_text())
+    hyperparams = dict(entries[env_id])
+    hyperparams["policy_kwargs"] = eval(hyperparams["policy_kwargs"])  # rl_zoo3's convention
+    if isinstance(hyperparams.get("window_length"), list):
+        hyperparams["window_length"] = tuple(hyperparams["window_length"])
+    for key in ("noise_type", "noise_std"):  # the package's default noise is the entry's (normal, 0.1)
+        hyperparams.pop(key, None)
+    return hyperparams
+
+
+def policy_errors(model: Any, problem: LQProblem, h: float) -> dict[str, float]:
+    """Mean absolute action error and share of wrong signs on a grid of t in [0, T) and x in [-0.5, 1.5]."""
+    times = np.linspace(0.0, problem.T - h, 6)
+    states = np.linspace(-0.5, 1.5, 9)
+    env = LQVecEnv(num_envs=1, h=h, **{key: getattr(problem, key) for key in PROBLEM_KEYS})
+    errors, wrong_sign = [], []
+    for t in times:
+        env._k = round(t / h)
+        features = env._obs()[0, 1:]
+        obs = np.array([[x, *features] for x in states], dtype=np.float32)
+        action, _ = model.predict(obs, deterministic=True)
+        optimal = problem.optimal_action(t, states)
+        errors.append(np.abs(action[:, 0] - optimal))
+        wrong_sign.append(np.sign(action[:, 0]) != np.sign(optimal))
+    return dict(action_error=float(np.mean(errors)), wrong_sign=float(np.mean(wrong_sign)))
+
+
+PROBLEM_KEYS = ("A", "B", "C", "D", "Q", "R", "S", "G", "w", "beta", "T", "x_low", "x_high")
+
+
+def run(problem_name: str, h: float, seed: int, variant: str, n_eval_paths: int = 4096) -> dict[str, Any]:
+    env_id, coefficients = PROBLEMS[problem_name]
+    algorithm, config, settings = VARIANTS[variant]
+    hyperparams = {**zoo_entry(config, env_id), **settings}
+    total = int(hyperparams.pop("n_timesteps"))
+    n_envs = int(hyperparams.pop("n_envs"))
+    policy = hyperparams.pop("policy")
+    hyperparams["discount_rate"] = coefficients["beta"]  # the problem's discount: J* is defined with it
+    env_kwargs = dict(h=h, **({} if problem_name == "model_agnostic" else coefficients))
+    env = make_vec_env(env_id, n_envs=n_envs, seed=seed, env_kwargs=env_kwargs)
+    model = algorithm(policy, env, seed=seed, **hyperparams)
+    start = time.time()
+    model.learn(total)
+    seconds = time.time() - start
+    problem = env.get_attr("problem")[0]
+    paths = {key: getattr(problem, key) for key in PROBLEM_KEYS}
+    learned, _ = evaluate_integral_return(model, LQVecEnv(num_envs=n_eval_paths, h=h, seed=777, **paths))
+    optimal, _ = evaluate_integral_return(OptimalFeedback(problem), LQVecEnv(num_envs=n_eval_paths, h=h, seed=777, **paths))
+    return dict(
+        problem=problem_name,
+        h=h,
+        variant=variant,
+        seed=seed,
+        gap=learned - optimal,
+        learned=learned,
+        optimal_on_paths=optimal,
+        j_star=problem.optimal_value(),
+        seconds=seconds,
+        **policy_errors(model, problem, h),
+    )
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--problems", nargs="+", default=list(PROBLEMS), choices=list(PROBLEMS))
+    parser.add_argument("--h", nargs="+", type=float, default=[1e-2, 1e-3])
+    parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
+    parser.add_argument("--variants", nargs="+", default=["ctddpg", "dau"], choices=list(VARIANTS))
+    parser.add_argument("--output", type=Path, default=None, help="a CSV table, appended to and resumed from")
+    args = parser.parse_args()
+    th.set_num_threads(1)
+    done = pd.read_csv(args.output) if args.output is not None and args.output.is_file() else pd.DataFrame()
+    rows = done.to_dict("records")
+    for problem_name in args.problems:
+        for h in args.h:
+            for variant in args.variants:
+                for seed in args.seeds:
+                    key = (problem_name, h, variant, seed)
+                    if any((r["problem"], r["h"], r["variant"], r["seed"]) == key for r in rows):
+                        continue
+                    rows.append(run(problem_name, h, seed, variant))
+                    print({k: round(v, 4) if isinstance(v, float) else v for k, v in rows[-1].items()}, flush=True)
+                    if args.output is not None:
+                        args.output.parent.mkdir(parents=True, exist_ok=True)
+                        pd.DataFrame(rows).to_csv(f"{args.output}.{os.getpid()}.tmp", index=False)
+                        os.replace(f"{args.output}.{os.getpid()}.tmp", args.output)
+    table = pd.DataFrame(rows)
+    summary = table.groupby(["problem", "h", "variant"])["gap"].agg(["mean", "min", "max", "count"])
+    print(summary.to_string())
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,97 @@
+"""The actor's schedule (critic warm-up, policy delay), its saturation diagnostics, and the horizon bootstrap."""
+
+import numpy as np
+import pandas as pd
+import pytest
+import torch as th
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.logger import configure
+
+from sb3_ct import CTDDPG, CTSPG, DAU
+
+
+def actor_vector(model) -> th.Tensor:
+    return th.nn.utils.parameters_to_vector(model.actor.parameters()).detach().clone()
+
+
+def lq_env(n_envs: int = 2):
+    return make_vec_env("sb3_ct/ModelAgnosticLQ-v0", n_envs=n_envs, seed=0, env_kwargs=dict(h=0.05))
+
+
+@pytest.mark.parametrize("algorithm", [CTDDPG, DAU, CTSPG])
+def test_actor_waits_for_the_critic_warmup(algorithm, tiny_kwargs):
+    # learning_starts=50 of 2 envs, one gradient step per vec step: 2 x 100 - 50 steps -> 75 updates
+    model = algorithm("MlpPolicy", lq_env(), critic_warmup_steps=80, **tiny_kwargs)
+    start = actor_vector(model)
+    critic_start = th.nn.utils.parameters_to_vector(model.critic.parameters()).detach().clone()
+    model.learn(200)
+    assert 0 < model._n_updates <= 80
+    th.testing.assert_close(actor_vector(model), start)  # the actor has not moved ...
+    assert not th.equal(th.nn.utils.parameters_to_vector(model.critic.parameters()), critic_start)  # ... the critic has
+    model.learn(100, reset_num_timesteps=False)  # past the warm-up, the actor learns
+    assert model._n_updates > 80
+    assert not th.equal(actor_vector(model), start)
+
+
+def test_policy_delay_counts_actor_steps(tiny_kwargs):
+    model = CTDDPG("MlpPolicy", lq_env(1), critic_warmup_steps=4, policy_delay=3, **tiny_kwargs)
+    due = []
+    for update in range(1, 14):
+        model._n_updates = update
+        due.append(model._actor_step_due())
+    # steps 1-4 warm up the critic, then every third step moves the actor: 7, 10, 13
+    assert [update for update, is_due in zip(range(1, 14), due, strict=True) if is_due] == [7, 10, 13]
+
+
+@pytest.mark.parametrize(
+    "kwargs,message",
+    [
+        (dict(critic_warmup_steps=-1), "critic_warmup_steps"),
+        (dict(critic_warmup_steps=2.5), "critic_warmup_steps"),
+        (dict(policy_delay=0), "policy_delay"),
+        (dict(horizon_bootstrap="g"), "horizon_bootstrap"),
+        (dict(advantage_gradient="tails"), "advantage_gradient"),
+    ],
+)
+def test_bad_schedule_arguments_say_what_to_do(kwargs, message, tiny_kwargs):
+    with pytest.raises(ValueError, match=message):
+        CTDDPG("MlpPolicy", lq_env(1), **kwargs, **tiny_kwargs)
+
+
+def test_saturation_diagnostics_see_an_actor_at_the_bound(tiny_kwargs, tmp_path):
+    model = CTDDPG("MlpPolicy", lq_env(), critic_warmup_steps=0, **tiny_kwargs)
+    # drive the pre-tanh output far past the bound: every action saturates
+    last = model.actor.mu[-2]
+    with th.no_grad():
+        last.weight.zero_()
+        last.bias.fill_(20.0)
+    policy_actions, pre_tanh = model._policy_actions(th.zeros(3, *model.observation_space.shape))
+    th.testing.assert_close(pre_tanh, th.full((3, 1), 20.0))
+    th.testing.assert_close(policy_actions, model.actor(th.zeros(3, *model.observation_space.shape)))
+    model.set_logger(configure(str(tmp_path), ["csv"]))
+    model.learn(120, log_interval=1)
+    progress = pd.read_csv(tmp_path / "progress.csv")
+    for key in ("train/actions_at_bound", "train/pre_tanh_abs_mean", "train/inward_slope_at_bound"):
+        assert key in progress.columns
+    assert progress["train/actions_at_bound"].dropna().iloc[0] == pytest.approx(1.0)
+    assert progress["train/pre_tanh_abs_mean"].dropna().iloc[0] > 15.0
+    inward = progress["train/inward_slope_at_bound"].dropna()
+    assert ((inward >= 0) & (inward <= 1)).all()
+
+
+@pytest.mark.parametrize("horizon_bootstrap", ["value", "payoff"])
+def test_horizon_bootstrap(horizon_bootstrap, tiny_kwargs):
+    # 4 steps of h = 0.25 per episode: every window that reaches the episode end is cut by the time limit
+    env = make_vec_env("sb3_ct/LQ-v0", n_envs=1, seed=0, env_kwargs=dict(h=0.25, T=1.0, G=1.0, w=3.0))
+    model = CTDDPG("MlpPolicy", env, horizon_bootstrap=horizon_bootstrap, window_length=4, **tiny_kwargs)
+    model.learn(40)
+    np.random.seed(0)
+    _, windows, _ = model._sample_windows_and_terminals(64)
+    reaches_end = windows.truncated > 0
+    assert reaches_end.any()
+    if horizon_bootstrap == "payoff":
+        # the time limit is the problem's end: bootstrap with g(x_T) = -(x_T - 3)^2 < 0, known exactly
+        assert th.all(windows.terminated[reaches_end] == 1.0)
+        assert th.all(windows.terminal_rewards[reaches_end] < 0)
+    else:
+        assert th.all(windows.terminated[reaches_end] == 0.0)
