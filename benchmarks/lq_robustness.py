@@ -47,6 +47,8 @@ VARIANTS: dict[str, tuple[type, str, dict[str, Any]]] = {
     "ctddpg_no_warmup": (CTDDPG, "ctddpg", dict(critic_warmup_steps=0)),
     "ctddpg_tail": (CTDDPG, "ctddpg", dict(advantage_gradient="tail")),
     "ctddpg_payoff": (CTDDPG, "ctddpg", dict(horizon_bootstrap="payoff")),
+    # the exact bootstrap with the paper's terminal weight, in place of the entries' 1.0
+    "ctddpg_payoff_alpha": (CTDDPG, "ctddpg", dict(horizon_bootstrap="payoff", terminal_weight=0.002)),
     "dau": (DAU, "dau", {}),
 }
 
@@ -93,11 +95,13 @@ def policy_errors(model: Any, problem: LQProblem, h: float) -> dict[str, float]:
 PROBLEM_KEYS = ("A", "B", "C", "D", "Q", "R", "S", "G", "w", "beta", "T", "x_low", "x_high")
 
 
-def run(problem_name: str, h: float, seed: int, variant: str, n_eval_paths: int = 4096) -> dict[str, Any]:
+def run(
+    problem_name: str, h: float, seed: int, variant: str, n_timesteps: int | None = None, n_eval_paths: int = 4096
+) -> dict[str, Any]:
     env_id, coefficients = PROBLEMS[problem_name]
     algorithm, config, settings = VARIANTS[variant]
     hyperparams = {**zoo_entry(config, env_id), **settings}
-    total = int(hyperparams.pop("n_timesteps"))
+    total = int(hyperparams.pop("n_timesteps") if n_timesteps is None else n_timesteps)
     n_envs = int(hyperparams.pop("n_envs"))
     policy = hyperparams.pop("policy")
     hyperparams["discount_rate"] = coefficients["beta"]  # the problem's discount: J* is defined with it
@@ -116,6 +120,7 @@ def run(problem_name: str, h: float, seed: int, variant: str, n_eval_paths: int 
         h=h,
         variant=variant,
         seed=seed,
+        n_timesteps=total,
         gap=learned - optimal,
         learned=learned,
         optimal_on_paths=optimal,
@@ -131,6 +136,7 @@ def main() -> None:
     parser.add_argument("--h", nargs="+", type=float, default=[1e-2, 1e-3])
     parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
     parser.add_argument("--variants", nargs="+", default=["ctddpg", "dau"], choices=list(VARIANTS))
+    parser.add_argument("--n-timesteps", type=int, default=None, help="training steps (default: the zoo entry's)")
     parser.add_argument("--output", type=Path, default=None, help="a CSV table, appended to and resumed from")
     args = parser.parse_args()
     th.set_num_threads(1)
@@ -140,17 +146,19 @@ def main() -> None:
         for h in args.h:
             for variant in args.variants:
                 for seed in args.seeds:
-                    key = (problem_name, h, variant, seed)
-                    if any((r["problem"], r["h"], r["variant"], r["seed"]) == key for r in rows):
+                    env_id, _ = PROBLEMS[problem_name]
+                    total = args.n_timesteps or int(zoo_entry(VARIANTS[variant][1], env_id)["n_timesteps"])
+                    key = (problem_name, h, variant, seed, total)
+                    if any((r["problem"], r["h"], r["variant"], r["seed"], r["n_timesteps"]) == key for r in rows):
                         continue
-                    rows.append(run(problem_name, h, seed, variant))
+                    rows.append(run(problem_name, h, seed, variant, total))
                     print({k: round(v, 4) if isinstance(v, float) else v for k, v in rows[-1].items()}, flush=True)
                     if args.output is not None:
                         args.output.parent.mkdir(parents=True, exist_ok=True)
                         pd.DataFrame(rows).to_csv(f"{args.output}.{os.getpid()}.tmp", index=False)
                         os.replace(f"{args.output}.{os.getpid()}.tmp", args.output)
     table = pd.DataFrame(rows)
-    summary = table.groupby(["problem", "h", "variant"])["gap"].agg(["mean", "min", "max", "count"])
+    summary = table.groupby(["problem", "h", "variant", "n_timesteps"])["gap"].agg(["mean", "min", "max", "count"])
     print(summary.to_string())
 
 

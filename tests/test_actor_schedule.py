@@ -95,3 +95,24 @@ def test_horizon_bootstrap(horizon_bootstrap, tiny_kwargs):
         assert th.all(windows.terminal_rewards[reaches_end] < 0)
     else:
         assert th.all(windows.terminated[reaches_end] == 0.0)
+
+
+def saturated_pre_tanh_after_training(pre_tanh_penalty: float, tiny_kwargs) -> float:
+    """Mean |pre-tanh output| after 150 updates of an actor started far past the bound (u = 20)."""
+    model = CTDDPG("MlpPolicy", lq_env(), critic_warmup_steps=0, pre_tanh_penalty=pre_tanh_penalty, **tiny_kwargs)
+    with th.no_grad():
+        model.actor.mu[-2].bias.fill_(20.0)
+    model.learn(200)
+    _, pre_tanh = model._policy_actions(th.as_tensor(model.replay_buffer.observations[:100, 0]))
+    assert pre_tanh is not None
+    return pre_tanh.abs().mean().item()
+
+
+def test_pre_tanh_penalty_brings_a_saturated_actor_back():
+    # tanh'(20) is 0 in float32: the critic's gradient cannot move the actor, only the penalty can
+    # (seen: 19.95 without it, 1.37 with lambda = 1, 4.28 with the default 1e-3)
+    tiny_kwargs = dict(learning_starts=50, batch_size=32, policy_kwargs=dict(net_arch=[16, 16]), seed=0, learning_rate=1e-2)
+    assert saturated_pre_tanh_after_training(0.0, tiny_kwargs) > 19.0
+    assert saturated_pre_tanh_after_training(1.0, tiny_kwargs) < 15.0
+    with pytest.raises(ValueError, match="pre_tanh_penalty"):
+        CTDDPG("MlpPolicy", lq_env(1), pre_tanh_penalty=-1.0, **tiny_kwargs)

@@ -29,6 +29,7 @@ SelfCTDDPG = TypeVar("SelfCTDDPG", bound="CTDDPG")
 
 DEFAULT_EXPLORATION_STD = 0.1
 DEFAULT_CRITIC_WARMUP_STEPS = 500
+DEFAULT_PRE_TANH_PENALTY = 1e-3
 # a scaled action beyond this is counted as at the bound (tanh' < 0.02)
 SATURATION_THRESHOLD = 0.99
 
@@ -82,6 +83,11 @@ class CTDDPG(ContinuousTimeAlgorithm):
         step. Until the advantage network's action slope is fitted it is noise, and an actor that
         follows it can drive its tanh into saturation, where it stays (see docs/results.md)
     :param policy_delay: the actor is updated once every ``policy_delay`` critic updates (TD3's delay)
+    :param pre_tanh_penalty: weight ``lambda`` of ``h lambda mean(u^2)`` in the actor loss, ``u`` the
+        actor's output before its tanh. Adam moves ``u`` at full speed even where ``tanh'(u)`` makes the
+        critic's gradient vanish, so an actor at the bound drifts to ``|u|`` of 50 or more and cannot come
+        back when the critic's slope turns; the penalty holds ``|u|`` where the two gradients balance
+        (about 3-4 for ``lambda = 1e-3``). 0 turns it off
     :param horizon_bootstrap: what a window cut by a time limit bootstraps with: ``"value"`` (the
         target value network at ``x_T``, the paper's) or ``"payoff"`` (the terminal payoff ``g(x_T)``,
         exact where the time limit is the problem's horizon ``T`` and the observation carries time,
@@ -128,6 +134,7 @@ class CTDDPG(ContinuousTimeAlgorithm):
         advantage_gradient: str = "window_start",
         critic_warmup_steps: int = DEFAULT_CRITIC_WARMUP_STEPS,
         policy_delay: int = 1,
+        pre_tanh_penalty: float = DEFAULT_PRE_TANH_PENALTY,
         horizon_bootstrap: str = "value",
         dt: float | None = None,
         stats_window_size: int = 100,
@@ -167,6 +174,9 @@ class CTDDPG(ContinuousTimeAlgorithm):
             policy_delay=policy_delay,
             horizon_bootstrap=horizon_bootstrap,
         )
+        if not (isinstance(pre_tanh_penalty, (int, float)) and pre_tanh_penalty >= 0):
+            raise ValueError(f"pre_tanh_penalty (lambda) must be a number >= 0, 0 for none, got {pre_tanh_penalty!r}.")
+        self.pre_tanh_penalty = float(pre_tanh_penalty)
         self.action_noise = self._make_action_noise(action_noise)
         if _init_setup_model:
             self._setup_model()
@@ -289,6 +299,8 @@ class CTDDPG(ContinuousTimeAlgorithm):
                 policy_actions.retain_grad()
                 with frozen(self.critic.advantage):
                     actor_loss = -self.dt * self.critic.advantage_rate(states, policy_actions).mean()
+                    if self.pre_tanh_penalty > 0 and pre_tanh is not None:
+                        actor_loss = actor_loss + self.dt * self.pre_tanh_penalty * (pre_tanh**2).mean()
                     self._check_finite(actor_loss, "actor loss")
                     self.actor.optimizer.zero_grad()
                     actor_loss.backward()

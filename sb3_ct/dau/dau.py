@@ -12,7 +12,7 @@ from stable_baselines3.common.preprocessing import get_action_dim
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
 
 from sb3_ct.common.schedules import StepScaledSchedule
-from sb3_ct.ctddpg.ctddpg import CTDDPG, DEFAULT_CRITIC_WARMUP_STEPS
+from sb3_ct.ctddpg.ctddpg import CTDDPG, DEFAULT_CRITIC_WARMUP_STEPS, DEFAULT_PRE_TANH_PENALTY
 from sb3_ct.ctddpg.policies import CTDDPGPolicy
 
 SelfDAU = TypeVar("SelfDAU", bound="DAU")
@@ -67,6 +67,7 @@ class DAU(CTDDPG):
         terminal_weight: float = 0.002,
         critic_warmup_steps: int = DEFAULT_CRITIC_WARMUP_STEPS,
         policy_delay: int = 1,
+        pre_tanh_penalty: float = DEFAULT_PRE_TANH_PENALTY,
         horizon_bootstrap: str = "value",
         dt: float | None = None,
         stats_window_size: int = 100,
@@ -99,6 +100,7 @@ class DAU(CTDDPG):
             terminal_weight=terminal_weight,
             critic_warmup_steps=critic_warmup_steps,
             policy_delay=policy_delay,
+            pre_tanh_penalty=pre_tanh_penalty,
             horizon_bootstrap=horizon_bootstrap,
             dt=dt,
             stats_window_size=stats_window_size,
