@@ -20,9 +20,9 @@ A sweep file::
 ``ddpg_nstep`` is SB3's DDPG with ``n_steps = n_step`` and ``ctspg_window`` is CT-SPG with
 ``L ~ U[2, 10]`` (``ctspg`` has ``L = 1``), the paper's two variants; ``ctddpg_paper`` is CT-DDPG
 with the paper's actor (``critic_warmup_steps=0, pre_tanh_penalty=0``), ``ctddpg_no_penalty`` with
-the critic warm-up alone, and ``ctddpg_tail`` with ``advantage_gradient="tail"``. ``--only FIELD=VALUES`` runs a part of a sweep (a later run of the
-whole sweep skips what that part wrote). Each cell (task, h, sigma,
-algorithm, seed) trains with the hyperparameters of ``zoo_configs/<algo>.yml``
+the critic warm-up alone, and ``ctddpg_tail`` with ``advantage_gradient="tail"``.
+``--only FIELD=VALUES`` runs a part of a sweep (a later run of the whole sweep skips what that part
+wrote). Each cell (task, h, sigma, algorithm, seed) trains with the hyperparameters of ``zoo_configs/<algo>.yml``
 for its task (then ``step_size_hyperparams`` of its step size, then ``hyperparams`` of its algorithm:
 the more specific entry wins) and writes its episodes atomically to ``<output>/cells/<cell>.csv``; a sweep started
 again skips the cells already written. With ``--storage`` (an Optuna storage: a ``.log`` journal
