@@ -101,7 +101,8 @@ def run(
     env_id, coefficients = PROBLEMS[problem_name]
     algorithm, config, settings = VARIANTS[variant]
     hyperparams = {**zoo_entry(config, env_id), **settings}
-    total = int(hyperparams.pop("n_timesteps") if n_timesteps is None else n_timesteps)
+    entry_timesteps = hyperparams.pop("n_timesteps")
+    total = int(entry_timesteps if n_timesteps is None else n_timesteps)
     n_envs = int(hyperparams.pop("n_envs"))
     policy = hyperparams.pop("policy")
     hyperparams["discount_rate"] = coefficients["beta"]  # the problem's discount: J* is defined with it

@@ -20,7 +20,8 @@ A sweep file::
 ``ddpg_nstep`` is SB3's DDPG with ``n_steps = n_step`` and ``ctspg_window`` is CT-SPG with
 ``L ~ U[2, 10]`` (``ctspg`` has ``L = 1``), the paper's two variants; ``ctddpg_paper`` is CT-DDPG
 with the paper's actor (``critic_warmup_steps=0, pre_tanh_penalty=0``), ``ctddpg_no_penalty`` with
-the critic warm-up alone, and ``ctddpg_tail`` with ``advantage_gradient="tail"``.
+the critic warm-up alone, ``ctddpg_no_warmup`` with the pre-tanh penalty alone, and ``ctddpg_tail``
+with ``advantage_gradient="tail"``.
 ``--only FIELD=VALUES`` runs a part of a sweep (a later run of the whole sweep skips what that part
 wrote). Each cell (task, h, sigma, algorithm, seed) trains with the hyperparameters of ``zoo_configs/<algo>.yml``
 for its task (then ``step_size_hyperparams`` of its step size, then ``hyperparams`` of its algorithm:
@@ -56,7 +57,16 @@ import yaml
 from stable_baselines3.common.callbacks import BaseCallback
 
 SB3_ALGORITHMS = ("ddpg", "ddpg_nstep", "sac", "td3")
-PACKAGE_ALGORITHMS = ("ctddpg", "ctddpg_paper", "ctddpg_no_penalty", "ctddpg_tail", "dau", "ctspg", "ctspg_window")
+PACKAGE_ALGORITHMS = (
+    "ctddpg",
+    "ctddpg_paper",
+    "ctddpg_no_penalty",
+    "ctddpg_no_warmup",
+    "ctddpg_tail",
+    "dau",
+    "ctspg",
+    "ctspg_window",
+)
 # Sweep names of an algorithm with settings changed: (the zoo_configs file they read, the settings)
 VARIANTS: dict[str, tuple[str, Callable[[SweepSpec], dict[str, Any]]]] = {
     "ddpg_nstep": ("ddpg", lambda spec: {"n_steps": spec.n_step}),  # the paper's DDPG-TD(L)
@@ -64,6 +74,7 @@ VARIANTS: dict[str, tuple[str, Callable[[SweepSpec], dict[str, Any]]]] = {
     # CT-DDPG's actor as the paper has it: no critic warm-up, no pre-tanh penalty
     "ctddpg_paper": ("ctddpg", lambda spec: {"critic_warmup_steps": 0, "pre_tanh_penalty": 0.0}),
     "ctddpg_no_penalty": ("ctddpg", lambda spec: {"pre_tanh_penalty": 0.0}),  # the critic warm-up alone
+    "ctddpg_no_warmup": ("ctddpg", lambda spec: {"critic_warmup_steps": 0}),  # the pre-tanh penalty alone
     "ctddpg_tail": ("ctddpg", lambda spec: {"advantage_gradient": "tail"}),  # tail sub-window estimator
 }
 SWEEP_KEYS = {

@@ -54,7 +54,8 @@ def pendulum_final_return(seed: int, **kwargs) -> float:
 
 
 def test_ctddpg_learns_pendulum_on_every_seed():
-    # A regression to all-or-nothing seeds fails here: without the critic warm-up
-    # (critic_warmup_steps=0) seed 1 saturates its actor and stays near -8 (docs/results.md).
+    # A regression to all-or-nothing seeds fails here: with the paper's actor (critic_warmup_steps=0,
+    # pre_tanh_penalty=0) seed 1 saturates and stays at -8.47 (docs/results.md). Seen with the
+    # defaults: -5.14, -5.45, -4.97.
     finals = [pendulum_final_return(seed) for seed in (0, 1, 2)]
     assert min(finals) > -6.0, finals
