@@ -49,6 +49,8 @@ VARIANTS: dict[str, tuple[type, str, dict[str, Any]]] = {
     "ctddpg_payoff": (CTDDPG, "ctddpg", dict(horizon_bootstrap="payoff")),
     # the exact bootstrap with the paper's terminal weight, in place of the entries' 1.0
     "ctddpg_payoff_alpha": (CTDDPG, "ctddpg", dict(horizon_bootstrap="payoff", terminal_weight=0.002)),
+    # a window of fixed duration (Theorem 4.3's L h = delta) in place of L ~ U[2, 10]
+    "ctddpg_window_time": (CTDDPG, "ctddpg", dict(window_length=1, window_time=0.05)),
     "dau": (DAU, "dau", {}),
 }
 
