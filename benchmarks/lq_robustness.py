@@ -78,7 +78,10 @@ def zoo_entry(config: str, env_id: str) -> dict[str, Any]:
 
 
 def policy_errors(model: Any, problem: LQProblem, h: float) -> dict[str, float]:
-    """Mean absolute action error and share of wrong signs on a grid of t in [0, T) and x in [-0.5, 1.5]."""
+    """
+    Mean absolute action error and share of wrong signs (where ``|a*| > 0.1``) on a grid of ``t`` in
+    ``[0, T)`` and ``x`` in ``[-0.5, 1.5]``.
+    """
     times = np.linspace(0.0, problem.T - h, 6)
     states = np.linspace(-0.5, 1.5, 9)
     env = LQVecEnv(num_envs=1, h=h, **{key: getattr(problem, key) for key in PROBLEM_KEYS})
@@ -90,8 +93,9 @@ def policy_errors(model: Any, problem: LQProblem, h: float) -> dict[str, float]:
         action, _ = model.predict(obs, deterministic=True)
         optimal = problem.optimal_action(t, states)
         errors.append(np.abs(action[:, 0] - optimal))
-        wrong_sign.append(np.sign(action[:, 0]) != np.sign(optimal))
-    return dict(action_error=float(np.mean(errors)), wrong_sign=float(np.mean(wrong_sign)))
+        # where a* is about 0 its sign says nothing (the model-agnostic problem's x = 0)
+        wrong_sign.append((np.sign(action[:, 0]) != np.sign(optimal))[np.abs(optimal) > 0.1])
+    return dict(action_error=float(np.mean(errors)), wrong_sign=float(np.mean(np.concatenate(wrong_sign))))
 
 
 PROBLEM_KEYS = ("A", "B", "C", "D", "Q", "R", "S", "G", "w", "beta", "T", "x_low", "x_high")
