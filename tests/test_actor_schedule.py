@@ -116,3 +116,17 @@ def test_pre_tanh_penalty_brings_a_saturated_actor_back():
     assert saturated_pre_tanh_after_training(1.0, tiny_kwargs) < 15.0
     with pytest.raises(ValueError, match="pre_tanh_penalty"):
         CTDDPG("MlpPolicy", lq_env(1), pre_tanh_penalty=-1.0, **tiny_kwargs)
+
+
+@pytest.mark.parametrize("algorithm", [CTDDPG, CTSPG])
+def test_tail_estimator_trains_and_logs_its_loss(algorithm, tiny_kwargs, tmp_path):
+    model = algorithm(
+        "MlpPolicy", lq_env(), advantage_gradient="tail", window_length=(2, 4), critic_warmup_steps=10, **tiny_kwargs
+    )
+    start = th.nn.utils.parameters_to_vector(model.critic.advantage.parameters()).detach().clone()
+    model.set_logger(configure(str(tmp_path), ["csv"]))
+    model.learn(300, log_interval=1)
+    assert not th.equal(th.nn.utils.parameters_to_vector(model.critic.advantage.parameters()), start)
+    if algorithm is CTDDPG:
+        tail_loss = pd.read_csv(tmp_path / "progress.csv")["train/tail_loss"].dropna()
+        assert len(tail_loss) > 0 and (tail_loss > 0).all()

@@ -253,25 +253,30 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
         steps_after_warmup = self._n_updates - self.critic_warmup_steps
         return steps_after_warmup > 0 and steps_after_warmup % self.policy_delay == 0
 
-    def _tail_loss(self, value_net: th.nn.Module, windows: WindowSamples, tail_targets: th.Tensor) -> th.Tensor:
+    def _split_tail_targets(
+        self, value_net: th.nn.Module, windows: WindowSamples, targets: th.Tensor
+    ) -> tuple[th.Tensor, th.Tensor]:
         """
-        The later tail sub-windows' part of the ``"tail"`` estimator:
-        ``mean_batch sum_{1 <= l < n} (sg V(x_{k+l}) - G_l)^2`` with ``G_l`` of
-        :func:`~sb3_ct.common.martingale.tail_martingale_targets`.
+        The window-start target of ``L_M`` and, for ``advantage_gradient="tail"``, the later tail
+        sub-windows' part of the estimator, ``mean_batch sum_{1 <= l < n} (sg V(x_{k+l}) - G_l)^2`` with
+        ``G_l`` of :func:`~sb3_ct.common.martingale.tail_martingale_targets`.
 
         ``V`` at the later states is a baseline without gradient: a short tail has the variance of a
         one-step target, so ``theta`` learns from the full window (``l = 0``, in ``L_M``) alone.
 
-        :return: the loss, 0 for one-step windows
+        :param targets: ``(B,)`` window targets, or ``(B, L)`` tail targets in ``"tail"`` mode
+        :return: ``(B,)`` targets of ``V(x_k)`` and the tail loss (0 outside ``"tail"`` mode and for one-step windows)
         """
         batch, length = windows.mask.shape
+        if self.advantage_gradient != "tail":
+            return targets, th.zeros((), device=self.device)
         if length == 1:
-            return th.zeros((), device=self.device)
+            return targets[:, 0], th.zeros((), device=self.device)
         later_states = windows.observations[:, 1:].reshape(batch * (length - 1), *windows.observations.shape[2:])
         with th.no_grad():
             later_values = value_net(later_states).reshape(batch, length - 1)
-        residuals = (later_values - tail_targets[:, 1:]) * windows.mask[:, 1:]
-        return (residuals**2).sum(dim=1).mean()
+        residuals = (later_values - targets[:, 1:]) * windows.mask[:, 1:]
+        return targets[:, 0], (residuals**2).sum(dim=1).mean()
 
     def _value_losses(
         self, value_net: th.nn.Module, start_states: th.Tensor, target: th.Tensor, terminal: TerminalSamples | None

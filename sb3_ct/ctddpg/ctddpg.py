@@ -272,15 +272,12 @@ class CTDDPG(ContinuousTimeAlgorithm):
             policy_actions, pre_tanh = self._policy_actions(states)
 
             # Critic: L_M + alpha L_C on (psi, theta)                        (Algorithm 1)
-            target = self.martingale_target(windows, policy_actions)
-            tail_loss = None
-            if self.advantage_gradient == "tail":
-                tail_loss = self._tail_loss(self.critic.value, windows, target)
-                target = target[:, 0]
+            target, tail_loss = self._split_tail_targets(
+                self.critic.value, windows, self.martingale_target(windows, policy_actions)
+            )
             martingale_loss, terminal_loss = self._value_losses(self.critic.value, states, target, terminal)
-            critic_loss = martingale_loss + self.terminal_weight * terminal_loss
-            if tail_loss is not None:
-                critic_loss = critic_loss + tail_loss
+            critic_loss = martingale_loss + tail_loss + self.terminal_weight * terminal_loss
+            if "tail_loss" in logs:
                 logs["tail_loss"].append(tail_loss.item())
             self._check_finite(critic_loss, "critic loss (martingale + terminal)")
             self.critic.optimizer.zero_grad()
