@@ -23,10 +23,11 @@ with the paper's actor (``critic_warmup_steps=0, pre_tanh_penalty=0``), ``ctddpg
 the critic warm-up alone, ``ctddpg_no_warmup`` with the pre-tanh penalty alone, and ``ctddpg_tail``
 with ``advantage_gradient="tail"``.
 ``--only FIELD=VALUES`` runs a part of a sweep (a later run of the whole sweep skips what that part
-wrote). Each cell (task, h, sigma, algorithm, seed) trains with the hyperparameters of ``zoo_configs/<algo>.yml``
-for its task (then ``step_size_hyperparams`` of its step size, then ``hyperparams`` of its algorithm:
-the more specific entry wins) and writes its episodes atomically to ``<output>/cells/<cell>.csv``; a sweep started
-again skips the cells already written. With ``--storage`` (an Optuna storage: a ``.log`` journal
+wrote), and ``--resume-from TABLE`` counts the cells of a saved ``results.csv`` as done. Each cell
+(task, h, sigma, algorithm, seed) trains with the hyperparameters of ``zoo_configs/<algo>.yml`` for its
+task (then ``step_size_hyperparams`` of its step size, then ``hyperparams`` of its algorithm: the more
+specific entry wins) and writes its episodes atomically to ``<output>/cells/<cell>.csv``; a sweep
+started again skips the cells already written. With ``--storage`` (an Optuna storage: a ``.log`` journal
 file, or an RDB URL such as ``postgresql://user@host/db``) the cells are handed out by a grid study,
 so workers on several machines share one sweep. ``results.csv`` (and ``results.parquet`` where
 pyarrow is installed) collects every cell: algorithm, task, h, sigma, seed, episode, env_steps,
@@ -366,6 +367,26 @@ def select_cells(spec: SweepSpec, only: list[str]) -> SweepSpec:
     return replace(spec, cells=tuple(cells))
 
 
+def restore_cells(table_path: Path, output: Path) -> int:
+    """
+    Write the cells of a saved ``results.csv`` (or ``.csv.gz``) back to ``output/cells/``, so that a
+    sweep started on that folder skips them: a committed results table resumes a sweep on another machine.
+
+    :return: how many cell files were written (cells already in ``output/cells/`` are kept as they are)
+    """
+    table = pd.read_csv(table_path)
+    keys = list(asdict(Cell("t", 0.0, 0.0, "a", 0)))
+    written = 0
+    (output / "cells").mkdir(parents=True, exist_ok=True)
+    for values, rows in table.groupby(keys, sort=False):
+        cell = Cell(*values)  # type: ignore[misc]
+        path = output / "cells" / f"{cell.name}.csv"
+        if not path.is_file():
+            rows.reindex(columns=COLUMNS).to_csv(path, index=False)
+            written += 1
+    return written
+
+
 def collect(output: Path) -> pd.DataFrame:
     """Concatenate every finished cell into ``results.csv`` (and ``results.parquet`` where possible)."""
     files = sorted((output / "cells").glob("*.csv"))
@@ -435,10 +456,19 @@ def main(argv: list[str] | None = None) -> None:
         metavar="FIELD=VALUES",
         help="run only the cells with these values, e.g. --only algorithm=ctddpg,dau --only seed=0,1 (repeatable)",
     )
+    parser.add_argument(
+        "--resume-from",
+        type=Path,
+        default=None,
+        metavar="TABLE",
+        help="a saved results.csv(.gz) whose cells count as done, e.g. docs/figures/robustness_results.csv.gz",
+    )
     args = parser.parse_args(argv)
     spec = select_cells(SweepSpec.from_file(args.spec), args.only)  # checked before anything is written
     output = args.output or Path("results") / args.spec.stem
     output.mkdir(parents=True, exist_ok=True)
+    if args.resume_from is not None:
+        print(f"{restore_cells(args.resume_from, output)} cells restored from {args.resume_from}")
     if args.storage:
         run_shared(spec, output, args.storage, args.study_name or args.spec.stem)
     else:

@@ -219,3 +219,24 @@ def test_only_runs_a_part_of_the_sweep(tmp_path):
     assert {round(cell.h, 9) for cell in part.cells} == {0.01}
     with pytest.raises(ValueError, match="FIELD=VALUE"):
         select_cells(spec, ["algo=ctddpg"])
+
+
+def test_a_saved_results_table_resumes_the_sweep(tmp_path):
+    from sb3_ct.sweep import restore_cells
+
+    spec = {**SPEC, "tasks": ["sb3_ct/ModelAgnosticLQ-v0"]}
+    path = write_spec(tmp_path, spec)
+    first = tmp_path / "first"
+    main([str(path), "--output", str(first), "--no-progress"])
+    saved = tmp_path / "saved.csv.gz"
+    pd.read_csv(first / "results.csv").to_csv(saved, index=False)
+    # another machine: a fresh folder and the saved table; nothing is run again
+    second = tmp_path / "second"
+    assert restore_cells(saved, second) == 2
+    stamps = {file.name: file.stat().st_mtime_ns for file in (second / "cells").glob("*.csv")}
+    main([str(path), "--output", str(second), "--no-progress", "--resume-from", str(saved)])
+    assert {file.name: file.stat().st_mtime_ns for file in (second / "cells").glob("*.csv")} == stamps
+    pd.testing.assert_frame_equal(
+        pd.read_csv(second / "results.csv").sort_values(["algorithm", "episode"]).reset_index(drop=True),
+        pd.read_csv(first / "results.csv").sort_values(["algorithm", "episode"]).reset_index(drop=True),
+    )
