@@ -149,13 +149,18 @@ def final_performance(table: pd.DataFrame, value: str = "integral_return", fract
     :param fraction: the share of each run's episodes (the last ones) that is averaged
     :return: one row per algorithm and cell, columns ``mean``, ``std`` and ``n`` (seeds)
     """
+    per_seed = final_per_seed(table, value, fraction)
+    return per_seed.groupby(["algorithm", *CELL_KEYS]).agg(mean="mean", std="std", n="count").reset_index()
+
+
+def final_per_seed(table: pd.DataFrame, value: str = "integral_return", fraction: float = 0.2) -> pd.Series:
+    """Each run's mean ``value`` over its last ``fraction`` of training episodes, indexed by algorithm, cell and seed."""
     if not 0 < fraction <= 1:
         raise ValueError(f"fraction must be in (0, 1], got {fraction}.")
-    keys = ["algorithm", *CELL_KEYS]
-    last_episode = table.groupby([*keys, "seed"])["episode"].transform("max")
+    keys = ["algorithm", *CELL_KEYS, "seed"]
+    last_episode = table.groupby(keys)["episode"].transform("max")
     late = table[table["episode"] > (1 - fraction) * last_episode]
-    per_seed = late.groupby([*keys, "seed"])[value].mean()
-    return per_seed.groupby(keys).agg(mean="mean", std="std", n="count").reset_index()
+    return late.groupby(keys)[value].mean()
 
 
 def final_performance_markdown(table: pd.DataFrame, value: str = "integral_return", fraction: float = 0.2) -> str:
@@ -222,9 +227,7 @@ def robustness(
         (``reached``: how many seeds did)
     """
     keys = ["algorithm", *CELL_KEYS]
-    last_episode = table.groupby([*keys, "seed"])["episode"].transform("max")
-    late = table[table["episode"] > (1 - fraction) * last_episode]
-    final = late.groupby([*keys, "seed"])[value].mean().rename("final")
+    final = final_per_seed(table, value, fraction).rename("final")
     times = table.groupby([*keys, "seed"])[["episode", "env_steps", "wall_seconds", "h", value]].apply(
         lambda run: first_reach(run, threshold, value, smoothing)
     )
@@ -245,15 +248,17 @@ def robustness(
     ).reset_index()
 
 
-def robustness_markdown(table: pd.DataFrame, threshold: float, value: str = "integral_return", fraction: float = 0.2) -> str:
+def robustness_markdown(
+    table: pd.DataFrame, threshold: float, value: str = "integral_return", fraction: float = 0.2, smoothing: int = 10
+) -> str:
     """:func:`robustness` as one Markdown table, cells in rows, the native (largest) ``h`` first."""
-    summary = robustness(table, threshold, value, fraction).sort_values(
+    summary = robustness(table, threshold, value, fraction, smoothing).sort_values(
         ["task", "h", "sigma", "mean"], ascending=[True, False, True, False]
     )
     lines = [
         f"Success: final {value.replace('_', ' ')} (mean over the last {fraction:.0%} of training episodes) "
         f">= {threshold:g}. Time to {threshold:g}: median over the seeds that reach it of where the moving "
-        "average over 10 training episodes first does; experience in physical seconds summed over all envs.",
+        f"average over {smoothing} training episodes first does; experience in physical seconds summed over all envs.",
         "",
         "| task | h | sigma | algorithm | successes | final mean ± std | final min | reached | experience s | wall s |",
         "|---|---|---|---|---|---|---|---|---|---|",

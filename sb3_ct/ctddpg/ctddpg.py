@@ -254,6 +254,7 @@ class CTDDPG(ContinuousTimeAlgorithm):
         logs: dict[str, list[float]] = {
             "martingale_loss": [],
             "terminal_loss": [],
+            "critic_loss": [],
             "actor_loss": [],
             "window_length": [],
             "actions_at_bound": [],
@@ -314,11 +315,9 @@ class CTDDPG(ContinuousTimeAlgorithm):
 
             logs["martingale_loss"].append(martingale_loss.item())
             logs["terminal_loss"].append(terminal_loss.item())
+            logs["critic_loss"].append(critic_loss.item())  # the loss minimized, tail terms included
             logs["window_length"].append(window_length)
 
-        logs["critic_loss"] = [
-            m + self.terminal_weight * t for m, t in zip(logs["martingale_loss"], logs["terminal_loss"], strict=True)
-        ]
         self._record_train_logs(logs)
 
     def learn(
