@@ -6,7 +6,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install demo test lint pytest benchmark notebooks clean
+.PHONY: install demo test lint pytest check-wheel benchmark notebooks clean
 
 $(STAMP): setup.cfg pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -28,7 +28,11 @@ lint: $(STAMP)
 pytest: $(STAMP)
 	$(BIN)/python -m pytest -n 2 --dist loadfile -q tests
 
-test: lint pytest
+# a fresh venv with the built wheel (not -e): the console scripts run from outside the checkout
+check-wheel: $(STAMP)
+	PYTHON=$(BIN)/python .ci/check_wheel
+
+test: lint pytest check-wheel
 
 benchmark: $(STAMP)
 	$(BIN)/python benchmarks/throughput.py
