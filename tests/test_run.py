@@ -147,3 +147,20 @@ def test_explicit_dt_overrides_env():
 def test_package_exports():
     assert sb3_ct.__version__
     assert sb3_ct.SequenceReplayBuffer is not None
+
+
+@pytest.mark.parametrize("algorithm", ALGORITHMS)
+@pytest.mark.parametrize("task,episode_steps", [("sb3_ct/Pendulum-v1", 200), ("sb3_ct/HalfCheetah-v5", 1000)])
+def test_learns_on_subprocess_envs(algorithm, task, episode_steps, tiny_kwargs):
+    # attribute probes must not raise inside the worker processes (which would kill them)
+    from stable_baselines3.common.vec_env import SubprocVecEnv
+
+    env = make_vec_env(task, n_envs=2, vec_env_cls=SubprocVecEnv, vec_env_kwargs=dict(start_method="fork"))
+    try:
+        model = algorithm("MlpPolicy", env, **tiny_kwargs)
+        model.learn(120)
+        assert model.dt == env.get_attr("dt")[0]
+        assert model.num_timesteps >= 120
+        assert model._episode_steps() == episode_steps
+    finally:
+        env.close()

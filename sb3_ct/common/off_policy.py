@@ -25,6 +25,16 @@ WindowLength = int | tuple[int, int]
 HORIZON_BOOTSTRAPS = ("value", "payoff")
 
 
+def env_attribute(env: VecEnv, name: str) -> Any:
+    """
+    The first env's attribute ``name`` (looked up through its wrappers), or ``None`` where it has none.
+
+    It asks ``has_attr`` first: in a ``SubprocVecEnv`` a ``get_attr`` of a missing attribute raises in the
+    worker process, which then dies and takes the vector env with it.
+    """
+    return env.get_attr(name, indices=0)[0] if env.has_attr(name) else None
+
+
 def resolve_dt(env: VecEnv | None, dt: float | None, algorithm: str) -> float | None:
     """
     The step size ``h`` in seconds: ``dt`` if given, else the env's ``dt`` attribute.
@@ -35,14 +45,13 @@ def resolve_dt(env: VecEnv | None, dt: float | None, algorithm: str) -> float | 
     :return: the step size, or ``None`` when neither is known yet (loading)
     """
     if dt is None and env is not None:
-        try:
-            dt = env.get_attr("dt")[0]
-        except AttributeError:
+        dt = env_attribute(env, "dt")
+        if dt is None:
             raise ValueError(
                 f"{algorithm} needs the env's step size h in seconds, but the env has no `dt` attribute "
                 f"(env.unwrapped.dt). Pass it explicitly, e.g. {algorithm}('MlpPolicy', env, dt=0.05), "
                 "or use an env of sb3_ct.envs."
-            ) from None
+            )
     if dt is None:
         return None
     dt = float(dt)
@@ -326,10 +335,7 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
         """Steps in an episode of the training env, where it says (time limit or LQ horizon)."""
         assert self.env is not None
         for attribute in ("horizon_steps", "_max_episode_steps"):
-            try:
-                steps = self.env.get_attr(attribute)[0]
-            except AttributeError:
-                continue
+            steps = env_attribute(self.env, attribute)
             if isinstance(steps, int) and steps > 0:
                 return steps
         return None
@@ -351,10 +357,8 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
         if np.all(np.isfinite(reward)) and all(np.all(np.isfinite(obs)) for obs in observations):
             return
         assert self.env is not None
-        try:
-            name = self.env.get_attr("spec")[0].id
-        except (AttributeError, IndexError):
-            name = type(self.env.unwrapped).__name__
+        spec = env_attribute(self.env, "spec")
+        name = spec.id if spec is not None else type(self.env.unwrapped).__name__
         what = "reward" if not np.all(np.isfinite(reward)) else "observation"
         raise ValueError(
             f"The env {name} returned a non-finite {what} at timestep {self.num_timesteps} "
