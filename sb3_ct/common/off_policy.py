@@ -2,17 +2,24 @@
 
 from __future__ import annotations
 
+import io
+import json
 import math
+import pathlib
+import warnings
+import zipfile
 from collections import deque
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 import torch as th
 from gymnasium import spaces
+from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.save_util import json_to_data
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
 from stable_baselines3.common.utils import safe_mean
 from stable_baselines3.common.vec_env import VecEnv
@@ -23,6 +30,7 @@ from sb3_ct.common.martingale import ADVANTAGE_GRADIENTS
 
 WindowLength = int | tuple[int, int]
 HORIZON_BOOTSTRAPS = ("value", "payoff")
+SelfContinuousTimeAlgorithm = TypeVar("SelfContinuousTimeAlgorithm", bound="ContinuousTimeAlgorithm")
 
 
 def env_attribute(env: VecEnv, name: str) -> Any:
@@ -44,6 +52,14 @@ def resolve_dt(env: VecEnv | None, dt: float | None, algorithm: str) -> float | 
     :param algorithm: name used in error messages
     :return: the step size, or ``None`` when neither is known yet (loading)
     """
+    if dt is not None and env is not None:
+        env_dt = env_attribute(env, "dt")
+        if isinstance(env_dt, (int, float)) and not math.isclose(float(env_dt), float(dt), rel_tol=1e-9):
+            warnings.warn(
+                f"{algorithm} was given dt={dt}, but the env's step size is dt={env_dt} s: the discount, the window "
+                "lengths in seconds and the integral returns use dt=" f"{dt}. Leave dt out to follow the env.",
+                stacklevel=3,
+            )
     if dt is None and env is not None:
         dt = env_attribute(env, "dt")
         if dt is None:
@@ -165,6 +181,9 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
         self.policy_delay = policy_delay
         self.horizon_bootstrap = horizon_bootstrap
         self.dt = resolve_dt(self.env, dt, name)
+        # an explicit dt stays when the env changes (set_env, load); otherwise dt follows the env's
+        self.dt_is_explicit = dt is not None
+        self.saved_by = name  # read back by load(), which refuses models of other algorithms
         self.window_length = window_length
         self.window_time = window_time
         self._window_range: tuple[int, int] | None = None
@@ -223,8 +242,8 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
         name = type(self).__name__
         if self.dt is None:
             raise ValueError(f"{name} has no step size: pass dt=... or an env with a `dt` attribute.")
-        if self._window_range is None:
-            self._window_range = self._resolve_window_range()
+        # re-derived on every set-up, so that overrides given to load() (window_length=...) take effect
+        self._window_range = self._resolve_window_range()
         self.gamma = math.exp(-self.discount_rate * self.dt)
         if self.replay_buffer_class is None:
             self.replay_buffer_class = SequenceReplayBuffer
@@ -238,6 +257,68 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
         self.actor = self.policy.actor  # type: ignore[assignment]
         self.critic = self.policy.critic  # type: ignore[assignment]
         self.value_target = self.policy.value_target  # type: ignore[assignment]
+
+    # --- the step size follows the env ----------------------------------------------------
+
+    def set_env(self, env: GymEnv, force_reset: bool = True) -> None:
+        """
+        Set the env to learn on, as SB3's ``set_env``; the step size ``dt`` follows the new env's (unless ``dt``
+        was given explicitly), and with it ``gamma = exp(-beta h)`` and a ``window_time`` window length.
+
+        :raises ValueError: if the step size changes while the replay buffer holds transitions of the old one
+        """
+        super().set_env(env, force_reset)
+        self._follow_env_step_size()
+
+    @classmethod
+    def load(  # type: ignore[override]
+        cls: type[SelfContinuousTimeAlgorithm],
+        path: str | pathlib.Path | io.BufferedIOBase,
+        env: GymEnv | None = None,
+        device: th.device | str = "auto",
+        custom_objects: dict[str, Any] | None = None,
+        print_system_info: bool = False,
+        force_reset: bool = True,
+        **kwargs,
+    ) -> SelfContinuousTimeAlgorithm:
+        """
+        Load a model, as SB3's ``load``. With ``env``, the step size follows that env's (see :meth:`set_env`);
+        keyword arguments override saved attributes and take effect (``window_length=3`` draws ``L = 3``).
+
+        :raises ValueError: if ``path`` holds a model saved by another algorithm (or by SB3)
+        """
+        check_saved_algorithm(path, cls, custom_objects)
+        model = super().load(path, env, device, custom_objects, print_system_info, force_reset, **kwargs)
+        if "dt" in kwargs:
+            model.dt_is_explicit = True
+        elif env is not None:
+            model._follow_env_step_size()
+        return model
+
+    def _follow_env_step_size(self) -> None:
+        """Re-derive ``dt``, ``gamma`` and the window range from the current env."""
+        assert self.env is not None
+        name = type(self).__name__
+        env_dt = env_attribute(self.env, "dt")
+        if getattr(self, "dt_is_explicit", False) or not isinstance(env_dt, (int, float)):
+            if isinstance(env_dt, (int, float)) and not math.isclose(float(env_dt), self.dt, rel_tol=1e-9):
+                warnings.warn(f"{name} keeps its explicit dt={self.dt}, but the new env's step size is dt={env_dt} s.")
+            return
+        env_dt = resolve_dt(None, env_dt, name)
+        assert env_dt is not None and self.dt is not None
+        if not math.isclose(env_dt, self.dt, rel_tol=1e-9):
+            buffer = getattr(self, "replay_buffer", None)
+            if buffer is not None and buffer.size() > 0:
+                raise ValueError(
+                    f"The new env's step size is h={env_dt} s, but {name}'s replay buffer holds {buffer.size()} "
+                    f"transitions of h={self.dt} s, whose windows would mix two step sizes. Empty it first "
+                    "(model.replay_buffer.reset()), or keep the env's step size."
+                )
+            if self.verbose >= 1:
+                print(f"{name}: the env's step size is h={env_dt} s (was {self.dt} s)")
+            self.dt = env_dt
+        self.gamma = math.exp(-self.discount_rate * self.dt)
+        self._window_range = self._resolve_window_range()
 
     def draw_window_length(self) -> int:
         """Window length ``L`` for one gradient step, uniform on the configured range."""
@@ -326,7 +407,12 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
         self._check_window_fits_episode()
         result = super()._setup_learn(total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar)
         assert self.env is not None
-        if reset_num_timesteps or self._episode_integral is None or self._episode_integral.n_envs != self.env.num_envs:
+        if (
+            reset_num_timesteps
+            or self._episode_integral is None
+            or self._episode_integral.n_envs != self.env.num_envs
+            or self._episode_integral.dt != self.dt
+        ):
             assert self.dt is not None
             self._episode_integral = IntegralReturnAccumulator(self.env.num_envs, self.dt, self.discount_rate)
         return result
@@ -395,3 +481,49 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         return ["policy", "actor.optimizer", "critic.optimizer"], []
+
+
+def check_saved_algorithm(
+    path: str | pathlib.Path | io.BufferedIOBase, algorithm: type[BaseAlgorithm], custom_objects: dict[str, Any] | None
+) -> None:
+    """
+    Refuse, naming both, a saved model of another algorithm than ``algorithm`` (which SB3's ``load`` would
+    accept and break on later, or fail on with an unrelated message).
+
+    :param path: the saved model (a ``.zip`` path or file object)
+    :param algorithm: the class whose ``load`` was called
+    :param custom_objects: as for ``load``
+    """
+    if isinstance(path, (str, pathlib.Path)):
+        path = pathlib.Path(path)
+        if not path.exists() and path.with_suffix(".zip").exists():
+            path = path.with_suffix(".zip")
+        if not path.is_file():
+            return  # SB3's load says what is missing
+    position = path.tell() if isinstance(path, io.IOBase) else None
+    try:
+        with zipfile.ZipFile(path) as archive:
+            data = json_to_data(archive.read("data").decode(), custom_objects)
+    except (zipfile.BadZipFile, KeyError, json.JSONDecodeError):
+        return  # not a model archive: SB3's load says so
+    finally:
+        if position is not None:
+            path.seek(position)  # type: ignore[union-attr]
+    saved_by = data.get("saved_by")
+    policy_class = data.get("policy_class")
+    if saved_by is None and isinstance(policy_class, type):
+        if any(issubclass(policy_class, known) for known in algorithm.policy_aliases.values()):
+            return  # saved by an older version of this package
+        module = policy_class.__module__
+        sb3_names = {"td3": "TD3 or DDPG"}  # DDPG uses TD3's policy
+        if module.startswith("stable_baselines3."):
+            package = module.split(".")[1]
+            saved_by = f"SB3's {sb3_names.get(package, package.upper())}"
+        else:
+            saved_by = "another algorithm"
+        saved_by += f" (its policy is {policy_class.__name__})"
+    if saved_by is not None and saved_by != algorithm.__name__:
+        raise ValueError(
+            f"{path} holds a model saved by {saved_by}, not by {algorithm.__name__}: load it with that algorithm's "
+            f"load(), or train a {algorithm.__name__} model."
+        )

@@ -167,7 +167,8 @@ class LinearQuadraticPolicy(CTDDPGPolicy):
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
-        for key in ("net_arch", "activation_fn", "features_extractor_class", "features_extractor_kwargs"):
+        # the fixed forms take no network architecture, features extractor or image normalization
+        for key in ("net_arch", "activation_fn", "features_extractor_class", "features_extractor_kwargs", "normalize_images"):
             data.pop(key, None)
         data.update(target=self.target, gain_init=self.gain_init)
         return data
