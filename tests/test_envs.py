@@ -188,7 +188,8 @@ def test_step_size_changes_the_physics_step(task):
     horizon, physical_time = 1.0, 0.2
     states = {}
     for h in (0.01, 0.005):
-        env = make_ct_env(task, h=h, horizon=horizon, time_features=None)
+        # Hopper's and Walker2d's own step is 0.008 s: h = 0.01 is allowed explicitly
+        env = make_ct_env(task, h=h, horizon=horizon, time_features=None, allow_larger_step=True)
         base = env.unwrapped
         assert base.dt == pytest.approx(h)
         assert base.model.opt.timestep == pytest.approx(h / base.frame_skip)
@@ -237,7 +238,7 @@ def test_pendulum_noise_scales():
 @pytest.mark.parametrize("noise_scaling", ["per_step", "brownian"])
 def test_mujoco_force_noise(task, noise_scaling):
     sigma, h = 0.7, 0.01
-    env = make_ct_env(task, h=h, sigma=sigma, noise_scaling=noise_scaling, time_features=None)
+    env = make_ct_env(task, h=h, sigma=sigma, noise_scaling=noise_scaling, time_features=None, allow_larger_step=True)
     env.reset(seed=1)
     base = env.unwrapped
     forces = []
@@ -294,3 +295,46 @@ def test_make_ct_env_other_mujoco_task_and_errors():
         make_ct_env("HalfCheetah-v5", h="fast")
     with pytest.raises(ValueError, match="not a MuJoCo task"):
         make_ct_env("MountainCarContinuous-v0")
+    with pytest.raises(ValueError, match="larger than HalfCheetah-v5's own step 0.05 s.*allow_larger_step=True"):
+        make_ct_env("HalfCheetah-v5", h=0.5)
+    with pytest.raises(ValueError, match="larger than Pendulum-v1's own step"):
+        make_ct_env("Pendulum-v1", h=0.1)
+    assert make_ct_env("Pendulum-v1", h=0.1, allow_larger_step=True).unwrapped.dt == 0.1
+    with pytest.raises(ValueError, match="horizon=... instead of max_episode_steps"):
+        make_ct_env("HalfCheetah-v5", max_episode_steps=500)
+
+
+ALL_MUJOCO_V5 = sorted(
+    env_id for env_id, spec in gym.registry.items() if env_id.endswith("-v5") and "mujoco" in str(spec.entry_point)
+)
+
+
+@pytest.mark.parametrize("task", ALL_MUJOCO_V5)
+def test_make_ct_env_on_every_mujoco_v5_task(task):
+    native_dt = gym.make(task).unwrapped.dt
+    env = make_ct_env(task, h=native_dt / 2, sigma=0.1, horizon=20 * native_dt)
+    assert env.unwrapped.dt == pytest.approx(native_dt / 2)
+    if hasattr(env.unwrapped, "_terminate_when_unhealthy"):
+        assert env.unwrapped._terminate_when_unhealthy is False  # runs to the horizon, as in the paper
+    env.reset(seed=0)
+    steps = 0
+    for _ in range(40):
+        obs, reward, terminated, truncated, _ = env.step(env.action_space.sample())
+        steps += 1
+        assert np.all(np.isfinite(obs)) and np.isfinite(reward)
+        if terminated or truncated:
+            break
+    assert steps <= 40 and (terminated or truncated)
+    check_env(env, warn=False)
+
+
+def test_a_time_limit_that_disagrees_with_the_horizon_is_refused():
+    from sb3_ct import CTDDPG
+
+    env = gym.make("sb3_ct/Pendulum-v1", max_episode_steps=500)
+    model = CTDDPG("MlpPolicy", env, learning_starts=10, policy_kwargs=dict(net_arch=[8]))
+    with pytest.raises(ValueError, match="max_episode_steps=500.*horizon=25 for 500 steps"):
+        model.learn(20)
+    env = gym.make("sb3_ct/Pendulum-v1", horizon=25.0)
+    model = CTDDPG("MlpPolicy", env, learning_starts=10, policy_kwargs=dict(net_arch=[8]))
+    assert model._episode_steps() == 500

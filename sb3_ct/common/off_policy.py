@@ -420,8 +420,16 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
     def _episode_steps(self) -> int | None:
         """Steps in an episode of the training env, where it says (time limit or LQ horizon)."""
         assert self.env is not None
-        for attribute in ("horizon_steps", "_max_episode_steps"):
-            steps = env_attribute(self.env, attribute)
+        horizon_steps = env_attribute(self.env, "horizon_steps")
+        time_limit = env_attribute(self.env, "_max_episode_steps")  # the outermost TimeLimit's
+        if isinstance(horizon_steps, int) and isinstance(time_limit, int) and time_limit != horizon_steps:
+            raise ValueError(
+                f"The env's episodes last {horizon_steps} steps of h={self.dt} s (its horizon T), but a TimeLimit "
+                f"wrapped around it says max_episode_steps={time_limit}: the time features and the terminal payoff "
+                f"follow T. Set the episode length in seconds with the env's horizon=... kwarg "
+                f"(horizon={time_limit * self.dt:g} for {time_limit} steps) instead of max_episode_steps."
+            )
+        for steps in (horizon_steps, time_limit):
             if isinstance(steps, int) and steps > 0:
                 return steps
         return None

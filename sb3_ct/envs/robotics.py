@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import inspect
+
 import gymnasium as gym
 
 from sb3_ct.envs.pendulum import StochasticPendulumEnv
@@ -19,8 +21,26 @@ from sb3_ct.envs.wrappers import (
 )
 
 PENDULUM_ID = "Pendulum-v1"
-# Healthy-termination tasks run to the horizon, as in the paper
-UNHEALTHY_TERMINATION_TASKS = ("Hopper", "Walker2d", "Ant", "Humanoid", "HumanoidStandup", "InvertedPendulum")
+
+
+def takes_keyword(env_id: str, keyword: str) -> bool:
+    """Whether the env class (or creator) registered as ``env_id`` takes the keyword argument ``keyword``."""
+    entry_point = gym.spec(env_id).entry_point
+    creator = gym.envs.registration.load_env_creator(entry_point) if isinstance(entry_point, str) else entry_point
+    try:
+        parameters = inspect.signature(creator).parameters  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        return False
+    return keyword in parameters
+
+
+def _check_step_size(env_id: str, h: float, native_dt: float, allow_larger_step: bool) -> None:
+    if h > native_dt * (1 + 1e-9) and not allow_larger_step:
+        raise ValueError(
+            f"h={h} s is larger than {env_id}'s own step {native_dt:g} s; its integrator may become unstable "
+            f"(MuJoCo warns and the state diverges). Use h <= {native_dt:g}, or pass allow_larger_step=True "
+            "to take coarser steps anyway."
+        )
 
 
 def _check_positive(name: str, value: float | None) -> None:
@@ -35,6 +55,7 @@ def make_ct_env(
     noise_scaling: NoiseScaling = DEFAULT_NOISE_SCALING,
     horizon: float | None = None,
     time_features: TimeFeatureKind | None = DEFAULT_TIME_FEATURES,
+    allow_larger_step: bool = False,
     **env_kwargs,
 ) -> gym.Env:
     """
@@ -47,8 +68,10 @@ def make_ct_env(
       ``round(horizon / h)`` steps, then truncate;
     - time features are appended to the observation (``None`` for Gymnasium's observation).
 
-    Tasks with unhealthy termination (Hopper, Walker2d, ...) get ``terminate_when_unhealthy=False``
-    unless ``env_kwargs`` says otherwise.
+    Tasks whose class takes ``terminate_when_unhealthy`` (Hopper, Walker2d, Ant, Humanoid) get
+    ``terminate_when_unhealthy=False`` unless ``env_kwargs`` says otherwise, so that they run to the
+    horizon as in the paper; tasks that end otherwise (InvertedPendulum when the pole falls) keep their
+    termination. Every Gymnasium MuJoCo task works.
 
     :param env_id: a Gymnasium ID such as ``"HalfCheetah-v5"`` or ``"Pendulum-v1"``
     :param h: step size in seconds
@@ -56,28 +79,37 @@ def make_ct_env(
     :param noise_scaling: ``"per_step"`` or ``"brownian"``
     :param horizon: episode length ``T`` in seconds
     :param time_features: ``"sinusoid+fraction"`` (default), ``"sinusoid"`` (paper), ``"fraction"`` or ``None``
-    :param env_kwargs: passed to ``gym.make``
+    :param allow_larger_step: accept ``h`` above the task's own step (refused by default: the simulation
+        may become unstable)
+    :param env_kwargs: passed to ``gym.make``; the episode length is ``horizon`` (seconds), not ``max_episode_steps``
     :return: the wrapped env; ``env.unwrapped.dt == h``
     """
     _check_positive("h", h)
     _check_positive("horizon", horizon)
     check_noise(sigma, noise_scaling)
     check_time_feature_kind(time_features)
+    if "max_episode_steps" in env_kwargs:
+        raise ValueError(
+            "The episodes of a continuous-time task last horizon seconds (round(horizon / h) steps): pass horizon=... "
+            "instead of max_episode_steps."
+        )
     spec = gym.spec(env_id)
     native_steps = spec.max_episode_steps
     if env_id == PENDULUM_ID:
         env: gym.Env = StochasticPendulumEnv(sigma=sigma, noise_scaling=noise_scaling, **env_kwargs)
         native_dt = env.unwrapped.dt  # type: ignore[attr-defined]
         if h is not None:
+            _check_step_size(env_id, h, native_dt, allow_larger_step)
             env.unwrapped.dt = float(h)  # type: ignore[attr-defined]
     else:
-        if spec.name in UNHEALTHY_TERMINATION_TASKS:
+        if takes_keyword(env_id, "terminate_when_unhealthy"):
             env_kwargs.setdefault("terminate_when_unhealthy", False)
         env = gym.make(env_id, **env_kwargs).unwrapped
         if not hasattr(env, "model"):
             raise ValueError(f"{env_id} is not a MuJoCo task; make_ct_env supports Gymnasium MuJoCo tasks and Pendulum-v1.")
         native_dt = env.dt  # type: ignore[attr-defined]
         if h is not None:
+            _check_step_size(env_id, h, native_dt, allow_larger_step)
             env = MujocoStepSize(env, h)
         env = MujocoForceNoise(env, sigma, noise_scaling)
     if horizon is None:

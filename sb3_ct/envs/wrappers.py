@@ -164,6 +164,11 @@ class TimeLimitSeconds(gym.wrappers.TimeLimit):
         super().__init__(env, max_episode_steps=steps)
         self.horizon = float(horizon)
 
+    @property
+    def horizon_steps(self) -> int:
+        """Steps in an episode, ``round(T / h)``; a Gymnasium ``TimeLimit`` around this wrapper must agree."""
+        return self._max_episode_steps
+
 
 class TerminalPayoff(gym.Wrapper):
     """
