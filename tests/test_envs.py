@@ -338,3 +338,12 @@ def test_a_time_limit_that_disagrees_with_the_horizon_is_refused():
     env = gym.make("sb3_ct/Pendulum-v1", horizon=25.0)
     model = CTDDPG("MlpPolicy", env, learning_starts=10, policy_kwargs=dict(net_arch=[8]))
     assert model._episode_steps() == 500
+
+
+def test_gymnasium_asset_warnings_are_not_printed(capfd):
+    import mujoco
+
+    make_ct_env("HalfCheetah-v5")
+    output = capfd.readouterr()
+    assert "settotalmass" not in output.out + output.err
+    assert mujoco.get_mju_user_warning() is None  # the previous handler is back

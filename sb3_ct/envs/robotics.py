@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import contextlib
 import inspect
+import sys
+from collections.abc import Iterator
 
 import gymnasium as gym
 
@@ -32,6 +35,31 @@ def takes_keyword(env_id: str, keyword: str) -> bool:
     except (TypeError, ValueError):
         return False
     return keyword in parameters
+
+
+# Gymnasium's own half_cheetah.xml uses it; MuJoCo >= 3.3 warns on every model compile, i.e. once per env
+GYMNASIUM_ASSET_WARNINGS = ("compiler attribute 'settotalmass' is deprecated",)
+
+
+@contextlib.contextmanager
+def quiet_gymnasium_asset_warnings() -> Iterator[None]:
+    """Drop MuJoCo's warnings about Gymnasium's bundled models (not the user's to fix); print the others."""
+    import mujoco
+
+    previous = mujoco.get_mju_user_warning()
+
+    def on_warning(message: str) -> None:
+        if not message.startswith(GYMNASIUM_ASSET_WARNINGS):
+            if previous is not None:
+                previous(message)
+            else:
+                print(f"WARNING: {message}", file=sys.stderr)
+
+    mujoco.set_mju_user_warning(on_warning)
+    try:
+        yield
+    finally:
+        mujoco.set_mju_user_warning(previous)
 
 
 def _check_step_size(env_id: str, h: float, native_dt: float, allow_larger_step: bool) -> None:
@@ -104,7 +132,8 @@ def make_ct_env(
     else:
         if takes_keyword(env_id, "terminate_when_unhealthy"):
             env_kwargs.setdefault("terminate_when_unhealthy", False)
-        env = gym.make(env_id, **env_kwargs).unwrapped
+        with quiet_gymnasium_asset_warnings():
+            env = gym.make(env_id, **env_kwargs).unwrapped
         if not hasattr(env, "model"):
             raise ValueError(f"{env_id} is not a MuJoCo task; make_ct_env supports Gymnasium MuJoCo tasks and Pendulum-v1.")
         native_dt = env.dt  # type: ignore[attr-defined]
