@@ -45,7 +45,6 @@ import inspect
 import itertools
 import math
 import os
-import time
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field, replace
@@ -55,7 +54,6 @@ from typing import Any
 import gymnasium as gym
 import pandas as pd
 import yaml
-from stable_baselines3.common.callbacks import BaseCallback
 
 SB3_ALGORITHMS = ("ddpg", "ddpg_nstep", "sac", "td3")
 PACKAGE_ALGORITHMS = (
@@ -201,9 +199,9 @@ class SweepSpec:
 @functools.cache
 def takes_noise_level(task: str) -> bool:
     """Whether the task's environment takes the ``sigma`` (and ``noise_scaling``) kwargs."""
-    entry_point = gym.spec(task).entry_point
-    creator: Any = gym.envs.registration.load_env_creator(entry_point) if isinstance(entry_point, str) else entry_point
-    return callable(creator) and "sigma" in inspect.signature(creator).parameters
+    from sb3_ct.envs.robotics import takes_keyword
+
+    return takes_keyword(task, "sigma")
 
 
 @functools.cache
@@ -224,38 +222,6 @@ def resolve_step_size(task: str, step_size: float | str, source: str) -> float:
     if not step_size > 0:
         raise ValueError(f"Step size {step_size!r} in {source} must be positive.")
     return float(step_size)
-
-
-class EpisodeRecorder(BaseCallback):
-    """Record every finished training episode's integral and plain returns, for any SB3 algorithm."""
-
-    def __init__(self, dt: float, discount_rate: float):
-        super().__init__()
-        self.dt = dt
-        self.discount_rate = discount_rate
-        self.rows: list[dict[str, float]] = []
-        self._start = time.time()
-
-    def _on_training_start(self) -> None:
-        from sb3_ct.common.integral_return import IntegralReturnAccumulator
-
-        assert self.training_env is not None
-        self._accumulator = IntegralReturnAccumulator(self.training_env.num_envs, self.dt, self.discount_rate)
-        self._start = time.time()
-
-    def _on_step(self) -> bool:
-        for episode in self._accumulator.step(self.locals["rewards"], self.locals["dones"], self.locals["infos"]):
-            self.rows.append(
-                dict(
-                    episode=len(self.rows) + 1,
-                    env_steps=self.num_timesteps,
-                    wall_seconds=time.time() - self._start,
-                    integral_return=episode["integral_return"],
-                    undiscounted_return=episode["undiscounted_return"],
-                    plain_return=episode["plain_return"],
-                )
-            )
-        return True
 
 
 def cell_hyperparameters(cell: Cell, spec: SweepSpec) -> tuple[str, dict[str, Any], int]:
@@ -287,13 +253,6 @@ def cell_hyperparameters(cell: Cell, spec: SweepSpec) -> tuple[str, dict[str, An
     return config_name, hyperparams, n_envs
 
 
-def discount_rate_of(model: Any, dt: float) -> float:
-    """beta of a model: its discount_rate, or its per-step gamma turned into a rate."""
-    if hasattr(model, "discount_rate"):
-        return float(model.discount_rate)
-    return -math.log(model.gamma) / dt
-
-
 def run_cell(cell: Cell, spec: SweepSpec, output: Path) -> Path:
     """Train one cell and write its episodes to ``output/cells/<cell>.csv`` (atomically)."""
     import torch as th
@@ -302,6 +261,9 @@ def run_cell(cell: Cell, spec: SweepSpec, output: Path) -> Path:
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.preprocessing import get_action_dim
 
+    from sb3_ct.common.callbacks import IntegralReturnCallback
+    from sb3_ct.common.integral_return import VecIntegralReturn
+    from sb3_ct.envs.robotics import takes_keyword
     from sb3_ct.zoo.hyperparams_opt import with_action_noise
     from sb3_ct.zoo.registration import ALGORITHMS
 
@@ -310,19 +272,24 @@ def run_cell(cell: Cell, spec: SweepSpec, output: Path) -> Path:
     env_kwargs: dict[str, Any] = dict(h=cell.h)
     if takes_noise_level(cell.task):
         env_kwargs.update(sigma=cell.sigma, noise_scaling=spec.noise_scaling)
+    if cell.h > native_step_size(cell.task) and takes_keyword(cell.task, "allow_larger_step"):
+        env_kwargs.update(allow_larger_step=True)  # a step size the sweep file asks for explicitly
     env = make_vec_env(cell.task, n_envs=n_envs, seed=cell.seed, env_kwargs=env_kwargs)
     hyperparams = with_action_noise(hyperparams, get_action_dim(env.action_space), default_std=0.1)
     algorithms: dict[str, type[BaseAlgorithm]] = {**ALGORITHMS, "ddpg": DDPG, "sac": SAC, "td3": TD3}
     algorithm = algorithms[config_name]
     policy = hyperparams.pop("policy", "MlpPolicy")
+    if config_name not in ALGORITHMS:  # the package's algorithms wrap their env themselves
+        discount_rate = -math.log(hyperparams.get("gamma", 0.99)) / cell.h
+        env = VecIntegralReturn(env, cell.h, discount_rate)
     model = algorithm(policy, env, seed=cell.seed, **hyperparams)
-    recorder = EpisodeRecorder(cell.h, discount_rate_of(model, cell.h))
+    recorder = IntegralReturnCallback()
     if "env_steps" in spec.budget:
         total = int(spec.budget["env_steps"])
     else:  # physical seconds per env
         total = round(spec.budget["seconds"] / cell.h) * n_envs
     model.learn(total, callback=recorder)
-    table = pd.DataFrame(recorder.rows)
+    table = pd.DataFrame(recorder.episodes).rename(columns={"timesteps": "env_steps"})
     for key, value in asdict(cell).items():
         table[key] = value
     table = table.reindex(columns=COLUMNS)

@@ -295,12 +295,12 @@ def test_make_ct_env_other_mujoco_task_and_errors():
         make_ct_env("HalfCheetah-v5", h="fast")
     with pytest.raises(ValueError, match="not a MuJoCo task"):
         make_ct_env("MountainCarContinuous-v0")
-    with pytest.raises(ValueError, match="larger than HalfCheetah-v5's own step 0.05 s.*allow_larger_step=True"):
+    with pytest.raises(ValueError, match=r"larger than HalfCheetah-v5's own step 0.05 s.*allow_larger_step=True"):
         make_ct_env("HalfCheetah-v5", h=0.5)
     with pytest.raises(ValueError, match="larger than Pendulum-v1's own step"):
         make_ct_env("Pendulum-v1", h=0.1)
     assert make_ct_env("Pendulum-v1", h=0.1, allow_larger_step=True).unwrapped.dt == 0.1
-    with pytest.raises(ValueError, match="horizon=... instead of max_episode_steps"):
+    with pytest.raises(ValueError, match=r"horizon=... instead of max_episode_steps"):
         make_ct_env("HalfCheetah-v5", max_episode_steps=500)
 
 
@@ -333,7 +333,7 @@ def test_a_time_limit_that_disagrees_with_the_horizon_is_refused():
 
     env = gym.make("sb3_ct/Pendulum-v1", max_episode_steps=500)
     model = CTDDPG("MlpPolicy", env, learning_starts=10, policy_kwargs=dict(net_arch=[8]))
-    with pytest.raises(ValueError, match="max_episode_steps=500.*horizon=25 for 500 steps"):
+    with pytest.raises(ValueError, match=r"max_episode_steps=500.*horizon=25 for 500 steps"):
         model.learn(20)
     env = gym.make("sb3_ct/Pendulum-v1", horizon=25.0)
     model = CTDDPG("MlpPolicy", env, learning_starts=10, policy_kwargs=dict(net_arch=[8]))

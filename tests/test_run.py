@@ -140,7 +140,8 @@ def test_bad_input_errors_say_what_to_do():
 
 def test_explicit_dt_overrides_env():
     env = make_vec_env("sb3_ct/ModelAgnosticLQ-v0", n_envs=1, env_kwargs=dict(h=0.05))
-    assert CTDDPG("MlpPolicy", env, dt=0.1, policy_kwargs=dict(net_arch=[8])).dt == 0.1
+    with pytest.warns(UserWarning, match="the env's step size is dt=0.05"):
+        assert CTDDPG("MlpPolicy", env, dt=0.1, policy_kwargs=dict(net_arch=[8])).dt == 0.1
     assert CTDDPG("MlpPolicy", NoDtEnv(), dt=0.1, policy_kwargs=dict(net_arch=[8])).dt == 0.1
 
 
@@ -164,3 +165,39 @@ def test_learns_on_subprocess_envs(algorithm, task, episode_steps, tiny_kwargs):
         assert model._episode_steps() == episode_steps
     finally:
         env.close()
+
+
+def test_integral_return_callback_keeps_every_episode_and_ignores_vecnormalize(tiny_kwargs):
+    from sb3_ct.common.callbacks import IntegralReturnCallback
+
+    # 256 paths of 5 steps end together: all 256 x 2 episodes are recorded, none dropped
+    raw = LQVecEnv(num_envs=256, h=0.2, seed=0, **MODEL_AGNOSTIC)
+    model = CTDDPG("MlpPolicy", VecNormalize(raw, gamma=0.9), **tiny_kwargs)
+    recorder = IntegralReturnCallback()
+    model.learn(256 * 10, callback=recorder)
+    assert len(recorder.episodes) == 512 == model.n_integral_episodes
+    assert [episode["episode"] for episode in recorder.episodes] == list(range(1, 513))
+    # the scores are of the env's own rewards, not the normalized ones the algorithm trains on
+    plain = np.array([episode["plain_return"] for episode in recorder.episodes])
+    undiscounted = np.array([episode["undiscounted_return"] for episode in recorder.episodes])
+    assert np.all(plain < 0) and np.all(undiscounted < 0)
+    assert {episode["length"] for episode in recorder.episodes} == {5}
+    logged = model.ep_integral_buffer[-1]
+    assert logged["integral_return"] == recorder.episodes[-1]["integral_return"]
+
+
+def test_integral_return_callback_scores_sb3_algorithms_the_same_way():
+    from stable_baselines3 import DDPG
+
+    from sb3_ct.common.callbacks import IntegralReturnCallback
+    from sb3_ct.common.integral_return import VecIntegralReturn
+
+    env = make_vec_env("sb3_ct/ModelAgnosticLQ-v0", n_envs=2, env_kwargs=dict(h=0.05))
+    with pytest.raises(TypeError, match="wrap it first"):
+        DDPG("MlpPolicy", env, learning_starts=10).learn(10, callback=IntegralReturnCallback())
+    model = DDPG("MlpPolicy", VecIntegralReturn(env, dt=0.05, discount_rate=0.0), learning_starts=10)
+    recorder = IntegralReturnCallback()
+    model.learn(100, callback=recorder)
+    assert len(recorder.episodes) == 4  # 100 steps = 50 per env: 2 episodes of 20 steps each
+    episode = recorder.episodes[0]
+    assert episode["undiscounted_return"] == pytest.approx(episode["integral_return"])  # discount_rate 0

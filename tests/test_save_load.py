@@ -82,14 +82,14 @@ def test_step_size_follows_the_env_on_load_and_set_env(algorithm, tmp_path, tiny
     assert loaded.gamma == pytest.approx(np.exp(-loaded.discount_rate * 0.01))
     assert loaded.draw_window_length() == window_lengths(0.01)
     loaded.learn(60)
-    assert loaded._episode_integral is not None and loaded._episode_integral.dt == 0.01
+    assert loaded.get_env().dt == 0.01  # the integral returns are recorded with the new h
 
     model.set_env(pendulum(0.02))
     assert (model.dt, model.draw_window_length()) == (0.02, window_lengths(0.02))
     assert model.gamma == pytest.approx(np.exp(-model.discount_rate * 0.02))
     model.learn(60)
     # the buffer now holds transitions of h = 0.02: another h would mix two step sizes in one window
-    with pytest.raises(ValueError, match="replay_buffer.reset"):
+    with pytest.raises(ValueError, match=r"replay_buffer.reset"):
         model.set_env(pendulum(0.05))
     model.replay_buffer.reset()
     model.set_env(pendulum(0.05))
@@ -97,11 +97,11 @@ def test_step_size_follows_the_env_on_load_and_set_env(algorithm, tmp_path, tiny
 
 
 def test_explicit_dt_that_disagrees_with_the_env_warns_and_stays(tmp_path, tiny_kwargs):
-    with pytest.warns(UserWarning, match="dt=0.01.*dt=0.05"):
+    with pytest.warns(UserWarning, match=r"dt=0.01.*dt=0.05"):
         model = CTDDPG("MlpPolicy", pendulum(0.05), dt=0.01, **tiny_kwargs)
     assert model.dt == 0.01
     model.save(tmp_path / "model")
-    with pytest.warns(UserWarning, match="keeps its explicit dt=0.01"):
+    with pytest.warns(UserWarning, match=r"keeps its explicit dt=0.01"):
         loaded = CTDDPG.load(tmp_path / "model", env=pendulum(0.05))
     assert loaded.dt == 0.01
 
@@ -137,6 +137,6 @@ def test_loading_another_algorithms_model_names_both(tmp_path, tiny_kwargs):
     with pytest.raises(ValueError, match="saved by DAU, not by CTDDPG"):
         CTDDPG.load(tmp_path / "dau.zip", env=pendulum(0.05))
     DDPG("MlpPolicy", pendulum(0.05), learning_starts=10, policy_kwargs=dict(net_arch=[8])).save(tmp_path / "ddpg")
-    with pytest.raises(ValueError, match="saved by SB3's TD3 or DDPG .*not by CTDDPG"):
+    with pytest.raises(ValueError, match=r"saved by SB3's TD3 or DDPG .*not by CTDDPG"):
         CTDDPG.load(tmp_path / "ddpg")
     assert isinstance(DAU.load(tmp_path / "dau"), DAU)

@@ -2,19 +2,25 @@
 
 from __future__ import annotations
 
+import time
+
 import torch as th
 from stable_baselines3.common.callbacks import BaseCallback
 
+from sb3_ct.common.integral_return import INTEGRAL_EPISODE_KEY, find_integral_return_wrapper
 from sb3_ct.common.off_policy import ContinuousTimeAlgorithm
 
 
 class IntegralReturnCallback(BaseCallback):
     """
-    Record the integral return of every finished training episode.
+    Record the integral return of every finished training episode, for any SB3 algorithm.
 
-    After training, ``self.episodes`` holds one dict per episode with the keys ``episode``,
-    ``timesteps`` (env steps when it ended), ``integral_return`` (discounted) and
-    ``undiscounted_return``.
+    It reads what :class:`~sb3_ct.common.integral_return.VecIntegralReturn` writes into the infos: the
+    package's algorithms wrap their env with it; for SB3's algorithms, wrap the env before building the
+    model (``VecIntegralReturn(env, dt, discount_rate)``). After training, ``self.episodes`` holds one dict
+    per episode with the keys ``episode``, ``timesteps`` (env steps when it ended), ``wall_seconds`` (since
+    training started), ``length``, ``integral_return`` (discounted), ``undiscounted_return`` and
+    ``plain_return``.
 
     :param verbose: Verbosity level
     """
@@ -22,28 +28,31 @@ class IntegralReturnCallback(BaseCallback):
     def __init__(self, verbose: int = 0):
         super().__init__(verbose)
         self.episodes: list[dict[str, float]] = []
-        self._seen = 0
+        self._start = time.time()
 
     def _on_training_start(self) -> None:
-        if not isinstance(self.model, ContinuousTimeAlgorithm):
-            raise TypeError(f"IntegralReturnCallback needs an algorithm of sb3_ct, got {type(self.model).__name__}.")
-        self._seen = self.model.n_integral_episodes
-
-    def _collect(self) -> None:
-        assert isinstance(self.model, ContinuousTimeAlgorithm)
-        new = min(self.model.n_integral_episodes - self._seen, len(self.model.ep_integral_buffer))
-        if new > 0:
-            for record in list(self.model.ep_integral_buffer)[-new:]:
-                self.episodes.append({"episode": len(self.episodes) + 1, **record})
-        self._seen = self.model.n_integral_episodes
+        assert self.training_env is not None
+        if find_integral_return_wrapper(self.training_env) is None:
+            raise TypeError(
+                f"IntegralReturnCallback reads the integral returns that VecIntegralReturn records, but the env of "
+                f"{type(self.model).__name__} has none: wrap it first, e.g. "
+                "VecIntegralReturn(make_vec_env(...), dt=h, discount_rate=beta) from sb3_ct.common.integral_return."
+            )
+        self._start = time.time()
 
     def _on_step(self) -> bool:
-        # the algorithm records an episode right after this hook, so this sees the previous step's
-        self._collect()
+        for info in self.locals["infos"]:
+            episode = info.get(INTEGRAL_EPISODE_KEY)
+            if episode is not None:
+                self.episodes.append(
+                    {
+                        "episode": len(self.episodes) + 1,
+                        "timesteps": self.num_timesteps,
+                        "wall_seconds": time.time() - self._start,
+                        **episode,
+                    }
+                )
         return True
-
-    def _on_training_end(self) -> None:
-        self._collect()
 
 
 def value_gradient_samples(model, n_batches: int, batch_size: int, scale_by_inverse_h: bool = False) -> th.Tensor:
@@ -54,7 +63,7 @@ def value_gradient_samples(model, n_batches: int, batch_size: int, scale_by_inve
     ``batch_size`` windows (one window when ``batch_size=1``), with the target held fixed. With
     ``scale_by_inverse_h`` it is divided by ``h``, as the one-step semi-gradient of Theorem 4.2.
 
-    :param model: a trained or untrained :class:`~sb3_ct.CTDDPG` (or DAU) with a filled buffer
+    :param model: a trained or untrained model of the package (CT-DDPG, DAU, CT-SPG) with a filled buffer
     :return: ``(n_batches, n_parameters)`` gradients
     """
     parameters = [p for p in model.critic.value.parameters() if p.requires_grad]
@@ -63,7 +72,7 @@ def value_gradient_samples(model, n_batches: int, batch_size: int, scale_by_inve
         _, windows, _ = model._sample_windows_and_terminals(batch_size)
         states = windows.observations[:, 0]
         with th.no_grad():
-            target = model.martingale_target(windows, model.actor(states))
+            target = model.window_start_target(windows)
         residual = model.critic.value(states) - target
         loss = (residual**2).mean() / 2  # gradient: dV/dtheta (V - target)
         grads = th.autograd.grad(loss, parameters)
@@ -107,10 +116,11 @@ class GradientNoiseRatioCallback(BaseCallback):
         self.history: list[tuple[int, float, float]] = []
 
     def _on_training_start(self) -> None:
-        from sb3_ct.ctddpg import CTDDPG
-
-        if not isinstance(self.model, CTDDPG):
-            raise TypeError(f"GradientNoiseRatioCallback needs CTDDPG or DAU, got {type(self.model).__name__}.")
+        if not isinstance(self.model, ContinuousTimeAlgorithm):
+            raise TypeError(
+                "GradientNoiseRatioCallback needs a model of the package (CTDDPG, DAU, CTSPG), "
+                f"got {type(self.model).__name__}."
+            )
 
     def _on_step(self) -> bool:
         model = self.model

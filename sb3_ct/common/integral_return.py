@@ -1,4 +1,10 @@
-"""The integral return of episodes of a vector env: the continuous-time score of SPEC Section 1."""
+"""
+The integral return of episodes of a vector env, the continuous-time score (docs/environments.md).
+
+:class:`VecIntegralReturn` is the one recorder: the algorithms wrap their training env with it, the
+callbacks read what it writes into ``info["integral_episode"]``, and the sweep wraps the envs of SB3's
+algorithms with it, so every score is computed the same way, from the env's own (unnormalized) rewards.
+"""
 
 from __future__ import annotations
 
@@ -6,8 +12,12 @@ import math
 from typing import Any
 
 import numpy as np
+from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, unwrap_vec_normalize
+from stable_baselines3.common.vec_env.base_vec_env import VecEnvStepReturn
 
 from sb3_ct.common.buffers import TERMINAL_REWARD_KEY
+
+INTEGRAL_EPISODE_KEY = "integral_episode"
 
 
 class IntegralReturnAccumulator:
@@ -34,6 +44,10 @@ class IntegralReturnAccumulator:
     @property
     def n_envs(self) -> int:
         return len(self._sums)
+
+    def reset(self) -> None:
+        """Start every env's episode afresh (after a reset of the vector env)."""
+        self._sums[:] = 0.0
 
     def step(self, rewards: np.ndarray, dones: np.ndarray, infos: list[dict[str, Any]]) -> list[dict[str, float]]:
         """
@@ -63,3 +77,60 @@ class IntegralReturnAccumulator:
             )
             sums[env] = 0.0
         return finished
+
+
+class VecIntegralReturn(VecEnvWrapper):
+    """
+    Write each finished episode's integral return into its last step's info, as ``VecMonitor`` does
+    for the plain return: ``info["integral_episode"]`` holds ``integral_return`` (discounted with
+    ``discount_rate``), ``undiscounted_return``, ``plain_return`` and ``length`` (steps).
+
+    Under ``VecNormalize`` (anywhere below this wrapper) it reads the original rewards, so the scores
+    do not depend on reward normalization.
+
+    :param venv: the vector env
+    :param dt: step size ``h`` in seconds
+    :param discount_rate: discount rate ``beta`` per second
+    """
+
+    def __init__(self, venv: VecEnv, dt: float, discount_rate: float):
+        super().__init__(venv)
+        self.accumulator = IntegralReturnAccumulator(venv.num_envs, dt, discount_rate)
+        self._vec_normalize = unwrap_vec_normalize(venv)
+
+    @property
+    def dt(self) -> float:
+        return self.accumulator.dt
+
+    @property
+    def discount_rate(self) -> float:
+        return self.accumulator.discount_rate
+
+    def reset(self):
+        self.accumulator.reset()
+        return self.venv.reset()
+
+    def step_wait(self) -> VecEnvStepReturn:
+        observations, rewards, dones, infos = self.venv.step_wait()
+        original = self._vec_normalize.get_original_reward() if self._vec_normalize is not None else rewards
+        for episode in self.accumulator.step(original, dones, infos):
+            index = episode.pop("env")
+            infos[index][INTEGRAL_EPISODE_KEY] = episode
+        return observations, rewards, dones, infos
+
+
+def find_integral_return_wrapper(env: VecEnv) -> VecIntegralReturn | None:
+    """The outermost :class:`VecIntegralReturn` of a chain of vector env wrappers, if any."""
+    while isinstance(env, VecEnvWrapper):
+        if isinstance(env, VecIntegralReturn):
+            return env
+        env = env.venv
+    return None
+
+
+def with_integral_return(env: VecEnv, dt: float, discount_rate: float) -> VecEnv:
+    """``env`` if it already records integral returns with this ``dt`` and ``discount_rate``, else it wrapped."""
+    wrapper = find_integral_return_wrapper(env)
+    if wrapper is not None and math.isclose(wrapper.dt, dt) and math.isclose(wrapper.discount_rate, discount_rate):
+        return env
+    return VecIntegralReturn(env, dt, discount_rate)

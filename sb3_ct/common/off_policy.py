@@ -25,7 +25,7 @@ from stable_baselines3.common.utils import safe_mean
 from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_ct.common.buffers import SequenceReplayBuffer, TerminalSamples, WindowSamples
-from sb3_ct.common.integral_return import IntegralReturnAccumulator
+from sb3_ct.common.integral_return import INTEGRAL_EPISODE_KEY, with_integral_return
 from sb3_ct.common.martingale import ADVANTAGE_GRADIENTS
 
 WindowLength = int | tuple[int, int]
@@ -52,14 +52,6 @@ def resolve_dt(env: VecEnv | None, dt: float | None, algorithm: str) -> float | 
     :param algorithm: name used in error messages
     :return: the step size, or ``None`` when neither is known yet (loading)
     """
-    if dt is not None and env is not None:
-        env_dt = env_attribute(env, "dt")
-        if isinstance(env_dt, (int, float)) and not math.isclose(float(env_dt), float(dt), rel_tol=1e-9):
-            warnings.warn(
-                f"{algorithm} was given dt={dt}, but the env's step size is dt={env_dt} s: the discount, the window "
-                "lengths in seconds and the integral returns use dt=" f"{dt}. Leave dt out to follow the env.",
-                stacklevel=3,
-            )
     if dt is None and env is not None:
         dt = env_attribute(env, "dt")
         if dt is None:
@@ -73,6 +65,14 @@ def resolve_dt(env: VecEnv | None, dt: float | None, algorithm: str) -> float | 
     dt = float(dt)
     if not math.isfinite(dt) or dt <= 0:
         raise ValueError(f"{algorithm} needs a positive, finite step size dt (seconds per env step), got {dt}.")
+    if env is not None:
+        env_dt = env_attribute(env, "dt")
+        if isinstance(env_dt, (int, float)) and not math.isclose(float(env_dt), float(dt), rel_tol=1e-9):
+            warnings.warn(
+                f"{algorithm} was given dt={dt}, but the env's step size is dt={env_dt} s: the discount, the window "
+                f"lengths in seconds and the integral returns use dt={dt}. Leave dt out to follow the env.",
+                stacklevel=3,
+            )
     return dt
 
 
@@ -189,7 +189,6 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
         self._window_range: tuple[int, int] | None = None
         if self.dt is not None:
             self._window_range = self._resolve_window_range()
-        self._episode_integral: IntegralReturnAccumulator | None = None
         # integral returns of the last finished episodes, and how many episodes finished in all
         self.ep_integral_buffer: deque[dict[str, float]] = deque(maxlen=stats_window_size)
         self.n_integral_episodes = 0
@@ -338,6 +337,13 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
         terminal = self.replay_buffer.sample_terminal(batch_size, env=self._vec_normalize_env)
         return window_length, windows, terminal
 
+    def window_start_target(self, windows: WindowSamples) -> th.Tensor:
+        """
+        ``(B,)`` target of ``V(x_k)`` at the window starts in the martingale loss, with the current policy
+        (used by the gradient noise-to-signal measurements). Implemented by each algorithm.
+        """
+        raise NotImplementedError
+
     def _actor_step_due(self) -> bool:
         """Whether this gradient step (``self._n_updates``, counted from 1) also updates the actor."""
         steps_after_warmup = self._n_updates - self.critic_warmup_steps
@@ -405,17 +411,10 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
 
     def _setup_learn(self, total_timesteps, callback=None, reset_num_timesteps=True, tb_log_name="run", progress_bar=False):
         self._check_window_fits_episode()
-        result = super()._setup_learn(total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar)
-        assert self.env is not None
-        if (
-            reset_num_timesteps
-            or self._episode_integral is None
-            or self._episode_integral.n_envs != self.env.num_envs
-            or self._episode_integral.dt != self.dt
-        ):
-            assert self.dt is not None
-            self._episode_integral = IntegralReturnAccumulator(self.env.num_envs, self.dt, self.discount_rate)
-        return result
+        assert self.env is not None and self.dt is not None
+        # before SB3's set-up, which resets the env through the wrapper
+        self.env = with_integral_return(self.env, self.dt, self.discount_rate)
+        return super()._setup_learn(total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar)
 
     def _episode_steps(self) -> int | None:
         """Steps in an episode of the training env, where it says (time limit or LQ horizon)."""
@@ -462,21 +461,15 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
 
     def _store_transition(self, replay_buffer, buffer_action, new_obs, reward, dones, infos) -> None:
         self._check_finite_transition(new_obs, reward)
-        original_reward = self._vec_normalize_env.get_original_reward() if self._vec_normalize_env is not None else reward
-        self._accumulate_integral_return(np.asarray(original_reward, dtype=np.float64), dones, infos)
         super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)
 
-    def _accumulate_integral_return(self, reward: np.ndarray, dones: np.ndarray, infos: list[dict[str, Any]]) -> None:
-        assert self._episode_integral is not None
-        for episode in self._episode_integral.step(reward, dones, infos):
-            self.ep_integral_buffer.append(
-                {
-                    "integral_return": episode["integral_return"],
-                    "undiscounted_return": episode["undiscounted_return"],
-                    "timesteps": self.num_timesteps,
-                }
-            )
-            self.n_integral_episodes += 1
+    def _update_info_buffer(self, infos: list[dict[str, Any]], dones: np.ndarray | None = None) -> None:
+        super()._update_info_buffer(infos, dones)
+        for info in infos:
+            episode = info.get(INTEGRAL_EPISODE_KEY)
+            if episode is not None:
+                self.ep_integral_buffer.append({**episode, "timesteps": self.num_timesteps})
+                self.n_integral_episodes += 1
 
     def dump_logs(self) -> None:
         if len(self.ep_integral_buffer) > 0:
@@ -485,7 +478,7 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
         super().dump_logs()
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "actor", "critic", "value_target", "_episode_integral"]
+        return [*super()._excluded_save_params(), "actor", "critic", "value_target"]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         return ["policy", "actor.optimizer", "critic.optimizer"], []

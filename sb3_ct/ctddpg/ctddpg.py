@@ -239,6 +239,10 @@ class CTDDPG(ContinuousTimeAlgorithm):
             discount_rate=self.discount_rate,
         )
 
+    def window_start_target(self, windows: WindowSamples) -> th.Tensor:
+        target = self.martingale_target(windows, self.actor(windows.observations[:, 0]))
+        return target[:, 0] if target.ndim == 2 else target
+
     def _policy_actions(self, states: th.Tensor) -> tuple[th.Tensor, th.Tensor | None]:
         """``mu_phi(x)`` and, for a tanh-squashed actor, its pre-tanh output (else ``None``)."""
         squash = self.actor.mu[-1] if isinstance(getattr(self.actor, "mu", None), th.nn.Sequential) else None

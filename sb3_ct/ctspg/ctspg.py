@@ -159,6 +159,10 @@ class CTSPG(ContinuousTimeAlgorithm):
             discount_rate=self.discount_rate,
         )
 
+    def window_start_target(self, windows: WindowSamples) -> th.Tensor:
+        target = self.martingale_target(windows)
+        return target[:, 0] if target.ndim == 2 else target
+
     def consistency_penalty(self, states: th.Tensor) -> th.Tensor:
         """
         ``mean_batch ((1/n) sum_i [q(x~, a_i) - gamma log pi(a_i | x~)])^2`` with ``a_i ~ pi(. | x~)`` (eq. 3.3).

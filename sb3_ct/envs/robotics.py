@@ -66,7 +66,7 @@ def _check_step_size(env_id: str, h: float, native_dt: float, allow_larger_step:
     if h > native_dt * (1 + 1e-9) and not allow_larger_step:
         raise ValueError(
             f"h={h} s is larger than {env_id}'s own step {native_dt:g} s; its integrator may become unstable "
-            f"(MuJoCo warns and the state diverges). Use h <= {native_dt:g}, or pass allow_larger_step=True "
+            f"(MuJoCo tasks diverge). Use h <= {native_dt:g}, or pass allow_larger_step=True "
             "to take coarser steps anyway."
         )
 
