@@ -22,7 +22,7 @@ demo: $(STAMP)
 	$(BIN)/python -m sb3_ct.demo --output-dir demo_output
 
 lint: $(STAMP)
-	$(BIN)/ruff check sb3_ct tests benchmarks
+	$(BIN)/ruff check .
 	$(BIN)/mypy sb3_ct
 
 pytest: $(STAMP)

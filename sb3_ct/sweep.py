@@ -41,7 +41,6 @@ from __future__ import annotations
 
 import argparse
 import functools
-import inspect
 import itertools
 import math
 import os

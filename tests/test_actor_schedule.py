@@ -130,3 +130,15 @@ def test_tail_estimator_trains_and_logs_its_loss(algorithm, tiny_kwargs, tmp_pat
     if algorithm is CTDDPG:
         tail_loss = pd.read_csv(tmp_path / "progress.csv")["train/tail_loss"].dropna()
         assert len(tail_loss) > 0 and (tail_loss > 0).all()
+
+
+def test_frozen_gives_back_each_parameters_own_requires_grad():
+    from torch import nn
+
+    from sb3_ct.common.policies import frozen
+
+    module = nn.Sequential(nn.Linear(2, 2), nn.Linear(2, 1))
+    module[0].requires_grad_(False)  # the user froze the first layer
+    with frozen(module):
+        assert not any(parameter.requires_grad for parameter in module.parameters())
+    assert [parameter.requires_grad for parameter in module.parameters()] == [False, False, True, True]

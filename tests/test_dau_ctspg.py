@@ -60,7 +60,7 @@ class UnsquashedGaussianActor(th.nn.Module):
 
 
 class QuadraticQ(th.nn.Module):
-    """q = -1/2 e^{-psi1} (a - m(x))^2 - gamma/2 [log(2 pi gamma) + psi1] (SPEC Section 5)."""
+    """q = -1/2 e^{-psi1} (a - m(x))^2 - gamma/2 [log(2 pi gamma) + psi1] (docs/ctspg.md)."""
 
     def __init__(self, temperature, psi1):
         super().__init__()

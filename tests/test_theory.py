@@ -73,6 +73,21 @@ def test_nsr_helpers_and_callback():
     assert callback.moving_average == pytest.approx(callback.history[-1][2])
 
 
+@pytest.mark.parametrize("advantage_gradient", ["window_start", "tail"])
+def test_nsr_callback_takes_ctspg_and_the_tail_estimator(advantage_gradient):
+    from sb3_ct import CTSPG
+
+    env = LQVecEnv(num_envs=4, h=0.05, seed=0, **MODEL_AWARE)
+    for algorithm in (CTSPG, CTDDPG):
+        model = algorithm(
+            "MlpPolicy", env, learning_starts=40, batch_size=16, window_length=(2, 4),
+            advantage_gradient=advantage_gradient, policy_kwargs=dict(net_arch=[8]),
+        )  # fmt: skip
+        callback = GradientNoiseRatioCallback(log_freq=20, n_batches=4)
+        model.learn(200, callback=callback)
+        assert callback.history and all(np.isfinite(nsr) and nsr > 0 for _, nsr, _ in callback.history)
+
+
 def model_aware_windows(n_windows: int, h: float, window_length: int, exploration: float, seed: int):
     """
     Windows of the model-aware SDE ``dX = a (B dt + D dW)`` under ``a = a*(t, x) + exploration * N(0, 1)``,

@@ -17,12 +17,17 @@ NET_ARCH_KEYS = ("pi", "qf", "vf")
 
 @contextlib.contextmanager
 def frozen(module: nn.Module) -> Iterator[None]:
-    """Hold a module's parameters fixed (no gradients) inside the block, also when it raises."""
+    """
+    Hold a module's parameters fixed (no gradients) inside the block, also when it raises; on exit each
+    parameter gets back its own ``requires_grad`` (those the user froze stay frozen).
+    """
+    trainable = [parameter for parameter in module.parameters() if parameter.requires_grad]
     module.requires_grad_(False)
     try:
         yield
     finally:
-        module.requires_grad_(True)
+        for parameter in trainable:
+            parameter.requires_grad_(True)
 
 
 def split_net_arch(net_arch: list[int] | dict[str, list[int]]) -> tuple[list[int], list[int], list[int]]:

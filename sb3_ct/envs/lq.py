@@ -1,5 +1,6 @@
 """
-One-dimensional stochastic linear-quadratic (LQ) control problems with exact solutions (SPEC Section 5).
+One-dimensional stochastic linear-quadratic (LQ) control problems with exact solutions
+(paper Section 5.1, docs/environments.md).
 
     dX = (A X + B a) dt + (C X + D a) dW,            X_0 ~ Unif[x_low, x_high]
     reward rate  r = -(Q X^2 + R a^2 + 2 S X a),     terminal payoff  g = -G (X_T - w)^2

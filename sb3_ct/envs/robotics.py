@@ -1,4 +1,7 @@
-"""Stochastic robotic-control tasks (SPEC Section 6): Gymnasium tasks with a chosen ``h``, noise and horizon."""
+"""
+Stochastic robotic-control tasks (paper Section 5.2, docs/environments.md): Gymnasium tasks with a chosen
+``h``, noise and horizon.
+"""
 
 from __future__ import annotations
 

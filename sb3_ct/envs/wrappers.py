@@ -1,7 +1,7 @@
 """
 Wrappers that turn a Gymnasium task into a continuous-time task of this package.
 
-Each piece of the conventions (SPEC Section 1) lives in one wrapper:
+Each piece of the conventions (docs/environments.md) lives in one wrapper:
 
 - :class:`MujocoStepSize`: the step size ``h`` through ``model.opt.timestep = h / frame_skip``;
 - :class:`MujocoForceNoise`: Gaussian generalized forces written to ``data.qfrc_applied``;

@@ -1,7 +1,7 @@
 """
 Jia & Zhou's continuous-time q-learning for the model-aware LQ problem (the paper's baseline, Section 5.1).
 
-Gaussian policy and quadratic q-function of SPEC Section 5, with ``tau = T - t``::
+Gaussian policy and quadratic q-function of docs/ctspg.md (Jia & Zhou's q-learning), with ``tau = T - t``::
 
     pi(. | t, x) = N(-psi2 (x - w), gamma exp(psi1 + psi3 tau))
     q(t, x, a)  = -1/2 exp(-psi1 - psi3 tau) (a + psi2 (x - w))^2 - gamma/2 [log(2 pi gamma) + psi1 + psi3 tau]

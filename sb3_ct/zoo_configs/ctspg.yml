@@ -1,5 +1,5 @@
 # CT-SPG (Jia & Zhou), L = 1 as the original
-# rl-zoo hyperparameters for this package's envs; the paper's settings (SPEC Section 2, paper Section 5).
+# rl-zoo hyperparameters for this package's envs; the paper's settings (docs/ctspg.md; paper Section 5).
 # Rewards are rates and the discount is a rate (discount_rate: beta = 0.8, per-step exp(-beta h)).
 
 default:

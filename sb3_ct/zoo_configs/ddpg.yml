@@ -1,5 +1,5 @@
 # SB3's DDPG, the paper's discrete-time baseline
-# rl-zoo hyperparameters for this package's envs; the paper's settings (SPEC Section 2, paper Section 5).
+# rl-zoo hyperparameters for this package's envs; the paper's settings (docs/zoo.md; paper Section 5).
 # Rewards are rates and the discount is a rate (discount_rate: beta = 0.8, per-step exp(-beta h)).
 
 default:
