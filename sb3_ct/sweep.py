@@ -185,7 +185,7 @@ class SweepSpec:
                 noise_levels if takes_noise_level(task) else [0.0], algorithms, raw.get("seeds", [0])
             ):
                 cells.append(Cell(task, h, sigma, algorithm, int(seed)))
-        return cls(
+        spec = cls(
             tuple(dict.fromkeys(cells)),  # once each, also where two step sizes name the same h
             noise_scaling,
             budget,
@@ -193,6 +193,8 @@ class SweepSpec:
             dict(raw.get("hyperparams", {})),
             step_size_hyperparams,
         )
+        check_cells(spec, source)
+        return spec
 
 
 @functools.cache
@@ -224,7 +226,10 @@ def resolve_step_size(task: str, step_size: float | str, source: str) -> float:
 
 
 def cell_hyperparameters(cell: Cell, spec: SweepSpec) -> tuple[str, dict[str, Any], int]:
-    """The zoo_configs hyperparameters of a cell: (algorithm file name, kwargs, n_envs)."""
+    """
+    The zoo_configs hyperparameters of a cell: (algorithm file name, kwargs, n_envs). The kwargs go to the
+    algorithm's constructor, except ``env_kwargs`` (if any), which :func:`run_cell` gives to the env.
+    """
     from sb3_ct.zoo.registration import default_config
 
     config_name, variant_settings = VARIANTS.get(cell.algorithm, (cell.algorithm, lambda spec: {}))
@@ -236,13 +241,17 @@ def cell_hyperparameters(cell: Cell, spec: SweepSpec) -> tuple[str, dict[str, An
     hyperparams.update(variant_settings(spec))
     hyperparams.update(spec.step_size_hyperparams.get((cell.task, cell.h), {}))
     hyperparams.update(spec.hyperparams.get(cell.algorithm, {}))
-    for key in ("n_timesteps", "env_kwargs"):
-        hyperparams.pop(key, None)
+    hyperparams.pop("n_timesteps", None)  # the sweep's budget decides
     n_envs = int(hyperparams.pop("n_envs", 1))
     if "policy_kwargs" in hyperparams and isinstance(hyperparams["policy_kwargs"], str):
         hyperparams["policy_kwargs"] = eval(hyperparams["policy_kwargs"])  # rl_zoo3's convention
     if isinstance(hyperparams.get("window_length"), list):
         hyperparams["window_length"] = tuple(hyperparams["window_length"])
+    for key in ("learning_rate",):  # rl_zoo3's "lin_<value>" schedules
+        if isinstance(hyperparams.get(key), str) and hyperparams[key].startswith("lin_"):
+            from rl_zoo3.utils import linear_schedule
+
+            hyperparams[key] = linear_schedule(float(hyperparams[key][len("lin_") :]))
     if cell.algorithm in SB3_ALGORITHMS:
         # The discount is a rate: the file's gamma is exp(-beta h) at the task's native h, and
         # the per-step gamma of this cell follows its own h.
@@ -250,6 +259,44 @@ def cell_hyperparameters(cell: Cell, spec: SweepSpec) -> tuple[str, dict[str, An
         beta = -math.log(hyperparams.get("gamma", 0.99)) / native_h
         hyperparams["gamma"] = math.exp(-beta * cell.h)
     return config_name, hyperparams, n_envs
+
+
+# rl_zoo3 keys that only its ExperimentManager applies; a sweep cell builds its env itself (h, sigma, n_envs)
+UNSUPPORTED_ZOO_KEYS = (
+    "normalize",
+    "normalize_kwargs",
+    "env_wrapper",
+    "vec_env_wrapper",
+    "frame_stack",
+    "callback",
+    "eval_env_kwargs",
+    "monitor_kwargs",
+    "n_eval_envs",
+)
+
+
+def check_cells(spec: SweepSpec, source: str) -> None:
+    """
+    Resolve every cell's hyperparameters before any cell starts, and fail naming the cell's algorithm and the key
+    (with a did-you-mean) for a key its algorithm does not take or a key of rl_zoo3 that sweeps cannot apply.
+    """
+    from sb3_ct.zoo.registration import check_hyperparameters, register
+
+    register()
+    checked: set[tuple[str, str, float]] = set()
+    for cell in spec.cells:
+        if (cell.algorithm, cell.task, cell.h) in checked:
+            continue
+        checked.add((cell.algorithm, cell.task, cell.h))
+        config_name, hyperparams, _ = cell_hyperparameters(cell, spec)
+        where = f"{source} (algorithm {cell.algorithm}, task {cell.task}, h={cell.h:g}, zoo_configs/{config_name}.yml)"
+        unsupported = sorted(set(hyperparams) & set(UNSUPPORTED_ZOO_KEYS))
+        if unsupported:
+            raise ValueError(
+                f"{unsupported} in {where}: a sweep cell builds its env itself and cannot apply them. Remove them from "
+                "the entry, or run that configuration with sb3-ct-train."
+            )
+        check_hyperparameters(config_name, {**hyperparams, "n_envs": 1}, where)
 
 
 def run_cell(cell: Cell, spec: SweepSpec, output: Path) -> Path:
@@ -268,7 +315,7 @@ def run_cell(cell: Cell, spec: SweepSpec, output: Path) -> Path:
 
     th.set_num_threads(1)
     config_name, hyperparams, n_envs = cell_hyperparameters(cell, spec)
-    env_kwargs: dict[str, Any] = dict(h=cell.h)
+    env_kwargs: dict[str, Any] = {**hyperparams.pop("env_kwargs", {}), "h": cell.h}
     if takes_noise_level(cell.task):
         env_kwargs.update(sigma=cell.sigma, noise_scaling=spec.noise_scaling)
     if cell.h > native_step_size(cell.task) and takes_keyword(cell.task, "allow_larger_step"):

@@ -240,3 +240,23 @@ def test_a_saved_results_table_resumes_the_sweep(tmp_path):
         pd.read_csv(second / "results.csv").sort_values(["algorithm", "episode"]).reset_index(drop=True),
         pd.read_csv(first / "results.csv").sort_values(["algorithm", "episode"]).reset_index(drop=True),
     )
+
+
+def test_sweep_files_are_checked_before_any_cell_starts():
+    typo = {**SPEC, "hyperparams": {"ctddpg": {**FAST, "learning_start": 10}}}
+    with pytest.raises(ValueError, match=r"'learning_start' \(did you mean 'learning_starts'\?\).*algorithm ctddpg"):
+        SweepSpec.from_dict(typo)
+    with pytest.raises(ValueError, match=r"\['normalize'\].*cannot apply"):
+        SweepSpec.from_dict({**SPEC, "hyperparams": {"ddpg_nstep": {**FAST, "normalize": True}}})
+
+
+def test_sweep_cells_take_env_kwargs_and_schedules(tmp_path):
+    from sb3_ct.sweep import run_cell
+
+    settings = {**FAST, "env_kwargs": {"horizon": 2.0}, "learning_rate": "lin_0.001"}
+    spec = SweepSpec.from_dict(
+        {**SPEC, "tasks": ["sb3_ct/Pendulum-v1"], "step_sizes": ["native"], "algorithms": ["ctddpg"],
+         "budget": {"env_steps": 100}, "hyperparams": {"ctddpg": settings}}
+    )  # fmt: skip
+    table = pd.read_csv(run_cell(spec.cells[0], spec, tmp_path))
+    assert len(table) == 2  # episodes of horizon 2 s = 40 steps of h = 0.05
