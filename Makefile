@@ -19,7 +19,7 @@ $(STAMP): setup.cfg pyproject.toml
 install: $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/python -m sb3_ct.demo --output-dir demo_output
+	$(BIN)/python -m sb3_ct.experiments.demo --output-dir demo_output
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

@@ -25,7 +25,7 @@ from stable_baselines3.common.env_util import make_vec_env
 
 from sb3_ct import CTDDPG, DAU
 from sb3_ct.common.callbacks import GradientNoiseRatioCallback
-from sb3_ct.plotting import plot_nsr
+from sb3_ct.experiments.plotting import plot_nsr
 
 NATIVE_H = 0.05
 N_ENVS = 8

@@ -103,7 +103,7 @@ def test_ctrl_c_in_the_train_command_leaves_a_usable_model(tmp_path):
     args = ["--algo", "ctddpg", "--env", "sb3_ct/ModelAgnosticLQ-v0", "-n", "1000000", "-f", "logs", "--eval-freq", "-1"]
     args += ["-params", "learning_starts:50", "n_envs:1", "policy_kwargs:dict(net_arch=[8])"]
     process = subprocess.Popen(
-        [sys.executable, "-m", "sb3_ct.train", *args],
+        [sys.executable, "-m", "sb3_ct.zoo.train", *args],
         cwd=tmp_path,
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,

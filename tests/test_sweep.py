@@ -9,7 +9,7 @@ import pandas as pd
 import pytest
 import yaml
 
-from sb3_ct.sweep import COLUMNS, SweepSpec, cell_hyperparameters, main
+from sb3_ct.experiments.sweep import COLUMNS, SweepSpec, cell_hyperparameters, main
 
 FAST = {"learning_starts": 60, "batch_size": 16, "n_envs": 1, "policy_kwargs": "dict(net_arch=[8])"}
 SPEC = {
@@ -56,7 +56,7 @@ def test_shared_storage_workers_run_every_cell_once(tmp_path):
     spec = {**SPEC, "tasks": ["sb3_ct/ModelAgnosticLQ-v0"], "seeds": [0, 1]}
     path = write_spec(tmp_path, spec)
     output = tmp_path / "shared"
-    command = [sys.executable, "-m", "sb3_ct.sweep", str(path), "--output", str(output), "--no-progress"]
+    command = [sys.executable, "-m", "sb3_ct.experiments.sweep", str(path), "--output", str(output), "--no-progress"]
     command += ["--storage", str(tmp_path / "sweep.log")]
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     workers = [subprocess.Popen(command, env=env, stderr=subprocess.PIPE, text=True) for _ in range(2)]
@@ -129,7 +129,7 @@ def test_step_size_hyperparams_and_tasks_without_a_noise_level():
 def test_plots_from_a_results_table(tmp_path):
     import numpy as np
 
-    from sb3_ct.plotting import plot_lq_curves, plot_nsr, plot_sweep, seed_statistics
+    from sb3_ct.experiments.plotting import plot_lq_curves, plot_nsr, plot_sweep, seed_statistics
 
     rng = np.random.default_rng(0)
     rows = [
@@ -167,7 +167,7 @@ def test_committed_sweep_files_are_valid(path):
 
 
 def test_final_performance_averages_the_last_episodes_then_the_seeds():
-    from sb3_ct.plotting import final_performance, final_performance_markdown
+    from sb3_ct.experiments.plotting import final_performance, final_performance_markdown
 
     rows = []
     for algorithm, offset in (("ctddpg", 0.0), ("ddpg", -1.0)):
@@ -188,7 +188,7 @@ def test_final_performance_averages_the_last_episodes_then_the_seeds():
 
 
 def test_robustness_counts_successes_and_times_to_the_threshold():
-    from sb3_ct.plotting import robustness, robustness_markdown
+    from sb3_ct.experiments.plotting import robustness, robustness_markdown
 
     rows = []
     # seed 0 climbs from -10 by 1 per episode and ends at -1; seed 1 stays at -8
@@ -208,7 +208,7 @@ def test_robustness_counts_successes_and_times_to_the_threshold():
 
 
 def test_only_runs_a_part_of_the_sweep(tmp_path):
-    from sb3_ct.sweep import select_cells
+    from sb3_ct.experiments.sweep import select_cells
 
     spec = SweepSpec.from_dict({**SPEC, "step_sizes": ["native", "x0.2"], "seeds": [0, 1, 2]})
     part = select_cells(spec, ["algorithm=ctddpg", "seed=0,2", "h=0.01"])  # Pendulum's 0.05 x 0.2 matches 0.01
@@ -222,7 +222,7 @@ def test_only_runs_a_part_of_the_sweep(tmp_path):
 
 
 def test_a_saved_results_table_resumes_the_sweep(tmp_path):
-    from sb3_ct.sweep import restore_cells
+    from sb3_ct.experiments.sweep import restore_cells
 
     spec = {**SPEC, "tasks": ["sb3_ct/ModelAgnosticLQ-v0"]}
     path = write_spec(tmp_path, spec)
@@ -251,7 +251,7 @@ def test_sweep_files_are_checked_before_any_cell_starts():
 
 
 def test_sweep_cells_take_env_kwargs_and_schedules(tmp_path):
-    from sb3_ct.sweep import run_cell
+    from sb3_ct.experiments.sweep import run_cell
 
     settings = {**FAST, "env_kwargs": {"horizon": 2.0}, "learning_rate": "lin_0.001"}
     spec = SweepSpec.from_dict(

@@ -12,9 +12,9 @@ from optuna.trial import TrialState
 
 from sb3_ct import CTDDPG, CTSPG, DAU
 from sb3_ct.envs import ENV_IDS
-from sb3_ct.train import with_package_defaults
 from sb3_ct.zoo.hyperparams_opt import convert_ct_params
 from sb3_ct.zoo.registration import ZOO_CONFIGS, check_hyperparameters, register
+from sb3_ct.zoo.train import with_package_defaults
 
 ENV = "sb3_ct/ModelAgnosticLQ-v0"
 FAST = ["-params", "learning_starts:50", "n_envs:1", "batch_size:32", "policy_kwargs:dict(net_arch=[16])", "--eval-freq", "-1"]
@@ -33,20 +33,20 @@ def journal(path: Path) -> optuna.storages.JournalStorage:
 
 @pytest.mark.parametrize("algo,algorithm", [("ctddpg", CTDDPG), ("dau", DAU), ("ctspg", CTSPG)])
 def test_train_then_enjoy(algo, algorithm, tmp_path):
-    result = run("sb3_ct.train", "--algo", algo, "--env", ENV, "-n", "300", "-f", "logs", *FAST, cwd=tmp_path)
+    result = run("sb3_ct.zoo.train", "--algo", algo, "--env", ENV, "-n", "300", "-f", "logs", *FAST, cwd=tmp_path)
     assert result.returncode == 0, result.stderr[-3000:]
     model_path = tmp_path / "logs" / algo / "sb3_ct-ModelAgnosticLQ-v0_1" / "sb3_ct-ModelAgnosticLQ-v0.zip"
     assert model_path.is_file()
     model = algorithm.load(model_path, buffer_size=1)
     assert model.num_timesteps >= 300
-    enjoyed = run("sb3_ct.enjoy", "--algo", algo, "--env", ENV, "-f", "logs", "--no-render", "-n", "150", cwd=tmp_path)
+    enjoyed = run("sb3_ct.zoo.enjoy", "--algo", algo, "--env", ENV, "-f", "logs", "--no-render", "-n", "150", cwd=tmp_path)
     assert enjoyed.returncode == 0, enjoyed.stderr[-3000:]
     assert "Episode Reward" in enjoyed.stdout
 
 
 def test_env_kwargs_reach_the_env(tmp_path):
     args = ["--algo", "ctddpg", "--env", "sb3_ct/Pendulum-v1", "-n", "200", "-f", "logs", *FAST]
-    result = run("sb3_ct.train", *args, "--env-kwargs", "h:0.01", "sigma:1.0", cwd=tmp_path)
+    result = run("sb3_ct.zoo.train", *args, "--env-kwargs", "h:0.01", "sigma:1.0", cwd=tmp_path)
     assert result.returncode == 0, result.stderr[-3000:]
     run_dir = tmp_path / "logs" / "ctddpg" / "sb3_ct-Pendulum-v1_1"
     model = CTDDPG.load(run_dir / "sb3_ct-Pendulum-v1.zip", buffer_size=1)
@@ -60,7 +60,7 @@ def test_two_trial_optimization_and_loading_trial_zero(tmp_path):
     tune = ["--algo", "ctddpg", "--env", ENV, "-n", "300", "-f", "logs", *FAST[:-2], "-optimize", "--n-trials", "2"]
     tune += ["--sampler", "tpe", "--pruner", "median", "--n-evaluations", "1", "--eval-episodes", "2"]
     tune += ["--storage", str(storage), "--study-name", "ctddpg-lq"]
-    result = run("sb3_ct.train", *tune, cwd=tmp_path)
+    result = run("sb3_ct.zoo.train", *tune, cwd=tmp_path)
     assert result.returncode == 0, result.stderr[-3000:]
     study = optuna.load_study(study_name="ctddpg-lq", storage=journal(storage))
     assert len(study.trials) == 2
@@ -68,7 +68,7 @@ def test_two_trial_optimization_and_loading_trial_zero(tmp_path):
     # --trial-id 0 loads trial 0 (rl_zoo3 alone skips it)
     train = ["--algo", "ctddpg", "--env", ENV, "-n", "100", "-f", "trained", "--eval-freq", "-1"]
     train += ["--storage", str(storage), "--study-name", "ctddpg-lq", "--trial-id", "0"]
-    result = run("sb3_ct.train", *train, cwd=tmp_path)
+    result = run("sb3_ct.zoo.train", *train, cwd=tmp_path)
     assert result.returncode == 0, result.stderr[-3000:]
     config = tmp_path / "trained" / "ctddpg" / "sb3_ct-ModelAgnosticLQ-v0_1" / "sb3_ct-ModelAgnosticLQ-v0" / "config.yml"
     saved = dict(yaml.unsafe_load(config.read_text()))
@@ -83,7 +83,7 @@ def test_distributed_tuning_on_one_storage(tmp_path):
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     workers = [
         subprocess.Popen(
-            [sys.executable, "-m", "sb3_ct.train", *tune, "--seed", str(seed)],
+            [sys.executable, "-m", "sb3_ct.zoo.train", *tune, "--seed", str(seed)],
             cwd=tmp_path,
             env=env,
             stdout=subprocess.PIPE,
@@ -104,14 +104,14 @@ def test_distributed_tuning_on_one_storage(tmp_path):
 def test_yaml_errors_are_clear(tmp_path):
     typo = tmp_path / "typo.yml"
     typo.write_text(yaml.safe_dump({ENV: {"n_timesteps": 100, "policy": "MlpPolicy", "windw_length": 3}}))
-    result = run("sb3_ct.train", "--algo", "ctddpg", "--env", ENV, "-conf", str(typo), "-f", "logs", cwd=tmp_path)
+    result = run("sb3_ct.zoo.train", "--algo", "ctddpg", "--env", ENV, "-conf", str(typo), "-f", "logs", cwd=tmp_path)
     assert result.returncode != 0
     assert "windw_length" in result.stderr and "did you mean 'window_length'" in result.stderr
     assert not (tmp_path / "logs" / "ctddpg").exists() or not any((tmp_path / "logs" / "ctddpg").iterdir())
 
     other = tmp_path / "other.yml"
     other.write_text(yaml.safe_dump({"sb3_ct/Pendulum-v1": {"n_timesteps": 100, "policy": "MlpPolicy"}}))
-    result = run("sb3_ct.train", "--algo", "ctddpg", "--env", ENV, "-conf", str(other), "-f", "logs", cwd=tmp_path)
+    result = run("sb3_ct.zoo.train", "--algo", "ctddpg", "--env", ENV, "-conf", str(other), "-f", "logs", cwd=tmp_path)
     assert result.returncode != 0
     assert f"has no entry for {ENV}" in result.stderr
 

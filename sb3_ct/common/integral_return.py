@@ -114,7 +114,7 @@ class VecIntegralReturn(VecEnvWrapper):
         observations, rewards, dones, infos = self.venv.step_wait()
         original = self._vec_normalize.get_original_reward() if self._vec_normalize is not None else rewards
         for episode in self.accumulator.step(original, dones, infos):
-            index = episode.pop("env")
+            index = int(episode.pop("env"))
             infos[index][INTEGRAL_EPISODE_KEY] = episode
         return observations, rewards, dones, infos
 

@@ -296,7 +296,7 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
 
     def _follow_env_step_size(self) -> None:
         """Re-derive ``dt``, ``gamma`` and the window range from the current env."""
-        assert self.env is not None
+        assert self.env is not None and self.dt is not None
         name = type(self).__name__
         env_dt = env_attribute(self.env, "dt")
         if getattr(self, "dt_is_explicit", False) or not isinstance(env_dt, (int, float)):
@@ -418,7 +418,7 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
 
     def _episode_steps(self) -> int | None:
         """Steps in an episode of the training env, where it says (time limit or LQ horizon)."""
-        assert self.env is not None
+        assert self.env is not None and self.dt is not None
         horizon_steps = env_attribute(self.env, "horizon_steps")
         time_limit = env_attribute(self.env, "_max_episode_steps")  # the outermost TimeLimit's
         if isinstance(horizon_steps, int) and isinstance(time_limit, int) and time_limit != horizon_steps:

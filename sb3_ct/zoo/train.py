@@ -2,8 +2,8 @@
 rl_zoo3's train command with this package's algorithms, envs and hyperparameters.
 
     sb3-ct-train --algo ctddpg --env sb3_ct/Pendulum-v1 -n 20000 -P
-    python -m sb3_ct.train --algo ctddpg --env sb3_ct/HalfCheetah-v5 --env-kwargs h:0.01 sigma:1.0
-    python -m sb3_ct.train --algo ctddpg --env sb3_ct/Pendulum-v1 -optimize --n-trials 20 \\
+    python -m sb3_ct.zoo.train --algo ctddpg --env sb3_ct/HalfCheetah-v5 --env-kwargs h:0.01 sigma:1.0
+    python -m sb3_ct.zoo.train --algo ctddpg --env sb3_ct/Pendulum-v1 -optimize --n-trials 20 \\
         --sampler tpe --pruner median --storage logs/ctddpg.log --study-name ctddpg-pendulum
 
 Every rl_zoo3 flag works as in ``python -m rl_zoo3.train``. ``--conf-file`` defaults to the

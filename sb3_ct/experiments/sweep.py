@@ -2,7 +2,7 @@
 Sweeps over tasks, step sizes, noise levels, algorithms and seeds, written to one tidy table.
 
     sb3-ct-sweep sweeps/cpu_small.yml --n-jobs 2 --output results/cpu_small
-    python -m sb3_ct.sweep sweeps/cpu_small.yml --storage results/sweep.log   # several workers, one sweep
+    python -m sb3_ct.experiments.sweep sweeps/cpu_small.yml --storage results/sweep.log   # several workers, one sweep
 
 A sweep file::
 

@@ -60,7 +60,7 @@ def plot_sweep(table: pd.DataFrame, path: str | Path, value: str = "integral_ret
     """
     The paper's grid: a panel per task x (h, sigma), mean ``value`` against episodes, std band over seeds.
 
-    :param table: a sweep's tidy table (``sb3_ct.sweep`` columns)
+    :param table: a sweep's tidy table (``sb3_ct.experiments.sweep`` columns)
     :param path: the PNG (or PDF) file to write
     :param value: the column to plot
     :param smoothing: moving-average window over episodes (default: 5, or a 30th of the longest run)

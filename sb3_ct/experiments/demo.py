@@ -1,7 +1,7 @@
 """
 The package's main job in one command: train CT-DDPG on the paper's model-agnostic LQ problem.
 
-    python -m sb3_ct.demo --output-dir demo_output
+    python -m sb3_ct.experiments.demo --output-dir demo_output
 
 It trains with a progress bar, prints the integral return of the learned policy against the exact
 optimum ``J* = 0``, and writes the model (``ctddpg_lq.zip``), the episode table (``episodes.csv``)
