@@ -260,3 +260,19 @@ def test_sweep_cells_take_env_kwargs_and_schedules(tmp_path):
     )  # fmt: skip
     table = pd.read_csv(run_cell(spec.cells[0], spec, tmp_path))
     assert len(table) == 2  # episodes of horizon 2 s = 40 steps of h = 0.05
+
+
+def test_a_cell_whose_settings_changed_runs_again(tmp_path, capsys):
+    spec = {**SPEC, "tasks": ["sb3_ct/ModelAgnosticLQ-v0"], "algorithms": ["ctddpg"]}
+    output = tmp_path / "out"
+    main([str(write_spec(tmp_path, spec)), "--output", str(output)])
+    cell_file = next((output / "cells").glob("*.csv"))
+    first = cell_file.stat().st_mtime_ns
+    main([str(write_spec(tmp_path, spec)), "--output", str(output)])
+    assert cell_file.stat().st_mtime_ns == first  # same settings: skipped
+    assert "1 already done and skipped" in capsys.readouterr().out
+    changed = {**spec, "budget": {"env_steps": 300}}
+    main([str(write_spec(tmp_path, changed)), "--output", str(output)])
+    assert cell_file.stat().st_mtime_ns != first
+    assert "1 rerun because their settings changed" in capsys.readouterr().out
+    assert pd.read_csv(cell_file)["settings"].nunique() == 1

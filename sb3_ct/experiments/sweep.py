@@ -26,12 +26,14 @@ with ``advantage_gradient="tail"``.
 wrote), and ``--resume-from TABLE`` counts the cells of a saved ``results.csv`` as done. Each cell
 (task, h, sigma, algorithm, seed) trains with the hyperparameters of ``zoo_configs/<algo>.yml`` for its
 task (then ``step_size_hyperparams`` of its step size, then ``hyperparams`` of its algorithm: the more
-specific entry wins) and writes its episodes atomically to ``<output>/cells/<cell>.csv``; a sweep
-started again skips the cells already written. With ``--storage`` (an Optuna storage: a ``.log`` journal
+specific entry wins) and writes its episodes atomically to ``<output>/cells/<cell>.csv``, with a key of
+its resolved settings (hyperparameters, n_envs, budget, noise scaling); a sweep started again skips the
+cells already written with the same settings, reruns those whose settings changed, and says how many
+of each. With ``--storage`` (an Optuna storage: a ``.log`` journal
 file, or an RDB URL such as ``postgresql://user@host/db``) the cells are handed out by a grid study,
 so workers on several machines share one sweep. ``results.csv`` (and ``results.parquet`` where
 pyarrow is installed) collects every cell: algorithm, task, h, sigma, seed, episode, env_steps,
-wall_seconds, integral_return, undiscounted_return, plain_return.
+wall_seconds, integral_return, undiscounted_return, plain_return, settings.
 
 A task whose environment takes no ``sigma`` kwarg (the LQ problems: their noise is part of the model)
 runs once per step size, algorithm and seed, recorded with ``sigma = 0``, whatever ``noise_levels`` say.
@@ -100,6 +102,7 @@ COLUMNS = [
     "integral_return",
     "undiscounted_return",
     "plain_return",
+    "settings",
 ]
 
 
@@ -225,7 +228,7 @@ def resolve_step_size(task: str, step_size: float | str, source: str) -> float:
     return float(step_size)
 
 
-def cell_hyperparameters(cell: Cell, spec: SweepSpec) -> tuple[str, dict[str, Any], int]:
+def cell_hyperparameters(cell: Cell, spec: SweepSpec, resolve_schedules: bool = True) -> tuple[str, dict[str, Any], int]:
     """
     The zoo_configs hyperparameters of a cell: (algorithm file name, kwargs, n_envs). The kwargs go to the
     algorithm's constructor, except ``env_kwargs`` (if any), which :func:`run_cell` gives to the env.
@@ -247,7 +250,7 @@ def cell_hyperparameters(cell: Cell, spec: SweepSpec) -> tuple[str, dict[str, An
         hyperparams["policy_kwargs"] = eval(hyperparams["policy_kwargs"])  # rl_zoo3's convention
     if isinstance(hyperparams.get("window_length"), list):
         hyperparams["window_length"] = tuple(hyperparams["window_length"])
-    for key in ("learning_rate",):  # rl_zoo3's "lin_<value>" schedules
+    for key in ("learning_rate",) if resolve_schedules else ():  # rl_zoo3's "lin_<value>" schedules
         if isinstance(hyperparams.get(key), str) and hyperparams[key].startswith("lin_"):
             from rl_zoo3.utils import linear_schedule
 
@@ -259,6 +262,21 @@ def cell_hyperparameters(cell: Cell, spec: SweepSpec) -> tuple[str, dict[str, An
         beta = -math.log(hyperparams.get("gamma", 0.99)) / native_h
         hyperparams["gamma"] = math.exp(-beta * cell.h)
     return config_name, hyperparams, n_envs
+
+
+def cell_settings(cell: Cell, spec: SweepSpec) -> str:
+    """
+    A short key of everything that decides a cell's run besides its name: the resolved hyperparameters,
+    ``n_envs``, the budget and the noise scaling. A finished cell whose key differs is run again.
+    """
+    import hashlib
+    import json
+
+    config_name, hyperparams, n_envs = cell_hyperparameters(cell, spec, resolve_schedules=False)
+    settings = dict(config=config_name, hyperparams=hyperparams, n_envs=n_envs, budget=spec.budget)
+    settings.update(noise_scaling=spec.noise_scaling)
+    text = json.dumps(settings, sort_keys=True, default=repr)
+    return hashlib.sha1(text.encode()).hexdigest()[:12]
 
 
 # rl_zoo3 keys that only its ExperimentManager applies; a sweep cell builds its env itself (h, sigma, n_envs)
@@ -338,6 +356,7 @@ def run_cell(cell: Cell, spec: SweepSpec, output: Path) -> Path:
     table = pd.DataFrame(recorder.episodes).rename(columns={"timesteps": "env_steps"})
     for key, value in asdict(cell).items():
         table[key] = value
+    table["settings"] = cell_settings(cell, spec)
     table = table.reindex(columns=COLUMNS)
     path = output / "cells" / f"{cell.name}.csv"
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -347,8 +366,33 @@ def run_cell(cell: Cell, spec: SweepSpec, output: Path) -> Path:
     return path
 
 
-def pending_cells(spec: SweepSpec, output: Path) -> list[Cell]:
-    return [cell for cell in spec.cells if not (output / "cells" / f"{cell.name}.csv").is_file()]
+def pending_cells(spec: SweepSpec, output: Path, report: bool = False) -> list[Cell]:
+    """
+    The cells still to run: those without a file in ``output/cells/``, and those whose file was written with
+    other settings (:func:`cell_settings`). A file without recorded settings (restored from a table that
+    predates them, or a cell without any finished episode) counts as done.
+
+    :param report: print how many cells are skipped, and why
+    """
+    pending, changed, unrecorded = [], 0, 0
+    for cell in spec.cells:
+        path = output / "cells" / f"{cell.name}.csv"
+        if not path.is_file():
+            pending.append(cell)
+            continue
+        recorded = pd.read_csv(path, nrows=1)
+        if "settings" not in recorded or recorded["settings"].isna().all():
+            unrecorded += 1
+        elif str(recorded["settings"].iloc[0]) != cell_settings(cell, spec):
+            pending.append(cell)
+            changed += 1
+    if report:
+        skipped = len(spec.cells) - len(pending)
+        print(
+            f"{len(spec.cells)} cells: {skipped} already done and skipped ({unrecorded} of them without recorded "
+            f"settings, assumed current), {changed} rerun because their settings changed, {len(pending) - changed} new"
+        )
+    return pending
 
 
 def select_cells(spec: SweepSpec, only: list[str]) -> SweepSpec:
@@ -414,7 +458,7 @@ def collect(output: Path) -> pd.DataFrame:
 
 def run_local(spec: SweepSpec, output: Path, n_jobs: int, progress: bool = True) -> None:
     """Run the pending cells in ``n_jobs`` processes."""
-    cells = pending_cells(spec, output)
+    cells = pending_cells(spec, output, report=progress)
     from tqdm.auto import tqdm
 
     with tqdm(total=len(spec.cells), initial=len(spec.cells) - len(cells), desc="sweep cells", disable=not progress) as bar:
@@ -443,10 +487,11 @@ def run_shared(spec: SweepSpec, output: Path, storage: str, study_name: str) -> 
         study_name=study_name, storage=backend, load_if_exists=True, sampler=optuna.samplers.GridSampler({"cell": names})
     )
     by_name = {cell.name: cell for cell in spec.cells}
+    pending = set(pending_cells(spec, output, report=True))
 
     def objective(trial: optuna.Trial) -> float:
         cell = by_name[trial.suggest_categorical("cell", names)]
-        if not (output / "cells" / f"{cell.name}.csv").is_file():  # a cell a crashed worker finished
+        if cell in pending:  # not a cell that a crashed worker finished
             run_cell(cell, spec, output)
         return 0.0
 
