@@ -497,8 +497,8 @@ def check_saved_algorithm(
     """
     if isinstance(path, (str, pathlib.Path)):
         path = pathlib.Path(path)
-        if not path.exists() and path.with_suffix(".zip").exists():
-            path = path.with_suffix(".zip")
+        if not path.exists() and pathlib.Path(f"{path}.zip").exists():  # as SB3's load, which adds .zip
+            path = pathlib.Path(f"{path}.zip")
         if not path.is_file():
             return  # SB3's load says what is missing
     position = path.tell() if isinstance(path, io.IOBase) else None
