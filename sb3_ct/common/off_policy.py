@@ -52,8 +52,9 @@ def resolve_dt(env: VecEnv | None, dt: float | None, algorithm: str) -> float | 
     :param algorithm: name used in error messages
     :return: the step size, or ``None`` when neither is known yet (loading)
     """
+    env_dt = env_attribute(env, "dt") if env is not None else None
     if dt is None and env is not None:
-        dt = env_attribute(env, "dt")
+        dt = env_dt
         if dt is None:
             raise ValueError(
                 f"{algorithm} needs the env's step size h in seconds, but the env has no `dt` attribute "
@@ -65,14 +66,12 @@ def resolve_dt(env: VecEnv | None, dt: float | None, algorithm: str) -> float | 
     dt = float(dt)
     if not math.isfinite(dt) or dt <= 0:
         raise ValueError(f"{algorithm} needs a positive, finite step size dt (seconds per env step), got {dt}.")
-    if env is not None:
-        env_dt = env_attribute(env, "dt")
-        if isinstance(env_dt, (int, float)) and not math.isclose(float(env_dt), float(dt), rel_tol=1e-9):
-            warnings.warn(
-                f"{algorithm} was given dt={dt}, but the env's step size is dt={env_dt} s: the discount, the window "
-                f"lengths in seconds and the integral returns use dt={dt}. Leave dt out to follow the env.",
-                stacklevel=3,
-            )
+    if isinstance(env_dt, (int, float)) and not math.isclose(float(env_dt), dt, rel_tol=1e-9):
+        warnings.warn(
+            f"{algorithm} was given dt={dt}, but the env's step size is dt={env_dt} s: the discount, the window "
+            f"lengths in seconds and the integral returns use dt={dt}. Leave dt out to follow the env.",
+            stacklevel=3,
+        )
     return dt
 
 

@@ -42,6 +42,7 @@ runs once per step size, algorithm and seed, recorded with ``sigma = 0``, whatev
 from __future__ import annotations
 
 import argparse
+import copy
 import functools
 import itertools
 import math
@@ -228,19 +229,25 @@ def resolve_step_size(task: str, step_size: float | str, source: str) -> float:
     return float(step_size)
 
 
+@functools.cache
+def zoo_entries(config_name: str, algorithm: str) -> dict[str, Any]:
+    """The entries of ``zoo_configs/<config_name>.yml``, read once per process (every cell of a sweep reads them)."""
+    from sb3_ct.zoo.registration import default_config
+
+    path = default_config(config_name)
+    if not path.is_file():
+        raise ValueError(f"No zoo_configs/{config_name}.yml for {algorithm}: add one to run it in a sweep.")
+    return yaml.safe_load(path.read_text())
+
+
 def cell_hyperparameters(cell: Cell, spec: SweepSpec, resolve_schedules: bool = True) -> tuple[str, dict[str, Any], int]:
     """
     The zoo_configs hyperparameters of a cell: (algorithm file name, kwargs, n_envs). The kwargs go to the
     algorithm's constructor, except ``env_kwargs`` (if any), which :func:`run_cell` gives to the env.
     """
-    from sb3_ct.zoo.registration import default_config
-
     config_name, variant_settings = VARIANTS.get(cell.algorithm, (cell.algorithm, lambda spec: {}))
-    path = default_config(config_name)
-    if not path.is_file():
-        raise ValueError(f"No zoo_configs/{config_name}.yml for {cell.algorithm}: add one to run it in a sweep.")
-    entries = yaml.safe_load(path.read_text())
-    hyperparams = dict(entries.get(cell.task, entries["default"]))
+    entries = zoo_entries(config_name, cell.algorithm)
+    hyperparams = copy.deepcopy(entries.get(cell.task, entries["default"]))
     hyperparams.update(variant_settings(spec))
     hyperparams.update(spec.step_size_hyperparams.get((cell.task, cell.h), {}))
     hyperparams.update(spec.hyperparams.get(cell.algorithm, {}))
@@ -279,26 +286,12 @@ def cell_settings(cell: Cell, spec: SweepSpec) -> str:
     return hashlib.sha1(text.encode()).hexdigest()[:12]
 
 
-# rl_zoo3 keys that only its ExperimentManager applies; a sweep cell builds its env itself (h, sigma, n_envs)
-UNSUPPORTED_ZOO_KEYS = (
-    "normalize",
-    "normalize_kwargs",
-    "env_wrapper",
-    "vec_env_wrapper",
-    "frame_stack",
-    "callback",
-    "eval_env_kwargs",
-    "monitor_kwargs",
-    "n_eval_envs",
-)
-
-
 def check_cells(spec: SweepSpec, source: str) -> None:
     """
     Resolve every cell's hyperparameters before any cell starts, and fail naming the cell's algorithm and the key
     (with a did-you-mean) for a key its algorithm does not take or a key of rl_zoo3 that sweeps cannot apply.
     """
-    from sb3_ct.zoo.registration import check_hyperparameters, register
+    from sb3_ct.zoo.registration import ENV_SETUP_KEYS, check_hyperparameters, register
 
     register()
     checked: set[tuple[str, str, float]] = set()
@@ -308,7 +301,7 @@ def check_cells(spec: SweepSpec, source: str) -> None:
         checked.add((cell.algorithm, cell.task, cell.h))
         config_name, hyperparams, _ = cell_hyperparameters(cell, spec)
         where = f"{source} (algorithm {cell.algorithm}, task {cell.task}, h={cell.h:g}, zoo_configs/{config_name}.yml)"
-        unsupported = sorted(set(hyperparams) & set(UNSUPPORTED_ZOO_KEYS))
+        unsupported = sorted(set(hyperparams) & ENV_SETUP_KEYS)
         if unsupported:
             raise ValueError(
                 f"{unsupported} in {where}: a sweep cell builds its env itself and cannot apply them. Remove them from "

@@ -27,29 +27,33 @@ from sb3_ct.zoo.hyperparams_opt import HYPERPARAMS_CONVERTER, HYPERPARAMS_SAMPLE
 ALGORITHMS: dict[str, type[BaseAlgorithm]] = {"ctddpg": CTDDPG, "dau": DAU, "ctspg": CTSPG}
 ZOO_CONFIGS = Path(__file__).resolve().parent.parent / "zoo_configs"
 
-# Keys of an rl_zoo3 YAML entry that rl_zoo3 itself consumes, not the algorithm
-ZOO_KEYS = frozenset(
+# Keys of an rl_zoo3 YAML entry that only rl_zoo3's ExperimentManager applies, to the env and the callbacks
+# (the sweep, which builds its env itself, refuses them)
+ENV_SETUP_KEYS = frozenset(
     {
-        "n_timesteps",
-        "policy",
-        "n_envs",
         "normalize",
         "normalize_kwargs",
         "env_wrapper",
         "vec_env_wrapper",
         "frame_stack",
         "callback",
-        "noise_type",
-        "noise_std",
-        "env_kwargs",
         "eval_env_kwargs",
         "monitor_kwargs",
-        "policy_kwargs",
-        "replay_buffer_class",
-        "replay_buffer_kwargs",
         "n_eval_envs",
     }
 )
+# Keys of an rl_zoo3 YAML entry that rl_zoo3 itself consumes, not the algorithm
+ZOO_KEYS = ENV_SETUP_KEYS | {
+    "n_timesteps",
+    "policy",
+    "n_envs",
+    "noise_type",
+    "noise_std",
+    "env_kwargs",
+    "policy_kwargs",
+    "replay_buffer_class",
+    "replay_buffer_kwargs",
+}
 
 
 def default_config(algo: str) -> Path:
