@@ -29,9 +29,9 @@ import yaml
 from stable_baselines3.common.env_util import make_vec_env
 
 from sb3_ct import CTDDPG, DAU
+from sb3_ct.common.evaluation import evaluate_integral_return
 from sb3_ct.envs import LQVecEnv
 from sb3_ct.envs.lq import MODEL_AGNOSTIC, LQProblem
-from sb3_ct.envs.lq_vec import evaluate_integral_return
 from sb3_ct.zoo.registration import default_config
 
 # (env ID of the zoo entry, problem coefficients); the optimal gain goes from -1.06 to -3.41 (general_1)
@@ -61,7 +61,7 @@ class OptimalFeedback:
     def __init__(self, problem: LQProblem):
         self.problem = problem
 
-    def predict(self, obs: np.ndarray, deterministic: bool = True) -> tuple[np.ndarray, None]:
+    def predict(self, obs: np.ndarray, state=None, episode_start=None, deterministic: bool = True) -> tuple[np.ndarray, None]:
         t = (1.0 - obs[:, -1]) * self.problem.T
         return self.problem.optimal_action(t, obs[:, 0]).reshape(-1, 1), None
 
@@ -120,8 +120,13 @@ def run(
     seconds = time.time() - start
     problem = env.get_attr("problem")[0]
     paths = {key: getattr(problem, key) for key in PROBLEM_KEYS}
-    learned, _ = evaluate_integral_return(model, LQVecEnv(num_envs=n_eval_paths, h=h, seed=777, **paths))
-    optimal, _ = evaluate_integral_return(OptimalFeedback(problem), LQVecEnv(num_envs=n_eval_paths, h=h, seed=777, **paths))
+    scores = [
+        evaluate_integral_return(
+            policy, LQVecEnv(num_envs=n_eval_paths, h=h, seed=777, **paths), n_eval_paths, discount_rate=problem.beta
+        )[0]
+        for policy in (model, OptimalFeedback(problem))
+    ]
+    learned, optimal = scores
     return dict(
         problem=problem_name,
         h=h,

@@ -14,6 +14,7 @@ Monte-Carlo integral return (10,000 paths) of CT-DDPG, CT-SPG (``L = 1`` and ``L
 from __future__ import annotations
 
 import argparse
+import math
 import time
 from pathlib import Path
 
@@ -21,10 +22,10 @@ import torch as th
 from stable_baselines3.common.env_util import make_vec_env
 
 from sb3_ct import CTDDPG, CTSPG, DAU
+from sb3_ct.common.evaluation import evaluate_integral_return
 from sb3_ct.ctddpg.lq_policies import LinearQuadraticPolicy
 from sb3_ct.envs import LQVecEnv
 from sb3_ct.envs.lq import MODEL_AGNOSTIC, MODEL_AWARE, LQProblem
-from sb3_ct.envs.lq_vec import evaluate_integral_return
 from sb3_ct.qlearning import QLearningLQ
 
 TRUE_GAIN = MODEL_AWARE["B"] / MODEL_AWARE["D"] ** 2
@@ -113,7 +114,8 @@ def model_agnostic(h: float, quick: bool, seed: int, n_eval_paths: int) -> list[
         start = time.time()
         model.learn(updates // 4 * n_envs + 1000)
         paths = LQVecEnv(num_envs=n_eval_paths, h=h, seed=12345, **MODEL_AGNOSTIC)
-        mean, standard_error = evaluate_integral_return(model, paths)
+        mean, std = evaluate_integral_return(model, paths, n_eval_episodes=n_eval_paths)
+        standard_error = std / math.sqrt(n_eval_paths)
         rows.append(
             dict(
                 algorithm=name,

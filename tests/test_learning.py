@@ -4,14 +4,15 @@ import numpy as np
 from stable_baselines3.common.env_util import make_vec_env
 
 from sb3_ct import CTDDPG
+from sb3_ct.common.evaluation import evaluate_integral_return
 from sb3_ct.envs import LQVecEnv
 from sb3_ct.envs.lq import MODEL_AGNOSTIC
-from sb3_ct.envs.lq_vec import evaluate_integral_return
 
 
 def integral_return(model, h: float) -> float:
     """Mean integral return (J* = 0) of the deterministic policy over 256 LQ paths."""
-    return evaluate_integral_return(model, LQVecEnv(num_envs=256, h=h, seed=123, **MODEL_AGNOSTIC))[0]
+    paths = LQVecEnv(num_envs=256, h=h, seed=123, **MODEL_AGNOSTIC)
+    return evaluate_integral_return(model, paths, n_eval_episodes=paths.num_envs)[0]
 
 
 def test_ctddpg_learns_model_agnostic_lq():

@@ -91,12 +91,16 @@ class VecIntegralReturn(VecEnvWrapper):
     :param venv: the vector env
     :param dt: step size ``h`` in seconds
     :param discount_rate: discount rate ``beta`` per second
+    :param keep_episodes: also keep every finished episode's dict in ``self.episodes`` (for a run that no
+        callback watches, such as rl_zoo3's enjoy loop)
     """
 
-    def __init__(self, venv: VecEnv, dt: float, discount_rate: float):
+    def __init__(self, venv: VecEnv, dt: float, discount_rate: float, keep_episodes: bool = False):
         super().__init__(venv)
         self.accumulator = IntegralReturnAccumulator(venv.num_envs, dt, discount_rate)
         self._vec_normalize = unwrap_vec_normalize(venv)
+        self.keep_episodes = keep_episodes
+        self.episodes: list[dict[str, float]] = []
 
     @property
     def dt(self) -> float:
@@ -116,6 +120,8 @@ class VecIntegralReturn(VecEnvWrapper):
         for episode in self.accumulator.step(original, dones, infos):
             index = int(episode.pop("env"))
             infos[index][INTEGRAL_EPISODE_KEY] = episode
+            if self.keep_episodes:
+                self.episodes.append(dict(episode))
         return observations, rewards, dones, infos
 
 

@@ -75,6 +75,18 @@ def resolve_dt(env: VecEnv | None, dt: float | None, algorithm: str) -> float | 
     return dt
 
 
+def gamma_hint(algorithm: str, gamma: Any, dt: float | None = None) -> str:
+    """The message for a per-step ``gamma`` given to a continuous-time algorithm: the discount here is a rate."""
+    message = (
+        f"{algorithm} takes no gamma: its discount is the rate discount_rate (beta, per second), and the per-step "
+        "factor follows the env's step size h as gamma = exp(-discount_rate * h)."
+    )
+    if isinstance(gamma, (int, float)) and 0 < gamma <= 1:
+        h, which = (dt, "") if dt else (0.05, " (with your env's h in place of 0.05)")
+        message += f" gamma={gamma} at h={h:g} s is discount_rate={-math.log(gamma) / h:.4g}{which}; the paper uses 0.8."
+    return message
+
+
 class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
     """
     Shared machinery of the continuous-time algorithms on top of SB3's ``OffPolicyAlgorithm``.
@@ -90,6 +102,12 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
     """
 
     replay_buffer: SequenceReplayBuffer  # type: ignore[assignment]
+
+    def __new__(cls, *args: Any, **kwargs: Any):
+        # before Python's bare "unexpected keyword argument 'gamma'": say what the discount is here
+        if "gamma" in kwargs:
+            raise TypeError(gamma_hint(cls.__name__, kwargs["gamma"], kwargs.get("dt")))
+        return super().__new__(cls)
 
     def __init__(
         self,
@@ -125,7 +143,7 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
         name = type(self).__name__
         if not isinstance(env, str) and env is not None:
             # before SB3's own checks, whose messages do not say what to do
-            self._check_spaces(env.observation_space, env.action_space)
+            self.check_spaces(env.observation_space, env.action_space)
         if not (isinstance(discount_rate, (int, float)) and math.isfinite(discount_rate) and discount_rate >= 0):
             raise ValueError(
                 f"discount_rate is the discount rate beta per second and must be >= 0 (paper: 0.8), got {discount_rate}."
@@ -172,7 +190,7 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
             supported_action_spaces=None,  # checked below, with a message that says what to do
             support_multi_env=True,
         )
-        self._check_spaces(getattr(self, "observation_space", None), getattr(self, "action_space", None))
+        self.check_spaces(getattr(self, "observation_space", None), getattr(self, "action_space", None))
         self.discount_rate = float(discount_rate)
         self.terminal_weight = float(terminal_weight)
         self.advantage_gradient = advantage_gradient
@@ -192,8 +210,10 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
         self.ep_integral_buffer: deque[dict[str, float]] = deque(maxlen=stats_window_size)
         self.n_integral_episodes = 0
 
-    def _check_spaces(self, observation_space: spaces.Space | None, action_space: spaces.Space | None) -> None:
-        name = type(self).__name__
+    @classmethod
+    def check_spaces(cls, observation_space: spaces.Space | None, action_space: spaces.Space | None) -> None:
+        """Fail with a message that says what to use instead where the algorithm cannot take these spaces."""
+        name = cls.__name__
         if action_space is not None and not isinstance(action_space, spaces.Box):
             raise ValueError(
                 f"{name} needs a continuous (Box) action space, got {action_space}. "

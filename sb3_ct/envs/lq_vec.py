@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Sequence
 from typing import Any
@@ -124,24 +123,3 @@ class LQVecEnv(VecEnv):
 
     def env_is_wrapped(self, wrapper_class: type[gym.Wrapper], indices: VecEnvIndices = None) -> list[bool]:
         return [False for _ in self._get_indices(indices)]
-
-
-def evaluate_integral_return(model: Any, env: LQVecEnv, deterministic: bool = True) -> tuple[float, float]:
-    """
-    Monte-Carlo integral return of a policy over one episode of all the env's paths.
-
-    :param model: anything with SB3's ``predict(obs, deterministic=...)``
-    :param env: the paths to run (reset first)
-    :param deterministic: use the deterministic action
-    :return: mean and standard error of ``sum_k e^{-beta t_k} r_k h + e^{-beta T} g(x_T)``
-    """
-    beta, h = env.problem.beta, env.dt
-    obs = np.asarray(env.reset())
-    total = np.zeros(env.num_envs)
-    for k in range(env.horizon_steps):
-        action, _ = model.predict(obs, deterministic=deterministic)
-        step_obs, reward, _, infos = env.step(action)
-        obs = np.asarray(step_obs)
-        total += math.exp(-beta * k * h) * reward * h
-    total += math.exp(-beta * env.horizon_steps * h) * np.array([info["terminal_reward"] for info in infos])
-    return float(total.mean()), float(total.std() / math.sqrt(env.num_envs))

@@ -6,9 +6,12 @@ Stochastic robotic-control tasks (paper Section 5.2, docs/environments.md): Gymn
 from __future__ import annotations
 
 import contextlib
+import difflib
+import functools
 import inspect
 import sys
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
+from typing import Any
 
 import gymnasium as gym
 
@@ -38,6 +41,55 @@ def takes_keyword(env_id: str, keyword: str) -> bool:
     except (TypeError, ValueError):
         return False
     return keyword in parameters
+
+
+def env_keywords(creator: Callable[..., gym.Env]) -> set[str] | None:
+    """
+    The keyword arguments an env class takes, following ``**kwargs`` up its base classes (MuJoCo tasks hand
+    theirs to ``MujocoEnv``); ``None`` when that cannot be told (a function, or ``**kwargs`` to the end).
+    """
+    if not inspect.isclass(creator):
+        return None
+    names: set[str] = set()
+    for cls in creator.__mro__:
+        if "__init__" not in vars(cls):
+            continue
+        parameters = inspect.signature(vars(cls)["__init__"]).parameters.values()
+        names |= {p.name for p in parameters if p.kind not in (p.VAR_KEYWORD, p.VAR_POSITIONAL) and p.name != "self"}
+        if not any(p.kind == p.VAR_KEYWORD for p in parameters):
+            return names
+    return None
+
+
+def check_env_kwargs(env_id: str, creator: Callable[..., gym.Env], env_kwargs: dict[str, Any]) -> None:
+    """Refuse, listing the valid ones, keyword arguments that neither make_ct_env nor the task takes."""
+    known = env_keywords(creator)
+    if known is None:
+        return
+    unknown = sorted(set(env_kwargs) - known)
+    if not unknown:
+        return
+    own = [name for name in inspect.signature(make_ct_env).parameters if name not in ("env_id", "env_kwargs")]
+    others = sorted(known - set(own))
+    hints = []
+    for key in unknown:
+        match = difflib.get_close_matches(key, [*own, *known], n=1)
+        hints.append(f"{key!r}" + (f" (did you mean {match[0]!r}?)" if match else ""))
+    raise ValueError(
+        f"Unknown keyword argument {', '.join(hints)} for {env_id}. The continuous-time task takes "
+        f"{', '.join(own)}; {env_id} also takes {', '.join(others) or 'nothing else'}."
+    )
+
+
+@functools.cache
+def native_step_size(env_id: str) -> float:
+    """The step size ``dt`` of ``env_id`` made with its defaults (made once per ID and process)."""
+    with quiet_gymnasium_asset_warnings():
+        env = gym.make(env_id)
+    try:
+        return float(env.unwrapped.dt)  # type: ignore[attr-defined]
+    finally:
+        env.close()
 
 
 # Gymnasium's own half_cheetah.xml uses it; MuJoCo >= 3.3 warns on every model compile, i.e. once per env
@@ -127,12 +179,16 @@ def make_ct_env(
     spec = gym.spec(env_id)
     native_steps = spec.max_episode_steps
     if env_id == PENDULUM_ID:
+        check_env_kwargs(env_id, StochasticPendulumEnv, {"sigma": sigma, **env_kwargs})
         env: gym.Env = StochasticPendulumEnv(sigma=sigma, noise_scaling=noise_scaling, **env_kwargs)
         native_dt = env.unwrapped.dt  # type: ignore[attr-defined]
         if h is not None:
             _check_step_size(env_id, h, native_dt, allow_larger_step)
             env.unwrapped.dt = float(h)  # type: ignore[attr-defined]
     else:
+        if isinstance(spec.entry_point, str):
+            creator = gym.envs.registration.load_env_creator(spec.entry_point)
+            check_env_kwargs(env_id, creator, env_kwargs)  # type: ignore[arg-type]
         if takes_keyword(env_id, "terminate_when_unhealthy"):
             env_kwargs.setdefault("terminate_when_unhealthy", False)
         with quiet_gymnasium_asset_warnings():

@@ -11,6 +11,7 @@ and the learning curve (``learning_curve.png``).
 from __future__ import annotations
 
 import argparse
+import math
 import os
 from pathlib import Path
 
@@ -19,9 +20,9 @@ from stable_baselines3.common.env_util import make_vec_env
 
 from sb3_ct import CTDDPG
 from sb3_ct.common.callbacks import IntegralReturnCallback
+from sb3_ct.common.evaluation import evaluate_integral_return
 from sb3_ct.envs import LQVecEnv
 from sb3_ct.envs.lq import MODEL_AGNOSTIC, LQProblem
-from sb3_ct.envs.lq_vec import evaluate_integral_return
 
 
 def plot_learning_curve(episodes: pd.DataFrame, j_star: float, path: Path, title: str) -> None:
@@ -71,7 +72,8 @@ def main(argv: list[str] | None = None) -> None:
 
     j_star = round(LQProblem(**MODEL_AGNOSTIC).optimal_value(), 10) + 0.0  # + 0.0 turns -0.0 into 0.0
     evaluation_paths = LQVecEnv(num_envs=2000, h=args.h, seed=12345, **MODEL_AGNOSTIC)
-    mean, standard_error = evaluate_integral_return(model, evaluation_paths)
+    mean, std = evaluate_integral_return(model, evaluation_paths, n_eval_episodes=evaluation_paths.num_envs)
+    standard_error = std / math.sqrt(evaluation_paths.num_envs)
     model_path = args.output_dir / "ctddpg_lq.zip"
     model.save(model_path)
     episodes = pd.DataFrame(recorder.episodes)

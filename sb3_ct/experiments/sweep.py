@@ -209,15 +209,11 @@ def takes_noise_level(task: str) -> bool:
     return takes_keyword(task, "sigma")
 
 
-@functools.cache
-def native_step_size(task: str) -> float:
-    """The task's own ``dt`` (made once per task and process)."""
-    return float(gym.make(task).unwrapped.dt)  # type: ignore[attr-defined]
-
-
 def resolve_step_size(task: str, step_size: float | str, source: str) -> float:
     """``native`` (the task's own ``dt``), ``x<factor>`` (a factor of it) or seconds."""
     if isinstance(step_size, str):
+        from sb3_ct.envs.robotics import native_step_size
+
         native = native_step_size(task)
         if step_size == "native":
             return native
@@ -265,9 +261,9 @@ def cell_hyperparameters(cell: Cell, spec: SweepSpec, resolve_schedules: bool = 
     if cell.algorithm in SB3_ALGORITHMS:
         # The discount is a rate: the file's gamma is exp(-beta h) at the task's native h, and
         # the per-step gamma of this cell follows its own h.
-        native_h = native_step_size(cell.task)
-        beta = -math.log(hyperparams.get("gamma", 0.99)) / native_h
-        hyperparams["gamma"] = math.exp(-beta * cell.h)
+        from sb3_ct.zoo.registration import per_step_gamma
+
+        hyperparams["gamma"] = per_step_gamma(cell.task, hyperparams.get("gamma", 0.99), cell.h)
     return config_name, hyperparams, n_envs
 
 
@@ -320,7 +316,7 @@ def run_cell(cell: Cell, spec: SweepSpec, output: Path) -> Path:
 
     from sb3_ct.common.callbacks import IntegralReturnCallback
     from sb3_ct.common.integral_return import VecIntegralReturn
-    from sb3_ct.envs.robotics import takes_keyword
+    from sb3_ct.envs.robotics import native_step_size, takes_keyword
     from sb3_ct.zoo.hyperparams_opt import with_action_noise
     from sb3_ct.zoo.registration import ALGORITHMS
 

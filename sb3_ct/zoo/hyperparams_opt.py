@@ -20,10 +20,17 @@ NET_WIDTHS = (32, 64, 256, 400)
 NOISE_TYPES = ("normal", "ornstein-uhlenbeck", None)
 
 
-def _sample_common(trial: optuna.Trial, window: bool, noise: bool) -> None:
+def has_fixed_form(additional_args: dict) -> bool:
+    """Whether the entry's policy has fixed parametric forms (``LinearQuadraticPolicy``), hence no width to tune."""
+    policy = additional_args.get("policy")
+    return getattr(policy, "__name__", policy) == "LinearQuadraticPolicy"
+
+
+def _sample_common(trial: optuna.Trial, window: bool, noise: bool, network: bool = True) -> None:
     trial.suggest_float("learning_rate", 1e-5, 1e-2, log=True)
     trial.suggest_int("batch_size_pow", 5, 9)  # 32 to 512
-    trial.suggest_categorical("net_width", list(NET_WIDTHS))
+    if network:
+        trial.suggest_categorical("net_width", list(NET_WIDTHS))
     trial.suggest_float("tau", 1e-3, 0.08, log=True)
     trial.suggest_int("train_freq", 1, 10)
     trial.suggest_float("terminal_weight", 1e-4, 1.0, log=True)
@@ -82,14 +89,17 @@ def with_action_noise(hyperparams: dict[str, Any], n_actions: int, default_std: 
 
 
 def sample_ctddpg_params(trial: optuna.Trial, n_actions: int, n_envs: int, additional_args: dict) -> dict[str, Any]:
-    """Sampler for CT-DDPG: learning rate, batch size, width, tau, train_freq, terminal weight, window, noise."""
-    _sample_common(trial, window=True, noise=True)
+    """
+    Sampler for CT-DDPG: learning rate, batch size, width (not for ``LinearQuadraticPolicy``, whose forms are
+    fixed), tau, train_freq, terminal weight, window, noise. ``additional_args["policy"]`` is the entry's policy.
+    """
+    _sample_common(trial, window=True, noise=True, network=not has_fixed_form(additional_args))
     return with_action_noise(convert_ct_params(trial.params), n_actions)
 
 
 def sample_dau_params(trial: optuna.Trial, n_actions: int, n_envs: int, additional_args: dict) -> dict[str, Any]:
     """Sampler for DAU: CT-DDPG's without the window (always one step)."""
-    _sample_common(trial, window=False, noise=True)
+    _sample_common(trial, window=False, noise=True, network=not has_fixed_form(additional_args))
     return with_action_noise(convert_ct_params(trial.params), n_actions)
 
 

@@ -11,17 +11,18 @@ failing deep inside the algorithm).
 from __future__ import annotations
 
 import inspect
-from collections import OrderedDict
+import math
 from pathlib import Path
 from typing import Any
 
-from rl_zoo3.exp_manager import ExperimentManager
 from stable_baselines3.common.base_class import BaseAlgorithm
 
 import sb3_ct.envs  # noqa: F401  (registers the sb3_ct/... envs)
+from sb3_ct.common.off_policy import gamma_hint
 from sb3_ct.ctddpg import CTDDPG
 from sb3_ct.ctspg import CTSPG
 from sb3_ct.dau import DAU
+from sb3_ct.envs.robotics import native_step_size
 from sb3_ct.zoo.hyperparams_opt import HYPERPARAMS_CONVERTER, HYPERPARAMS_SAMPLER
 
 ALGORITHMS: dict[str, type[BaseAlgorithm]] = {"ctddpg": CTDDPG, "dau": DAU, "ctspg": CTSPG}
@@ -56,6 +57,15 @@ ZOO_KEYS = ENV_SETUP_KEYS | {
 }
 
 
+def per_step_gamma(env_id: str, gamma: float, h: float) -> float:
+    """
+    SB3's per-step ``gamma`` at step size ``h`` for an entry's ``gamma``, which is per step at the task's own
+    ``h``: both mean the same discount rate ``beta = -ln(gamma) / h_native``, and ``exp(-beta h)`` is returned.
+    """
+    beta = -math.log(gamma) / native_step_size(env_id)
+    return math.exp(-beta * h)
+
+
 def default_config(algo: str) -> Path:
     """The package's hyperparameter file for ``algo`` (``zoo_configs/<algo>.yml``)."""
     return ZOO_CONFIGS / f"{algo}.yml"
@@ -75,6 +85,8 @@ def check_hyperparameters(algo: str, hyperparams: dict[str, Any], source: str) -
 
     known = allowed_keys(algo)
     unknown = sorted(set(hyperparams) - known)
+    if "gamma" in unknown and algo in ALGORITHMS:
+        raise ValueError(f"{source}: {gamma_hint(ALGORITHMS[algo].__name__, hyperparams['gamma'])}")
     if unknown:
         hints = []
         for key in unknown:
@@ -86,48 +98,6 @@ def check_hyperparameters(algo: str, hyperparams: dict[str, Any], source: str) -
         )
 
 
-class ContinuousTimeExperimentManager(ExperimentManager):
-    """
-    rl_zoo3's ``ExperimentManager`` with this package's fixes:
-
-    - ``--trial-id 0`` loads trial 0 (rl_zoo3 tests ``if self.trial_id``, which skips it);
-    - a YAML file without an entry for the env (and no ``default``) fails with a message naming the file;
-    - an entry with a key the algorithm does not take fails before anything is built.
-    """
-
-    def read_hyperparameters(self) -> tuple[dict[str, Any], dict[str, Any]]:
-        self._check_config_has_entry()
-        trial_zero = self.trial_id == 0 and bool(self.storage) and bool(self.study_name)
-        hyperparams, _ = super().read_hyperparameters()
-        if trial_zero:
-            assert self.storage is not None and self.study_name is not None
-            hyperparams.update(self.load_trial(self.storage, self.study_name, 0))
-            if self.custom_hyperparams is not None:
-                hyperparams.update(self.custom_hyperparams)
-        if self.algo in ALGORITHMS or Path(str(self.config)).resolve().parent == ZOO_CONFIGS.resolve():
-            check_hyperparameters(self.algo, hyperparams, str(self.config))
-        saved_hyperparams = OrderedDict([(key, hyperparams[key]) for key in sorted(hyperparams.keys())])
-        return hyperparams, saved_hyperparams
-
-    def _check_config_has_entry(self) -> None:
-        if not str(self.config).endswith((".yml", ".yaml")):
-            return
-        import yaml
-
-        path = Path(self.config)
-        if not path.is_file():
-            raise FileNotFoundError(f"Hyperparameter file {path} does not exist: pass an existing file to --conf-file.")
-        with open(path) as file:
-            entries = yaml.safe_load(file) or {}
-        if not isinstance(entries, dict):
-            raise ValueError(f"{path} must map env IDs (or 'default') to hyperparameters, got {type(entries).__name__}.")
-        if self.env_name.gym_id not in entries and "default" not in entries:
-            raise ValueError(
-                f"{path} has no entry for {self.env_name.gym_id} and no 'default' entry: "
-                f"add one (its keys: {', '.join(sorted(entries)) or 'none'})."
-            )
-
-
 def register() -> None:
     """Register this package's algorithms, samplers and experiment manager with rl_zoo3 (idempotent)."""
     import rl_zoo3.train
@@ -136,4 +106,6 @@ def register() -> None:
     utils.ALGOS.update(ALGORITHMS)
     hyperparams_opt.HYPERPARAMS_SAMPLER.update(HYPERPARAMS_SAMPLER)
     hyperparams_opt.HYPERPARAMS_CONVERTER.update(HYPERPARAMS_CONVERTER)
+    from sb3_ct.zoo.experiment_manager import ContinuousTimeExperimentManager
+
     rl_zoo3.train.ExperimentManager = ContinuousTimeExperimentManager  # type: ignore[misc]

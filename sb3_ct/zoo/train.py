@@ -9,7 +9,10 @@ rl_zoo3's train command with this package's algorithms, envs and hyperparameters
 Every rl_zoo3 flag works as in ``python -m rl_zoo3.train``. ``--conf-file`` defaults to the
 package's ``zoo_configs/<algo>.yml`` for ``ctddpg``, ``dau`` and ``ctspg``, and for SB3's algorithms
 (``ddpg``, ``sac``, ...) when that file has an entry for the env; ``--gym-packages`` always
-includes ``sb3_ct``.
+includes ``sb3_ct``; torch runs on one thread unless ``--num-threads`` says otherwise. The experiment manager
+is :class:`sb3_ct.zoo.experiment_manager.ContinuousTimeExperimentManager`: evaluation (``--eval-freq``,
+``best_model.zip``) and tuning score the integral return, ``--trial-id N`` retrains trial N exactly, and the
+``gamma`` of SB3's algorithms follows ``--env-kwargs h:...``.
 """
 
 from __future__ import annotations
@@ -50,6 +53,9 @@ def with_package_defaults(argv: list[str]) -> list[str]:
     packages = option_value(argv, "--gym-packages", "--gym-package")
     if packages is None:
         argv += ["--gym-packages", "sb3_ct"]
+    if option_value(argv, "--num-threads") is None:
+        # torch's default threading is much slower for these small networks on a shared machine
+        argv += ["--num-threads", "1"]
     return argv
 
 

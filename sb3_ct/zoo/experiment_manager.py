@@ -1,0 +1,289 @@
+"""
+rl_zoo3's ``ExperimentManager`` for continuous-time tasks: scores, trials and discounts that mean what they say.
+
+:class:`ContinuousTimeExperimentManager` is what ``sb3-ct-train`` runs (:func:`sb3_ct.zoo.registration.register`
+puts it in rl_zoo3's train module). Over rl_zoo3's it
+
+- evaluates (``--eval-freq``, ``best_model.zip``) and tunes (the ``-optimize`` objective and its pruning) by
+  the integral return (:mod:`sb3_ct.common.evaluation`), for the package's algorithms and for SB3's on the
+  package's envs, so that baselines are scored the same way;
+- retrains exactly the trial ``--trial-id N`` names (trial 0 included, its action noise included), says so,
+  and names the best trial; bad trial ids and study names get clear errors;
+- turns an entry's ``gamma`` for SB3's algorithms, which is per step at the task's own ``h``, into the per-step
+  ``gamma`` of the ``h`` chosen with ``--env-kwargs h:...``;
+- refuses, before anything is built, entries with keys the algorithm does not take, config files without an
+  entry for the env, and action spaces the package's algorithms cannot use.
+"""
+
+from __future__ import annotations
+
+import os
+from collections import OrderedDict
+from pathlib import Path
+from typing import Any
+
+import optuna
+from gymnasium import spaces
+from rl_zoo3.callbacks import SaveVecNormalizeCallback
+from rl_zoo3.exp_manager import ExperimentManager
+from rl_zoo3.hyperparams_opt import HYPERPARAMS_CONVERTER, HYPERPARAMS_SAMPLER
+from rl_zoo3.utils import ALGOS, get_callback_list
+from stable_baselines3.common.vec_env import VecEnv
+
+from sb3_ct.common.evaluation import IntegralReturnEvalCallback
+from sb3_ct.envs import NAMESPACE
+from sb3_ct.zoo.registration import ALGORITHMS, ZOO_CONFIGS, check_hyperparameters, per_step_gamma
+
+
+class TrialIntegralReturnEvalCallback(IntegralReturnEvalCallback):
+    """
+    rl_zoo3's ``TrialEvalCallback`` scored by the integral return: reports each evaluation's mean integral
+    return to the Optuna trial and stops training when the pruner says so.
+
+    :param eval_env: the evaluation env
+    :param trial: the Optuna trial
+    :param n_eval_episodes: episodes per evaluation
+    :param eval_freq: evaluate every ``eval_freq`` calls (vector env steps)
+    :param deterministic: use the deterministic action
+    :param best_model_save_path: folder for the trial's ``best_model.zip``
+    :param log_path: folder for the trial's ``evaluations.npz``
+    :param verbose: Verbosity level
+    """
+
+    def __init__(
+        self,
+        eval_env: VecEnv,
+        trial: optuna.Trial,
+        n_eval_episodes: int = 5,
+        eval_freq: int = 10000,
+        deterministic: bool = True,
+        best_model_save_path: str | None = None,
+        log_path: str | None = None,
+        verbose: int = 0,
+    ):
+        super().__init__(
+            eval_env,
+            n_eval_episodes=n_eval_episodes,
+            eval_freq=eval_freq,
+            deterministic=deterministic,
+            best_model_save_path=best_model_save_path,
+            log_path=log_path,
+            verbose=verbose,
+        )
+        self.trial = trial
+        self.eval_idx = 0
+        self.is_pruned = False
+
+    def _on_step(self) -> bool:
+        if self.eval_freq > 0 and self.n_calls % self.eval_freq == 0:
+            super()._on_step()
+            self.eval_idx += 1
+            self.trial.report(self.last_mean_reward, self.eval_idx)
+            if self.trial.should_prune():
+                self.is_pruned = True
+                return False
+        return True
+
+
+def open_storage(storage: str) -> str | optuna.storages.BaseStorage:
+    """An Optuna storage from rl_zoo3's ``--storage`` value (a ``.log`` journal file, or a database URL)."""
+    if storage.endswith(".log"):
+        return optuna.storages.JournalStorage(optuna.storages.journal.JournalFileBackend(storage))  # type: ignore[attr-defined]
+    return storage
+
+
+def load_study(storage: str, study_name: str) -> optuna.Study:
+    """The study ``study_name`` of ``storage``; a clear error, listing the studies there, when it does not exist."""
+    optuna_storage = open_storage(storage)
+    names = optuna.get_all_study_names(storage=optuna_storage)
+    if study_name not in names:
+        raise ValueError(
+            f"No study {study_name!r} in {storage}: its studies are {', '.join(map(repr, names)) or 'none'}. "
+            "Pass one of them to --study-name."
+        )
+    return optuna.load_study(study_name=study_name, storage=optuna_storage)
+
+
+def best_trial_hint(study: optuna.Study) -> str:
+    """How to retrain the study's best trial (or that none has finished)."""
+    try:
+        best = study.best_trial
+    except ValueError:
+        return f"Study {study.study_name!r} has no finished trial yet."
+    return f"Its best trial is {best.number} (score {best.value:.6g}): retrain it with --trial-id {best.number}."
+
+
+def trial_params(storage: str, study_name: str, trial_id: int) -> tuple[optuna.trial.FrozenTrial, str]:
+    """Trial ``trial_id`` of the study and the hint naming the best trial; clear errors for a bad id."""
+    study = load_study(storage, study_name)
+    trials = study.trials
+    if not 0 <= trial_id < len(trials):
+        raise ValueError(
+            f"Study {study_name!r} has no trial {trial_id}: its trials are numbered 0 to {len(trials) - 1}. "
+            + best_trial_hint(study)
+        )
+    return trials[trial_id], best_trial_hint(study)
+
+
+class ContinuousTimeExperimentManager(ExperimentManager):
+    """rl_zoo3's ``ExperimentManager`` with the changes listed in the module docstring; used by ``sb3-ct-train``."""
+
+    def scores_integral_return(self) -> bool:
+        """Whether evaluation and tuning score the integral return: the package's algorithms, or the package's envs."""
+        return self.algo in ALGORITHMS or self.env_name.gym_id.startswith(f"{NAMESPACE}/")
+
+    # ---- hyperparameters -------------------------------------------------------------------------------------
+
+    def read_hyperparameters(self) -> tuple[dict[str, Any], dict[str, Any]]:
+        self._check_config_has_entry()
+        trial_id, self.trial_id = self.trial_id, None  # the trial is applied below (rl_zoo3 skips trial 0)
+        try:
+            hyperparams, _ = super().read_hyperparameters()
+        finally:
+            self.trial_id = trial_id
+        if trial_id is not None:
+            hyperparams.update(self._trial_hyperparameters(trial_id, hyperparams))
+            hyperparams.update(self.custom_hyperparams or {})
+        elif self.storage and self.study_name and not self.optimize_hyperparameters:
+            print(
+                f"--storage and --study-name without --trial-id: training with the hyperparameters of {self.config}, "
+                f"not a trial's. {best_trial_hint(load_study(self.storage, self.study_name))}"
+            )
+        self._convert_gamma(hyperparams)
+        if self.algo in ALGORITHMS or Path(str(self.config)).resolve().parent == ZOO_CONFIGS.resolve():
+            check_hyperparameters(self.algo, hyperparams, str(self.config))
+        saved_hyperparams = OrderedDict([(key, hyperparams[key]) for key in sorted(hyperparams.keys())])
+        return hyperparams, saved_hyperparams
+
+    def _trial_hyperparameters(self, trial_id: int, hyperparams: dict[str, Any]) -> dict[str, Any]:
+        if not (self.storage and self.study_name):
+            raise ValueError(f"--trial-id {trial_id} needs the study it belongs to: pass --storage and --study-name.")
+        trial, hint = trial_params(self.storage, self.study_name, trial_id)
+        converted = HYPERPARAMS_CONVERTER[self.algo](trial.params)
+        if "action_noise" in converted:
+            # the trial ran without noise: the entry's noise_type must not bring it back
+            hyperparams.pop("noise_type", None)
+            hyperparams.pop("noise_std", None)
+        state = trial.state.name.lower()
+        score = "" if trial.value is None else f", score {trial.value:.6g}"
+        print(f"Retraining with trial {trial_id} of study {self.study_name!r} ({state}{score}): {converted}. {hint}")
+        return converted
+
+    def _convert_gamma(self, hyperparams: dict[str, Any]) -> None:
+        """An entry's per-step ``gamma`` (at the task's own ``h``) -> the per-step ``gamma`` at the chosen ``h``."""
+        if self.algo in ALGORITHMS or not self.env_name.gym_id.startswith(f"{NAMESPACE}/"):
+            return
+        env_kwargs = hyperparams.get("env_kwargs") or self.env_kwargs or {}
+        if "h" not in env_kwargs:
+            return
+        if "gamma" in (self.custom_hyperparams or {}):
+            print(f"Using gamma={hyperparams['gamma']} from --hyperparams as the per-step discount at h={env_kwargs['h']}.")
+            return
+        entry_gamma = hyperparams.get("gamma", 0.99)
+        hyperparams["gamma"] = per_step_gamma(self.env_name.gym_id, entry_gamma, float(env_kwargs["h"]))
+        print(
+            f"gamma={entry_gamma} is per step at {self.env_name.gym_id}'s own step size; at h={env_kwargs['h']} the "
+            f"same discount rate is gamma={hyperparams['gamma']:.6g} per step."
+        )
+
+    def _check_config_has_entry(self) -> None:
+        if not str(self.config).endswith((".yml", ".yaml")):
+            return
+        import yaml
+
+        path = Path(self.config)
+        if not path.is_file():
+            raise FileNotFoundError(f"Hyperparameter file {path} does not exist: pass an existing file to --conf-file.")
+        with open(path) as file:
+            entries = yaml.safe_load(file) or {}
+        if not isinstance(entries, dict):
+            raise ValueError(f"{path} must map env IDs (or 'default') to hyperparameters, got {type(entries).__name__}.")
+        if self.env_name.gym_id not in entries and "default" not in entries:
+            raise ValueError(
+                f"{path} has no entry for {self.env_name.gym_id} and no 'default' entry: "
+                f"add one (its keys: {', '.join(sorted(entries)) or 'none'})."
+            )
+
+    def _preprocess_action_noise(
+        self, hyperparams: dict[str, Any], saved_hyperparams: dict[str, Any], env: VecEnv
+    ) -> dict[str, Any]:
+        if self.algo in ALGORITHMS:
+            ALGORITHMS[self.algo].check_spaces(env.observation_space, env.action_space)  # type: ignore[attr-defined]
+        elif hyperparams.get("noise_type") is not None and not isinstance(env.action_space, spaces.Box):
+            raise ValueError(
+                f"The entry for {self.env_name.gym_id} asks for {hyperparams['noise_type']} action noise, which needs a "
+                f"continuous (Box) action space, not {env.action_space}: remove noise_type, or pick another env."
+            )
+        return super()._preprocess_action_noise(hyperparams, saved_hyperparams, env)
+
+    # ---- evaluation and tuning -------------------------------------------------------------------------------
+
+    def create_callbacks(self) -> None:
+        if not self.scores_integral_return():
+            super().create_callbacks()
+            return
+        eval_freq, self.eval_freq = self.eval_freq, 0  # rl_zoo3's callbacks, without its EvalCallback
+        super().create_callbacks()
+        self.eval_freq = eval_freq
+        if self.eval_freq > 0 and not self.optimize_hyperparameters:
+            self.eval_freq = max(self.eval_freq // self.n_envs, 1)  # calls are vector env steps
+            if self.verbose > 0:
+                print("Creating test environment (scored by the integral return)")
+            self.callbacks.append(
+                IntegralReturnEvalCallback(
+                    self.create_envs(self.n_eval_envs, eval_env=True),
+                    callback_on_new_best=SaveVecNormalizeCallback(save_freq=1, save_path=self.params_path),
+                    best_model_save_path=self.save_path,
+                    n_eval_episodes=self.n_eval_episodes,
+                    log_path=self.save_path,
+                    eval_freq=self.eval_freq,
+                    deterministic=self.deterministic_eval,
+                )
+            )
+
+    def objective(self, trial: optuna.Trial) -> float:
+        if not self.scores_integral_return() or self.algo == "ars":
+            return super().objective(trial)
+        kwargs = self._hyperparams.copy()
+        additional_args = {
+            "using_her_replay_buffer": False,
+            "her_kwargs": kwargs.get("replay_buffer_kwargs", {}),
+            "policy": kwargs.get("policy"),  # the samplers leave out the width of fixed-form policies
+        }
+        sampled = HYPERPARAMS_SAMPLER[self.algo](trial, self.n_actions, self.n_envs, additional_args)
+        kwargs.update(sampled)
+        trial.set_user_attr("hyperparameters", {key: repr(value) for key, value in sorted(sampled.items())})
+        env = self.create_envs(self.n_envs, no_log=True)
+        model = ALGOS[self.algo](
+            env=env,
+            tensorboard_log=None,
+            seed=None,  # as rl_zoo3: trials are not seeded
+            verbose=self.verbose if self.verbose >= 2 else 0,
+            device=self.device,
+            **kwargs,
+        )
+        eval_env = self.create_envs(n_envs=self.n_eval_envs, eval_env=True)
+        path = None
+        if self.optimization_log_path is not None:
+            path = os.path.join(self.optimization_log_path, f"trial_{trial.number!s}")
+        eval_callback = TrialIntegralReturnEvalCallback(
+            eval_env,
+            trial,
+            best_model_save_path=path,
+            log_path=path,
+            n_eval_episodes=self.n_eval_episodes,
+            eval_freq=max(int(self.n_timesteps / self.n_evaluations) // self.n_envs, 1),
+            deterministic=self.deterministic_eval,
+        )
+        callbacks = [*get_callback_list({"callback": self.specified_callbacks}), eval_callback]
+        try:
+            model.learn(self.n_timesteps, callback=callbacks)
+        except (AssertionError, ValueError) as error:  # as rl_zoo3: hyperparameters that diverge are pruned
+            print(f"Trial {trial.number} pruned: {error}\nSampled hyperparameters: {sampled}")
+            raise optuna.exceptions.TrialPruned() from error
+        finally:
+            env.close()
+            eval_env.close()
+        if eval_callback.is_pruned:
+            raise optuna.exceptions.TrialPruned()
+        return eval_callback.last_mean_reward
