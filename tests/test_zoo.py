@@ -1,10 +1,12 @@
 """The rl_zoo3 integration: train, enjoy, tuning (also distributed), configs and their errors."""
 
+import math
 import os
 import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import optuna
 import pytest
 import yaml
@@ -13,7 +15,7 @@ from optuna.trial import TrialState
 from sb3_ct import CTDDPG, CTSPG, DAU
 from sb3_ct.envs import ENV_IDS
 from sb3_ct.zoo.hyperparams_opt import convert_ct_params
-from sb3_ct.zoo.registration import ZOO_CONFIGS, check_hyperparameters, register
+from sb3_ct.zoo.registration import ZOO_CONFIGS, check_hyperparameters, per_step_gamma, register
 from sb3_ct.zoo.train import with_package_defaults
 
 ENV = "sb3_ct/ModelAgnosticLQ-v0"
@@ -42,6 +44,7 @@ def test_train_then_enjoy(algo, algorithm, tmp_path):
     enjoyed = run("sb3_ct.zoo.enjoy", "--algo", algo, "--env", ENV, "-f", "logs", "--no-render", "-n", "150", cwd=tmp_path)
     assert enjoyed.returncode == 0, enjoyed.stderr[-3000:]
     assert "Episode Reward" in enjoyed.stdout
+    assert "Integral return over 1 episodes" in enjoyed.stdout  # the continuous-time score, beside rl_zoo3's
 
 
 def test_env_kwargs_reach_the_env(tmp_path):
@@ -148,3 +151,109 @@ def test_converter_never_leaks_noise_type():
     assert converted["batch_size"] == 64 and converted["policy_kwargs"] == dict(net_arch=[32, 32])
     converted = convert_ct_params(dict(noise_type="normal", noise_std=0.2, window_low=2, window_span=3))
     assert converted["noise_type"] == "normal" and converted["window_length"] == (2, 5)
+
+
+def learning_rate_of(model) -> float:
+    rate = model.learning_rate
+    return float(rate(1.0) if callable(rate) else rate)
+
+
+def test_tuning_model_aware_lq_scores_integral_returns_and_retrains_each_trial_exactly(tmp_path):
+    storage = tmp_path / "study.log"
+    tune = ["--algo", "ctddpg", "--env", "sb3_ct/ModelAwareLQ-v0", "-n", "6000", "-f", "logs", "--seed", "0"]
+    tune += ["-optimize", "--n-trials", "2", "--sampler", "random", "--pruner", "none", "--eval-episodes", "5"]
+    tune += ["--storage", str(storage), "--study-name", "lq", "--no-optim-plots"]
+    tune += ["-params", "learning_starts:400", "critic_warmup_steps:50"]
+    result = run("sb3_ct.zoo.train", *tune, cwd=tmp_path)
+    assert result.returncode == 0, result.stderr[-3000:]  # LinearQuadraticPolicy has no width to sample
+    study = optuna.load_study(study_name="lq", storage=journal(storage))
+    values = [trial.value for trial in study.trials]
+    # all reward is the terminal payoff: SB3's score was 0.0 for every trial
+    assert len(values) == 2 and all(math.isfinite(v) and v < 0 for v in values) and values[0] != values[1], values
+    noise_types = [trial.params["noise_type"] for trial in study.trials]
+    assert None in noise_types and any(noise_types), noise_types  # seed 0 draws one trial without noise
+
+    for trial in study.trials:
+        train = ["--algo", "ctddpg", "--env", "sb3_ct/ModelAwareLQ-v0", "-n", "50", "-f", f"trial{trial.number}"]
+        train += ["--storage", str(storage), "--study-name", "lq", "--trial-id", str(trial.number), "--eval-freq", "-1"]
+        result = run("sb3_ct.zoo.train", *train, cwd=tmp_path)
+        assert result.returncode == 0, result.stderr[-3000:]
+        assert f"Retraining with trial {trial.number} of study 'lq'" in result.stdout
+        assert f"--trial-id {study.best_trial.number}" in result.stdout  # how to pick the best trial
+        model = CTDDPG.load(
+            tmp_path / f"trial{trial.number}" / "ctddpg" / "sb3_ct-ModelAwareLQ-v0_1" / "sb3_ct-ModelAwareLQ-v0.zip",
+            buffer_size=1,
+        )
+        expected = convert_ct_params(trial.params)
+        assert learning_rate_of(model) == pytest.approx(expected["learning_rate"])
+        assert (model.batch_size, model.gradient_steps, model.train_freq.frequency) == (
+            expected["batch_size"],
+            expected["gradient_steps"],
+            expected["train_freq"],
+        )
+        assert model.tau == pytest.approx(expected["tau"])
+        assert model.terminal_weight == pytest.approx(expected["terminal_weight"])
+        assert tuple(model.window_length) == expected["window_length"]
+        if trial.params["noise_type"] is None:
+            assert model.action_noise is None  # not the entry's NormalActionNoise(0.1)
+        else:
+            noise = model.action_noise.noises[0]
+            assert type(noise).__name__ == {"normal": "NormalActionNoise", "ornstein-uhlenbeck": "OrnsteinUhlenbeckActionNoise"}[
+                trial.params["noise_type"]
+            ]
+            assert noise._sigma == pytest.approx([trial.params["noise_std"]])
+
+    base = ["--algo", "ctddpg", "--env", "sb3_ct/ModelAwareLQ-v0", "-n", "50", "-f", "bad", "--storage", str(storage)]
+    result = run("sb3_ct.zoo.train", *base, "--study-name", "lq", "--trial-id", "99", cwd=tmp_path)
+    assert result.returncode != 0 and "has no trial 99: its trials are numbered 0 to 1" in result.stderr
+    result = run("sb3_ct.zoo.train", *base, "--study-name", "lqq", "--trial-id", "0", cwd=tmp_path)
+    assert result.returncode != 0 and "No study 'lqq'" in result.stderr and "'lq'" in result.stderr
+    result = run("sb3_ct.zoo.train", *base, "--study-name", "lq", cwd=tmp_path)
+    assert result.returncode == 0 and "without --trial-id: training with the hyperparameters of" in result.stdout
+
+
+@pytest.mark.parametrize("algo", ["ctddpg", "ddpg"])
+def test_eval_freq_scores_integral_return_for_package_and_sb3_algorithms(algo, tmp_path):
+    args = ["--algo", algo, "--env", "sb3_ct/Pendulum-v1", "-n", "800", "-f", "logs", "--eval-freq", "400"]
+    args += ["--eval-episodes", "2", "-params", "learning_starts:200", "n_envs:2", "-tb", "tb"]
+    result = run("sb3_ct.zoo.train", *args, cwd=tmp_path)
+    assert result.returncode == 0, result.stderr[-3000:]
+    run_dir = tmp_path / "logs" / algo / "sb3_ct-Pendulum-v1_1"
+    evaluations = np.load(run_dir / "evaluations.npz")
+    assert list(evaluations["timesteps"]) == [400, 800]
+    # integral returns (tens), not sums of reward rates (about -1000 an episode at h = 0.05)
+    assert (-30 < evaluations["results"]).all() and (evaluations["results"] < 0).all()
+    assert (evaluations["plain_results"] < -100).all()
+    assert (run_dir / "best_model.zip").is_file()
+    assert "eval/mean_integral_return" in result.stdout or "mean_integral_return" in result.stdout
+    assert list((tmp_path / "tb").rglob("events.out.tfevents.*"))  # the tb extra is installed with the tests
+
+
+def test_gamma_of_sb3_algorithms_follows_the_step_size(tmp_path):
+    args = ["--algo", "ddpg", "--env", "sb3_ct/Pendulum-v1", "-n", "100", "-f", "logs", *FAST, "--env-kwargs", "h:0.01"]
+    result = run("sb3_ct.zoo.train", *args, cwd=tmp_path)
+    assert result.returncode == 0, result.stderr[-3000:]
+    config = tmp_path / "logs" / "ddpg" / "sb3_ct-Pendulum-v1_1" / "sb3_ct-Pendulum-v1" / "config.yml"
+    gamma = dict(yaml.unsafe_load(config.read_text()))["gamma"]
+    assert gamma == pytest.approx(0.96079 ** (0.01 / 0.05))  # the entry's gamma is per step at h = 0.05
+    assert f"gamma={gamma:.6g} per step" in result.stdout
+    assert per_step_gamma("sb3_ct/Hopper-v5", 0.99362, 0.008) == pytest.approx(0.99362)
+    explicit = ["--algo", "ddpg", "--env", "sb3_ct/Pendulum-v1", "-n", "100", "-f", "mine", *FAST[:-2], "gamma:0.9"]
+    explicit += ["--eval-freq", "-1", "--env-kwargs", "h:0.01"]
+    result = run("sb3_ct.zoo.train", *explicit, cwd=tmp_path)  # an explicit gamma stays
+    config = tmp_path / "mine" / "ddpg" / "sb3_ct-Pendulum-v1_1" / "sb3_ct-Pendulum-v1" / "config.yml"
+    assert result.returncode == 0 and dict(yaml.unsafe_load(config.read_text()))["gamma"] == 0.9
+
+
+def test_cli_errors_say_what_to_use_instead(tmp_path):
+    result = run("sb3_ct.zoo.train", "--algo", "ctddpg", "--env", "CartPole-v1", "-n", "100", "-f", "logs", cwd=tmp_path)
+    assert result.returncode != 0 and "needs a continuous (Box) action space" in result.stderr
+    assert "Action noise can only be used" not in result.stderr
+    with_gamma = tmp_path / "gamma.yml"
+    with_gamma.write_text(yaml.safe_dump({ENV: {"n_timesteps": 100, "policy": "MlpPolicy", "gamma": 0.99}}))
+    result = run("sb3_ct.zoo.train", "--algo", "ctddpg", "--env", ENV, "-conf", str(with_gamma), cwd=tmp_path)
+    assert result.returncode != 0 and "takes no gamma" in result.stderr and "discount_rate=" in result.stderr
+    args = ["--algo", "ctddpg", "--env", "sb3_ct/HalfCheetah-v5", "-n", "100", "-f", "logs", "--env-kwargs", "sigm:1.0"]
+    result = run("sb3_ct.zoo.train", *args, cwd=tmp_path)
+    assert result.returncode != 0 and "'sigm' (did you mean 'sigma'?)" in result.stderr
+    assert "forward_reward_weight" in result.stderr  # the task's own keywords are listed

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 import os
+import warnings
 from typing import Any, Literal, overload
 
 import gymnasium as gym
@@ -210,7 +211,18 @@ class IntegralReturnEvalCallback(EvalCallback):
         self.evaluations_plain: list[list[float]] = []
 
     def _init_callback(self) -> None:
-        super()._init_callback()
+        # SB3's check of the env types, less the recorder the package's algorithms wrap their training env in
+        training_env = self.training_env
+        while isinstance(training_env, VecIntegralReturn):
+            training_env = training_env.venv
+        if not isinstance(training_env, type(self.eval_env)):
+            warnings.warn(f"Training and eval env are not of the same type {training_env} != {self.eval_env}")
+        if self.best_model_save_path is not None:
+            os.makedirs(self.best_model_save_path, exist_ok=True)
+        if self.log_path is not None:
+            os.makedirs(os.path.dirname(self.log_path), exist_ok=True)
+        if self.callback_on_new_best is not None:
+            self.callback_on_new_best.init_callback(self.model)
         integral_return_rates(self.model, self.eval_env, discount_rate=self.discount_rate)  # fails now, not mid-run
 
     def _on_step(self) -> bool:
