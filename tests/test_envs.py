@@ -347,3 +347,14 @@ def test_gymnasium_asset_warnings_are_not_printed(capfd):
     output = capfd.readouterr()
     assert "settotalmass" not in output.out + output.err
     assert mujoco.get_mju_user_warning() is None  # the previous handler is back
+
+
+def test_typos_in_a_robotic_env_kwargs_list_the_valid_ones():
+    with pytest.raises(ValueError, match=r"'forward_reward_wieght' \(did you mean 'forward_reward_weight'\?\)") as error:
+        make_ct_env("HalfCheetah-v5", forward_reward_wieght=1.0)
+    assert "ctrl_cost_weight" in str(error.value) and "horizon" in str(error.value)
+    with pytest.raises(ValueError, match=r"'sigmaa' \(did you mean 'sigma'\?\)"):
+        gym.make("sb3_ct/Pendulum-v1", sigmaa=1.0)
+    # the task's own keywords still pass through
+    assert make_ct_env("Pendulum-v1", g=9.0).unwrapped.g == 9.0
+    assert make_ct_env("Hopper-v5", ctrl_cost_weight=1e-2).unwrapped._ctrl_cost_weight == 1e-2

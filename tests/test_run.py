@@ -136,6 +136,9 @@ def test_bad_input_errors_say_what_to_do():
         from stable_baselines3.common.buffers import ReplayBuffer
 
         CTDDPG("MlpPolicy", env, replay_buffer_class=ReplayBuffer)
+    for algorithm in (CTDDPG, DAU, CTSPG):  # the discount is a rate here: the message converts SB3's gamma
+        with pytest.raises(TypeError, match=r"takes no gamma.*gamma=0\.99 at h=0\.01 s is discount_rate=1\.005"):
+            algorithm("MlpPolicy", env, gamma=0.99, dt=0.01)
 
 
 def test_explicit_dt_overrides_env():

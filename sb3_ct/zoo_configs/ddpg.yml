@@ -31,7 +31,7 @@ sb3_ct/Pendulum-v1:
   train_freq: 1
   gradient_steps: 1
   policy_kwargs: "dict(net_arch=[64, 64])"
-  gamma: 0.96079  # exp(-0.8 h) at the native h = 0.05; change it with h
+  gamma: 0.96079  # exp(-0.8 h) at the native h = 0.05; sb3-ct-train and the sweep convert it to another h
   noise_type: 'normal'
   noise_std: 0.1
   n_steps: 1  # -params n_steps:5 for the paper's DDPG-TD(L)
@@ -48,7 +48,7 @@ sb3_ct/HalfCheetah-v5:
   train_freq: 1
   gradient_steps: 1
   policy_kwargs: "dict(net_arch=[400, 400])"
-  gamma: 0.96079  # exp(-0.8 h) at the native h = 0.05; change it with h
+  gamma: 0.96079  # exp(-0.8 h) at the native h = 0.05; sb3-ct-train and the sweep convert it to another h
   noise_type: 'normal'
   noise_std: 0.1
   n_steps: 1  # -params n_steps:5 for the paper's DDPG-TD(L)
@@ -65,7 +65,7 @@ sb3_ct/Hopper-v5:
   train_freq: 1
   gradient_steps: 1
   policy_kwargs: "dict(net_arch=[400, 400])"
-  gamma: 0.99362  # exp(-0.8 h) at the native h = 0.008; change it with h
+  gamma: 0.99362  # exp(-0.8 h) at the native h = 0.008; sb3-ct-train and the sweep convert it to another h
   noise_type: 'normal'
   noise_std: 0.1
   n_steps: 1  # -params n_steps:5 for the paper's DDPG-TD(L)
@@ -82,7 +82,7 @@ sb3_ct/Walker2d-v5:
   train_freq: 1
   gradient_steps: 1
   policy_kwargs: "dict(net_arch=[400, 400])"
-  gamma: 0.99362  # exp(-0.8 h) at the native h = 0.008; change it with h
+  gamma: 0.99362  # exp(-0.8 h) at the native h = 0.008; sb3-ct-train and the sweep convert it to another h
   noise_type: 'normal'
   noise_std: 0.1
   n_steps: 1  # -params n_steps:5 for the paper's DDPG-TD(L)

@@ -28,7 +28,7 @@ sb3_ct/Pendulum-v1:
   train_freq: 1
   gradient_steps: 1
   policy_kwargs: "dict(net_arch=[64, 64])"
-  gamma: 0.96079  # exp(-0.8 h) at the native h = 0.05; change it with h
+  gamma: 0.96079  # exp(-0.8 h) at the native h = 0.05; sb3-ct-train and the sweep convert it to another h
 
 sb3_ct/HalfCheetah-v5:
   n_timesteps: !!float 1e6
@@ -42,7 +42,7 @@ sb3_ct/HalfCheetah-v5:
   train_freq: 1
   gradient_steps: 1
   policy_kwargs: "dict(net_arch=[400, 400])"
-  gamma: 0.96079  # exp(-0.8 h) at the native h = 0.05; change it with h
+  gamma: 0.96079  # exp(-0.8 h) at the native h = 0.05; sb3-ct-train and the sweep convert it to another h
 
 sb3_ct/Hopper-v5:
   n_timesteps: !!float 1e6
@@ -56,7 +56,7 @@ sb3_ct/Hopper-v5:
   train_freq: 1
   gradient_steps: 1
   policy_kwargs: "dict(net_arch=[400, 400])"
-  gamma: 0.99362  # exp(-0.8 h) at the native h = 0.008; change it with h
+  gamma: 0.99362  # exp(-0.8 h) at the native h = 0.008; sb3-ct-train and the sweep convert it to another h
 
 sb3_ct/Walker2d-v5:
   n_timesteps: !!float 1e6
@@ -70,7 +70,7 @@ sb3_ct/Walker2d-v5:
   train_freq: 1
   gradient_steps: 1
   policy_kwargs: "dict(net_arch=[400, 400])"
-  gamma: 0.99362  # exp(-0.8 h) at the native h = 0.008; change it with h
+  gamma: 0.99362  # exp(-0.8 h) at the native h = 0.008; sb3-ct-train and the sweep convert it to another h
 
 sb3_ct/LQ-v0:
   n_timesteps: !!float 3e4
