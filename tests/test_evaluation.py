@@ -78,7 +78,7 @@ def test_episodes_are_divided_among_the_envs():
     paths = LQVecEnv(num_envs=4, h=0.1, seed=0)
     episodes = evaluate_integral_return(LinearFeedback(0.0), paths, 10, discount_rate=0.0, return_episode_returns=True)
     assert len(episodes) == 10
-    mean, std = evaluate_integral_return(LinearFeedback(0.0), LQVecEnv(num_envs=4, h=0.1, seed=0), 10, discount_rate=0.0)
+    mean, _ = evaluate_integral_return(LinearFeedback(0.0), LQVecEnv(num_envs=4, h=0.1, seed=0), 10, discount_rate=0.0)
     assert mean == pytest.approx(np.mean([episode["integral_return"] for episode in episodes]))
 
 

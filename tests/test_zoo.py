@@ -198,9 +198,8 @@ def test_tuning_model_aware_lq_scores_integral_returns_and_retrains_each_trial_e
             assert model.action_noise is None  # not the entry's NormalActionNoise(0.1)
         else:
             noise = model.action_noise.noises[0]
-            assert type(noise).__name__ == {"normal": "NormalActionNoise", "ornstein-uhlenbeck": "OrnsteinUhlenbeckActionNoise"}[
-                trial.params["noise_type"]
-            ]
+            kinds = {"normal": "NormalActionNoise", "ornstein-uhlenbeck": "OrnsteinUhlenbeckActionNoise"}
+            assert type(noise).__name__ == kinds[trial.params["noise_type"]]
             assert noise._sigma == pytest.approx([trial.params["noise_std"]])
 
     base = ["--algo", "ctddpg", "--env", "sb3_ct/ModelAwareLQ-v0", "-n", "50", "-f", "bad", "--storage", str(storage)]
