@@ -1,13 +1,11 @@
 """The sweep runner: cells, parallel jobs, resuming, shared storage and its errors."""
 
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import pandas as pd
 import pytest
 import yaml
+from sweep_workers import check_every_cell_ran_once, run_workers
 
 from sb3_ct.experiments.sweep import COLUMNS, SweepSpec, cell_hyperparameters, main
 
@@ -55,15 +53,14 @@ def test_sweep_runs_in_parallel_and_resumes(tmp_path):
 def test_shared_storage_workers_run_every_cell_once(tmp_path):
     spec = {**SPEC, "tasks": ["sb3_ct/ModelAgnosticLQ-v0"], "seeds": [0, 1]}
     path = write_spec(tmp_path, spec)
-    output = tmp_path / "shared"
-    command = [sys.executable, "-m", "sb3_ct.experiments.sweep", str(path), "--output", str(output), "--no-progress"]
-    command += ["--storage", str(tmp_path / "sweep.log")]
-    env = {**os.environ, "OMP_NUM_THREADS": "1"}
-    workers = [subprocess.Popen(command, env=env, stderr=subprocess.PIPE, text=True) for _ in range(2)]
-    for worker in workers:
-        _, stderr = worker.communicate(timeout=300)
-        assert worker.returncode == 0, stderr[-2000:]
-    assert len(list((output / "cells").glob("*.csv"))) == 4
+    storage = str(tmp_path / "sweep.log")
+    outputs = [tmp_path / "machine_a", tmp_path / "machine_b"]
+    run_workers(path, storage, outputs)
+    check_every_cell_ran_once(storage, outputs, 4)
+    # a third process reads the whole table back from the storage, running nothing
+    main([str(path), "--output", str(tmp_path / "reader"), "--storage", storage, "--study-name", "shared", "--collect"])
+    assert len(pd.read_csv(tmp_path / "reader" / "results.csv")) == len(pd.read_csv(outputs[0] / "results.csv"))
+    assert not (tmp_path / "reader" / "cells").exists()
 
 
 def test_sweep_file_errors(tmp_path):

@@ -30,8 +30,10 @@ specific entry wins) and writes its episodes atomically to ``<output>/cells/<cel
 its resolved settings (hyperparameters, n_envs, budget, noise scaling); a sweep started again skips the
 cells already written with the same settings, reruns those whose settings changed, and says how many
 of each. With ``--storage`` (an Optuna storage: a ``.log`` journal
-file, or an RDB URL such as ``postgresql://user@host/db``) the cells are handed out by a grid study,
-so workers on several machines share one sweep. ``results.csv`` (and ``results.parquet`` where
+file, or an RDB URL such as ``postgresql://user@host/db``) workers on several machines share one sweep:
+each cell runs on exactly one of them, a cell whose worker died is handed out again, and the episodes
+go to the storage, from which every worker (or ``--collect``, which runs nothing) writes the whole
+``results.csv`` (:mod:`sb3_ct.experiments.shared_sweep`). ``results.csv`` (and ``results.parquet`` where
 pyarrow is installed) collects every cell: algorithm, task, h, sigma, seed, episode, env_steps,
 wall_seconds, integral_return, undiscounted_return, plain_return, settings.
 
@@ -463,29 +465,46 @@ def run_local(spec: SweepSpec, output: Path, n_jobs: int, progress: bool = True)
                 bar.update(1)
 
 
-def run_shared(spec: SweepSpec, output: Path, storage: str, study_name: str) -> None:
-    """Take cells from an Optuna grid study shared by every worker, until none is left."""
-    import optuna
+def run_shared(
+    spec: SweepSpec,
+    output: Path,
+    storage: str,
+    study_name: str,
+    heartbeat_interval: int = 60,
+    grace_period: int = 180,
+    collect_only: bool = False,
+) -> pd.DataFrame:
+    """
+    Run the sweep's cells as one of several workers sharing ``storage`` (:mod:`sb3_ct.experiments.shared_sweep`):
+    each cell runs on exactly one worker, its episodes go to the storage (and this worker's ``output``), and the
+    whole table, read back from the storage, is written to ``output/results.csv``.
 
-    optuna.logging.set_verbosity(optuna.logging.WARNING)
-    backend: Any = storage
-    if storage.endswith(".log"):
-        backend = optuna.storages.JournalStorage(optuna.storages.journal.JournalFileBackend(storage))  # type: ignore[attr-defined]
-    names = [cell.name for cell in spec.cells]
-    study = optuna.create_study(
-        study_name=study_name, storage=backend, load_if_exists=True, sampler=optuna.samplers.GridSampler({"cell": names})
-    )
+    :param collect_only: run nothing; only read the results table from the storage
+    :return: the results table of every finished cell
+    """
+    from sb3_ct.experiments.shared_sweep import CellQueue
+
+    queue = CellQueue(storage, study_name, heartbeat_interval=heartbeat_interval, grace_period=grace_period)
     by_name = {cell.name: cell for cell in spec.cells}
-    pending = set(pending_cells(spec, output, report=True))
+    settings = {cell.name: cell_settings(cell, spec) for cell in spec.cells}
+    if not collect_only:
+        pending = set(pending_cells(spec, output))
+        done_locally = {
+            cell.name: pd.read_csv(output / "cells" / f"{cell.name}.csv") for cell in spec.cells if cell not in pending
+        }
+        queue.fail_dead_workers()
+        queue.enqueue_missing(settings, done_locally)
 
-    def objective(trial: optuna.Trial) -> float:
-        cell = by_name[trial.suggest_categorical("cell", names)]
-        if cell in pending:  # not a cell that a crashed worker finished
-            run_cell(cell, spec, output)
-        return 0.0
+        def run(name: str) -> pd.DataFrame:
+            return pd.read_csv(run_cell(by_name[name], spec, output))
 
-    # The grid sampler hands each cell to one worker and stops every worker once all are taken
-    study.optimize(objective)
+        ran = queue.work(settings, run)
+        print(f"This worker ran {ran} cells; study {study_name!r}: {queue.summary()}")
+    table = queue.results()
+    if table.empty:
+        table = pd.DataFrame(columns=COLUMNS)
+    table.to_csv(output / "results.csv", index=False)
+    return table
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -495,6 +514,18 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--n-jobs", type=int, default=1, help="cells run in parallel processes")
     parser.add_argument("--storage", default=None, help="Optuna storage shared by several workers (.log file or RDB URL)")
     parser.add_argument("--study-name", default=None, help="name of the shared study (default: the spec's name)")
+    parser.add_argument(
+        "--heartbeat-interval", type=int, default=60, help="seconds between a running cell's heartbeats (database storage)"
+    )
+    parser.add_argument(
+        "--grace-period",
+        type=int,
+        default=180,
+        help="seconds without a heartbeat after which a database storage hands a running cell out again",
+    )
+    parser.add_argument(
+        "--collect", action="store_true", help="with --storage: run nothing, write the storage's results table to --output"
+    )
     parser.add_argument("--no-progress", action="store_true")
     parser.add_argument(
         "--only",
@@ -516,11 +547,16 @@ def main(argv: list[str] | None = None) -> None:
     output.mkdir(parents=True, exist_ok=True)
     if args.resume_from is not None:
         print(f"{restore_cells(args.resume_from, output)} cells restored from {args.resume_from}")
+    if args.collect and not args.storage:
+        parser.error("--collect reads the results of a shared sweep: give its --storage (and --study-name).")
     if args.storage:
-        run_shared(spec, output, args.storage, args.study_name or args.spec.stem)
+        study_name = args.study_name or args.spec.stem
+        table = run_shared(
+            spec, output, args.storage, study_name, args.heartbeat_interval, args.grace_period, collect_only=args.collect
+        )
     else:
         run_local(spec, output, args.n_jobs, progress=not args.no_progress)
-    table = collect(output)
+        table = collect(output)
     print(
         f"{len(table)} episodes from {table[['algorithm', 'task', 'h', 'sigma', 'seed']].drop_duplicates().shape[0]} "
         f"cells in {output / 'results.csv'}"

@@ -18,6 +18,7 @@ puts it in rl_zoo3's train module). Over rl_zoo3's it
 from __future__ import annotations
 
 import os
+import socket
 from collections import OrderedDict
 from pathlib import Path
 from typing import Any
@@ -253,6 +254,7 @@ class ContinuousTimeExperimentManager(ExperimentManager):
         sampled = HYPERPARAMS_SAMPLER[self.algo](trial, self.n_actions, self.n_envs, additional_args)
         kwargs.update(sampled)
         trial.set_user_attr("hyperparameters", {key: repr(value) for key, value in sorted(sampled.items())})
+        trial.set_user_attr("worker", f"{socket.gethostname()}:{os.getpid()}")  # who ran it, in a shared study
         env = self.create_envs(self.n_envs, no_log=True)
         model = ALGOS[self.algo](
             env=env,
