@@ -104,11 +104,10 @@ def postgres_storage(postgres_url):
     """A fresh database on the PostgreSQL server, as the storage URL Optuna takes; dropped afterwards."""
     import uuid
 
-    import psycopg2
+    import psycopg
 
     name = f"sb3ct_{uuid.uuid4().hex[:12]}"
-    connection = psycopg2.connect(f"{postgres_url}/postgres")
-    connection.autocommit = True
+    connection = psycopg.connect(f"{postgres_url}/postgres", autocommit=True)
     with connection.cursor() as cursor:
         cursor.execute(f"CREATE DATABASE {name}")
     try:

@@ -30,10 +30,13 @@ def run_workers(path: Path, storage: str, outputs: list[Path], *extra: str) -> N
         assert worker.returncode == 0, stderr[-2000:]
 
 
-def check_every_cell_ran_once(storage: str, outputs: list[Path], n_cells: int) -> pd.DataFrame:
+def check_every_cell_ran_once(
+    storage: str, outputs: list[Path], n_cells: int, finished: list[Path] | None = None
+) -> pd.DataFrame:
     """
-    Each cell finished by exactly one worker, no cell run twice, and every worker's ``results.csv`` is the
-    whole sweep, equal to the table read back from the storage (returned).
+    Each cell finished by exactly one worker, no cell run twice in ``outputs``, and the ``results.csv`` of each
+    worker that finished (``finished``, default: all of ``outputs``) is the whole sweep, equal to the table
+    read back from the storage (returned).
     """
     queue = CellQueue(storage, "shared")
     owners = [t for t in queue.trials() if t.state.name == "COMPLETE" and "cell" in t.user_attrs]
@@ -44,7 +47,7 @@ def check_every_cell_ran_once(storage: str, outputs: list[Path], n_cells: int) -
     reference = queue.results().sort_values([*CELL_KEYS, "episode"]).reset_index(drop=True)
     assert len(reference[CELL_KEYS].drop_duplicates()) == n_cells
     assert not reference.duplicated([*CELL_KEYS, "episode"]).any()
-    for output in outputs:
+    for output in outputs if finished is None else finished:
         table = pd.read_csv(output / "results.csv").sort_values([*CELL_KEYS, "episode"]).reset_index(drop=True)
         pd.testing.assert_frame_equal(table, reference, check_dtype=False)
     return reference

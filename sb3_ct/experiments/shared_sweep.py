@@ -31,6 +31,8 @@ import optuna
 import pandas as pd
 from optuna.trial import FrozenTrial, TrialState
 
+from sb3_ct.zoo.storage import open_storage
+
 WORKER = f"{socket.gethostname()}:{os.getpid()}"
 
 
@@ -41,14 +43,6 @@ def encode_table(table: pd.DataFrame) -> str:
 
 def decode_table(text: str) -> pd.DataFrame:
     return pd.read_csv(io.BytesIO(gzip.decompress(base64.b64decode(text))))
-
-
-def open_storage(storage: str, heartbeat_interval: int, grace_period: int) -> optuna.storages.BaseStorage:
-    """A journal file (``.log``) or a database URL with Optuna's heartbeat on."""
-    if storage.endswith(".log"):
-        backend = optuna.storages.journal.JournalFileBackend(storage)  # type: ignore[attr-defined]
-        return optuna.storages.JournalStorage(backend)
-    return optuna.storages.RDBStorage(storage, heartbeat_interval=heartbeat_interval, grace_period=grace_period)
 
 
 def process_is_alive(pid: int) -> bool:

@@ -34,6 +34,7 @@ from stable_baselines3.common.vec_env import VecEnv
 from sb3_ct.common.evaluation import IntegralReturnEvalCallback
 from sb3_ct.envs import NAMESPACE
 from sb3_ct.zoo.registration import ALGORITHMS, ZOO_CONFIGS, check_hyperparameters, per_step_gamma
+from sb3_ct.zoo.storage import open_storage
 
 
 class TrialIntegralReturnEvalCallback(IntegralReturnEvalCallback):
@@ -84,13 +85,6 @@ class TrialIntegralReturnEvalCallback(IntegralReturnEvalCallback):
                 self.is_pruned = True
                 return False
         return True
-
-
-def open_storage(storage: str) -> str | optuna.storages.BaseStorage:
-    """An Optuna storage from rl_zoo3's ``--storage`` value (a ``.log`` journal file, or a database URL)."""
-    if storage.endswith(".log"):
-        return optuna.storages.JournalStorage(optuna.storages.journal.JournalFileBackend(storage))  # type: ignore[attr-defined]
-    return storage
 
 
 def load_study(storage: str, study_name: str) -> optuna.Study:
@@ -241,6 +235,11 @@ class ContinuousTimeExperimentManager(ExperimentManager):
                     deterministic=self.deterministic_eval,
                 )
             )
+
+    def hyperparameters_optimization(self) -> None:
+        if self.storage is not None:
+            open_storage(self.storage)  # creates a fresh database's tables, retrying when workers race to do so
+        super().hyperparameters_optimization()
 
     def objective(self, trial: optuna.Trial) -> float:
         if not self.scores_integral_return() or self.algo == "ars":
