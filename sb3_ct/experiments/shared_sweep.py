@@ -12,6 +12,8 @@ storage holds the whole results table and any process can read it back (:meth:`C
   heartbeat fails it once the worker has been silent for ``grace_period`` seconds; on any storage a worker
   fails the running trials of dead processes of its own machine when it starts and between cells. A cell
   whose trials all failed is enqueued again, so nothing is lost and nothing is counted twice.
+- **Every worker ends with the whole table**: once nothing is left to run, a worker waits until no other
+  worker runs a cell, then writes the table read from the storage.
 - **Changed settings.** Trials carry the cell's resolved settings; a cell whose settings changed is a new
   cell to run, and :meth:`CellQueue.results` reads the latest finished trial of each cell.
 """
