@@ -10,12 +10,11 @@ import optuna
 import pandas as pd
 import yaml
 from optuna.trial import TrialState
-from sweep_workers import check_every_cell_ran_once, run_workers, start_worker
+from sweep_workers import check_every_cell_ran_once, run_tuning_workers, run_workers, start_worker
 
 from sb3_ct.experiments.shared_sweep import CellQueue
 
 ENV = "sb3_ct/ModelAgnosticLQ-v0"
-FAST = ["-params", "learning_starts:50", "n_envs:1", "batch_size:32", "policy_kwargs:dict(net_arch=[16])"]
 SWEEP = {
     "tasks": [ENV],
     "step_sizes": ["x2"],
@@ -37,23 +36,7 @@ def write_sweep(tmp_path, **changes):
 
 
 def test_two_tuning_workers_share_one_postgres_study_and_the_best_trial_retrains(postgres_storage, tmp_path):
-    tune = ["--algo", "dau", "--env", ENV, "-n", "200", "-f", "logs", *FAST, "-optimize", "--n-trials", "2"]
-    tune += ["--n-evaluations", "1", "--eval-episodes", "1", "--storage", postgres_storage, "--study-name", "shared"]
-    env = {**os.environ, "OMP_NUM_THREADS": "1"}
-    workers = [
-        subprocess.Popen(
-            [sys.executable, "-m", "sb3_ct.zoo.train", *tune, "--seed", str(seed)],
-            cwd=tmp_path,
-            env=env,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
-        )
-        for seed in (1, 2)
-    ]
-    for worker in workers:
-        _, stderr = worker.communicate(timeout=400)
-        assert worker.returncode == 0, stderr[-3000:]
+    run_tuning_workers(postgres_storage, tmp_path)
     study = optuna.load_study(study_name="shared", storage=postgres_storage)
     assert sorted(trial.number for trial in study.trials) == [0, 1, 2, 3]  # every trial once, none lost
     assert all(trial.state in (TrialState.COMPLETE, TrialState.PRUNED) for trial in study.trials)
@@ -61,6 +44,7 @@ def test_two_tuning_workers_share_one_postgres_study_and_the_best_trial_retrains
     best = study.best_trial.number
     train = ["--algo", "dau", "--env", ENV, "-n", "100", "-f", "best", "--eval-freq", "-1"]
     train += ["--storage", postgres_storage, "--study-name", "shared", "--trial-id", str(best)]
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
     result = subprocess.run(
         [sys.executable, "-m", "sb3_ct.zoo.train", *train], cwd=tmp_path, env=env, capture_output=True, text=True
     )

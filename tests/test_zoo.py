@@ -11,6 +11,7 @@ import optuna
 import pytest
 import yaml
 from optuna.trial import TrialState
+from sweep_workers import run_tuning_workers
 
 from sb3_ct import CTDDPG, CTSPG, DAU
 from sb3_ct.envs import ENV_IDS
@@ -81,23 +82,7 @@ def test_two_trial_optimization_and_loading_trial_zero(tmp_path):
 
 def test_distributed_tuning_on_one_storage(tmp_path):
     storage = tmp_path / "shared.log"
-    tune = ["--algo", "dau", "--env", ENV, "-n", "200", "-f", "logs", *FAST[:-2], "-optimize", "--n-trials", "2"]
-    tune += ["--n-evaluations", "1", "--eval-episodes", "1", "--storage", str(storage), "--study-name", "shared"]
-    env = {**os.environ, "OMP_NUM_THREADS": "1"}
-    workers = [
-        subprocess.Popen(
-            [sys.executable, "-m", "sb3_ct.zoo.train", *tune, "--seed", str(seed)],
-            cwd=tmp_path,
-            env=env,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
-        )
-        for seed in (1, 2)
-    ]
-    for worker in workers:
-        _, stderr = worker.communicate(timeout=400)
-        assert worker.returncode == 0, stderr[-3000:]
+    run_tuning_workers(str(storage), tmp_path)
     study = optuna.load_study(study_name="shared", storage=journal(storage))
     numbers = [trial.number for trial in study.trials]
     assert sorted(numbers) == [0, 1, 2, 3]  # every trial recorded once, none lost
