@@ -100,3 +100,40 @@ def test_a_killed_sweep_worker_loses_no_cell_and_counts_none_twice(postgres_stor
         if trial.user_attrs.get("cell") == killed.user_attrs["cell"] and not trial.user_attrs.get("duplicate")
     ]
     assert len(rerun) == 1 and rerun[0].number > killed.number  # the killed cell, run once more, by the survivor
+
+
+def test_a_killed_tuning_worker_leaves_one_failed_trial_and_the_others_go_on(postgres_storage, tmp_path):
+    tune = ["--algo", "dau", "--env", ENV, "-n", "1500", "-f", "logs", "-optimize", "--n-trials", "4"]
+    tune += ["-params", "learning_starts:50", "n_envs:1", "batch_size:32", "policy_kwargs:dict(net_arch=[16])"]
+    tune += ["--n-evaluations", "1", "--eval-episodes", "1", "--storage", postgres_storage, "--study-name", "tuning"]
+    tune += ["--heartbeat-interval", "1", "--grace-period", "2"]
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+
+    def worker(seed: int) -> subprocess.Popen:
+        command = [sys.executable, "-m", "sb3_ct.zoo.train", *tune, "--seed", str(seed)]
+        return subprocess.Popen(command, cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+    victim = worker(1)
+    deadline = time.time() + 120
+    while True:  # until the victim runs a trial
+        assert victim.poll() is None and time.time() < deadline, "the worker never started a trial"
+        if "tuning" in optuna.get_all_study_names(postgres_storage):
+            study = optuna.load_study(study_name="tuning", storage=postgres_storage)
+            running = [t for t in study.trials if t.state == TrialState.RUNNING and "worker" in t.user_attrs]
+            if running:
+                break
+        time.sleep(0.2)
+    killed = running[0]
+    assert killed.user_attrs["worker"].endswith(f":{victim.pid}")
+    survivor = worker(2)
+    victim.send_signal(signal.SIGKILL)
+    victim.wait()
+    _, stderr = survivor.communicate(timeout=400)
+    assert survivor.returncode == 0, stderr[-3000:]
+    trials = optuna.load_study(study_name="tuning", storage=postgres_storage).trials
+    assert [t.number for t in trials] == list(range(len(trials)))
+    # the survivor failed the dead worker's trial (a dead process of its machine; elsewhere: no heartbeat)
+    assert trials[killed.number].state == TrialState.FAIL
+    others = [t for t in trials if t.number != killed.number]
+    assert all(t.state in (TrialState.COMPLETE, TrialState.PRUNED) for t in others)
+    assert sum(t.user_attrs.get("worker", "").endswith(f":{survivor.pid}") for t in others) == 4

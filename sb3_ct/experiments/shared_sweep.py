@@ -23,8 +23,6 @@ from __future__ import annotations
 import base64
 import gzip
 import io
-import os
-import socket
 import time
 from collections.abc import Callable, Iterable
 from typing import Any
@@ -33,9 +31,7 @@ import optuna
 import pandas as pd
 from optuna.trial import FrozenTrial, TrialState
 
-from sb3_ct.zoo.storage import open_storage
-
-WORKER = f"{socket.gethostname()}:{os.getpid()}"
+from sb3_ct.zoo.storage import WORKER, fail_dead_trials, open_storage
 
 
 def encode_table(table: pd.DataFrame) -> str:
@@ -45,16 +41,6 @@ def encode_table(table: pd.DataFrame) -> str:
 
 def decode_table(text: str) -> pd.DataFrame:
     return pd.read_csv(io.BytesIO(gzip.decompress(base64.b64decode(text))))
-
-
-def process_is_alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
 
 
 class CellQueue:
@@ -97,19 +83,8 @@ class CellQueue:
         return min(numbers, default=None)
 
     def fail_dead_workers(self) -> int:
-        """Fail running trials whose worker is gone: by heartbeat (database storages), or a dead process of this machine."""
-        optuna.storages.fail_stale_trials(self.study)
-        host = socket.gethostname()
-        failed = 0
-        for trial in self.trials([TrialState.RUNNING]):
-            worker_host, _, pid = str(trial.user_attrs.get("worker", "")).rpartition(":")
-            if worker_host == host and pid.isdigit() and not process_is_alive(int(pid)):
-                try:
-                    self.study.tell(trial.number, state=TrialState.FAIL)
-                    failed += 1
-                except (RuntimeError, ValueError):  # another worker failed it first
-                    pass
-        return failed
+        """Fail running cells whose worker is gone (:func:`sb3_ct.zoo.storage.fail_dead_trials`)."""
+        return fail_dead_trials(self.study)
 
     def enqueue_missing(self, cells: dict[str, str], done_locally: dict[str, pd.DataFrame] | None = None) -> int:
         """

@@ -18,7 +18,6 @@ puts it in rl_zoo3's train module). Over rl_zoo3's it
 from __future__ import annotations
 
 import os
-import socket
 from collections import OrderedDict
 from pathlib import Path
 from typing import Any
@@ -34,7 +33,7 @@ from stable_baselines3.common.vec_env import VecEnv
 from sb3_ct.common.evaluation import IntegralReturnEvalCallback
 from sb3_ct.envs import NAMESPACE
 from sb3_ct.zoo.registration import ALGORITHMS, ZOO_CONFIGS, check_hyperparameters, per_step_gamma
-from sb3_ct.zoo.storage import open_storage
+from sb3_ct.zoo.storage import WORKER, fail_dead_trials, open_storage
 
 
 class TrialIntegralReturnEvalCallback(IntegralReturnEvalCallback):
@@ -122,6 +121,11 @@ def trial_params(storage: str, study_name: str, trial_id: int) -> tuple[optuna.t
 
 class ContinuousTimeExperimentManager(ExperimentManager):
     """rl_zoo3's ``ExperimentManager`` with the changes listed in the module docstring; used by ``sb3-ct-train``."""
+
+    # seconds between a running trial's heartbeats, and of silence after which it is failed (database storages);
+    # sb3-ct-train's --heartbeat-interval and --grace-period
+    heartbeat_interval = 60
+    grace_period = 180
 
     def scores_integral_return(self) -> bool:
         """Whether evaluation and tuning score the integral return: the package's algorithms, or the package's envs."""
@@ -237,9 +241,28 @@ class ContinuousTimeExperimentManager(ExperimentManager):
             )
 
     def hyperparameters_optimization(self) -> None:
-        if self.storage is not None:
-            open_storage(self.storage)  # creates a fresh database's tables, retrying when workers race to do so
-        super().hyperparameters_optimization()
+        if self.storage is None:
+            super().hyperparameters_optimization()
+            return
+        # creates a fresh database's tables (retrying when workers race to do so) and, on a database, turns on
+        # Optuna's heartbeat, so that a dead worker's trial is failed, not left running forever
+        storage = open_storage(self.storage, self.heartbeat_interval, self.grace_period)
+        if self.study_name is not None and self.study_name in optuna.get_all_study_names(storage):
+            fail_dead_trials(optuna.load_study(study_name=self.study_name, storage=storage))
+        if self.storage.endswith(".log"):
+            super().hyperparameters_optimization()
+            return
+        # rl_zoo3 hands its storage string to optuna.create_study; hand it the storage with the heartbeat instead
+        create_study = optuna.create_study
+
+        def create_study_on_storage(*args: Any, **kwargs: Any) -> optuna.Study:
+            return create_study(*args, **{**kwargs, "storage": storage})
+
+        optuna.create_study = create_study_on_storage  # type: ignore[assignment]
+        try:
+            super().hyperparameters_optimization()
+        finally:
+            optuna.create_study = create_study  # type: ignore[assignment]
 
     def objective(self, trial: optuna.Trial) -> float:
         if not self.scores_integral_return() or self.algo == "ars":
@@ -253,7 +276,7 @@ class ContinuousTimeExperimentManager(ExperimentManager):
         sampled = HYPERPARAMS_SAMPLER[self.algo](trial, self.n_actions, self.n_envs, additional_args)
         kwargs.update(sampled)
         trial.set_user_attr("hyperparameters", {key: repr(value) for key, value in sorted(sampled.items())})
-        trial.set_user_attr("worker", f"{socket.gethostname()}:{os.getpid()}")  # who ran it, in a shared study
+        trial.set_user_attr("worker", WORKER)  # who ran it, in a shared study
         env = self.create_envs(self.n_envs, no_log=True)
         model = ALGOS[self.algo](
             env=env,

@@ -5,9 +5,15 @@ URL such as ``postgresql://user@host:5432/optuna`` (several machines; ``pip inst
 
 from __future__ import annotations
 
+import os
+import socket
 import time
 
 import optuna
+from optuna.trial import TrialState
+
+# how a trial names the worker that runs it (user attribute "worker"), so that dead workers can be found
+WORKER = f"{socket.gethostname()}:{os.getpid()}"
 
 
 def open_storage(
@@ -38,3 +44,35 @@ def open_storage(
                 raise
             time.sleep(0.2 * (attempt + 1))
     raise AssertionError("unreachable")
+
+
+def process_is_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def fail_dead_trials(study: optuna.Study) -> int:
+    """
+    Fail the running trials whose worker is gone, so that they count once, as failed (a sweep hands the cell
+    out again): by heartbeat where the storage has one (a database opened with ``heartbeat_interval``), and,
+    on any storage, the trials whose ``worker`` attribute names a dead process of this machine.
+
+    :return: how many trials of dead processes of this machine were failed
+    """
+    optuna.storages.fail_stale_trials(study)
+    host = socket.gethostname()
+    failed = 0
+    for trial in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
+        worker_host, _, pid = str(trial.user_attrs.get("worker", "")).rpartition(":")
+        if worker_host == host and pid.isdigit() and not process_is_alive(int(pid)):
+            try:
+                study.tell(trial.number, state=TrialState.FAIL)
+                failed += 1
+            except (RuntimeError, ValueError):  # another worker failed it first
+                pass
+    return failed

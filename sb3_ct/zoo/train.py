@@ -59,12 +59,37 @@ def with_package_defaults(argv: list[str]) -> list[str]:
     return argv
 
 
+def pop_option(argv: list[str], name: str) -> str | None:
+    """Remove ``--name value`` (or ``--name=value``) from ``argv`` and return the value (the last one given)."""
+    value = None
+    while (found := option_value(argv, name)) is not None:
+        value = found
+        index = next(i for i, argument in enumerate(argv) if argument == name or argument.startswith(name + "="))
+        del argv[index : index + (1 if "=" in argv[index] else 2)]
+    return value
+
+
+# Options of this command that rl_zoo3's parser does not know: (flag, attribute of the experiment manager)
+OWN_OPTIONS = (("--heartbeat-interval", "heartbeat_interval"), ("--grace-period", "grace_period"))
+
+
 def main(argv: list[str] | None = None) -> None:
-    """Run rl_zoo3's ``train()`` with the package registered."""
+    """
+    Run rl_zoo3's ``train()`` with the package registered. Besides rl_zoo3's flags it takes
+    ``--heartbeat-interval S`` and ``--grace-period S`` (tuning on a database storage: a trial whose worker
+    has sent no heartbeat for ``S`` seconds is failed; defaults 60 and 180).
+    """
     register()
     import rl_zoo3.train
 
-    arguments = with_package_defaults(sys.argv[1:] if argv is None else argv)
+    from sb3_ct.zoo.experiment_manager import ContinuousTimeExperimentManager
+
+    arguments = list(sys.argv[1:] if argv is None else argv)
+    for flag, attribute in OWN_OPTIONS:
+        value = pop_option(arguments, flag)
+        if value is not None:
+            setattr(ContinuousTimeExperimentManager, attribute, int(value))
+    arguments = with_package_defaults(arguments)
     sys.argv = ["sb3-ct-train", *arguments]
     rl_zoo3.train.train()
 
