@@ -243,8 +243,26 @@ def test_sweep_files_are_checked_before_any_cell_starts():
     typo = {**SPEC, "hyperparams": {"ctddpg": {**FAST, "learning_start": 10}}}
     with pytest.raises(ValueError, match=r"'learning_start' \(did you mean 'learning_starts'\?\).*algorithm ctddpg"):
         SweepSpec.from_dict(typo)
-    with pytest.raises(ValueError, match=r"\['normalize'\].*cannot apply"):
-        SweepSpec.from_dict({**SPEC, "hyperparams": {"ddpg_nstep": {**FAST, "normalize": True}}})
+
+
+def test_a_sweep_cell_is_built_as_the_train_command_builds_it(tmp_path):
+    """An entry means the same in a sweep and in sb3-ct-train: rl_zoo3's keys such as normalize apply."""
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from sb3_ct.experiments.sweep import run_cell
+    from sb3_ct.zoo.experiment_manager import experiment_manager
+
+    spec = SweepSpec.from_dict(
+        {**SPEC, "tasks": ["sb3_ct/ModelAgnosticLQ-v0"], "algorithms": ["ddpg_nstep"], "budget": {"env_steps": 300},
+         "hyperparams": {"ddpg_nstep": {**FAST, "normalize": True}}}
+    )  # fmt: skip
+    table = pd.read_csv(run_cell(spec.cells[0], spec, tmp_path))
+    assert len(table) >= 2 and table["integral_return"].notna().all()
+    config = next((tmp_path / "runs").rglob("config.yml")).read_text()
+    assert "normalize" in config and "n_steps" in config  # the variant's setting and the entry's key, as trained
+    manager = experiment_manager("ddpg", "sb3_ct/ModelAgnosticLQ-v0", tmp_path / "m", 300, 0, {**FAST, "normalize": True})
+    model, _ = manager.setup_experiment()
+    assert isinstance(model.get_env(), VecNormalize)
 
 
 def test_sweep_cells_take_env_kwargs_and_schedules(tmp_path):

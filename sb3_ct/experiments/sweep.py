@@ -26,7 +26,8 @@ with ``advantage_gradient="tail"``.
 wrote), and ``--resume-from TABLE`` counts the cells of a saved ``results.csv`` as done. Each cell
 (task, h, sigma, algorithm, seed) trains with the hyperparameters of ``zoo_configs/<algo>.yml`` for its
 task (then ``step_size_hyperparams`` of its step size, then ``hyperparams`` of its algorithm: the more
-specific entry wins) and writes its episodes atomically to ``<output>/cells/<cell>.csv``, with a key of
+specific entry wins), built by the experiment manager of ``sb3-ct-train`` (so an entry means the same in
+both), and writes its episodes atomically to ``<output>/cells/<cell>.csv``, with a key of
 its resolved settings (hyperparameters, n_envs, budget, noise scaling); a sweep started again skips the
 cells already written with the same settings, reruns those whose settings changed, and says how many
 of each. With ``--storage`` (an Optuna storage: a ``.log`` journal
@@ -238,17 +239,30 @@ def zoo_entries(config_name: str, algorithm: str) -> dict[str, Any]:
     return yaml.safe_load(path.read_text())
 
 
-def cell_hyperparameters(cell: Cell, spec: SweepSpec, resolve_schedules: bool = True) -> tuple[str, dict[str, Any], int]:
+def cell_overrides(cell: Cell, spec: SweepSpec) -> tuple[str, dict[str, Any]]:
     """
-    The zoo_configs hyperparameters of a cell: (algorithm file name, kwargs, n_envs). The kwargs go to the
-    algorithm's constructor, except ``env_kwargs`` (if any), which :func:`run_cell` gives to the env.
+    What a cell changes in its zoo_configs entry: (the file's algorithm name, the overrides), the overrides
+    being its variant's settings, then ``step_size_hyperparams`` of its step size, then ``hyperparams`` of
+    its algorithm (the more specific wins). They reach the entry as ``sb3-ct-train --hyperparams`` would.
     """
     config_name, variant_settings = VARIANTS.get(cell.algorithm, (cell.algorithm, lambda spec: {}))
+    overrides = dict(variant_settings(spec))
+    overrides.update(spec.step_size_hyperparams.get((cell.task, cell.h), {}))
+    overrides.update(spec.hyperparams.get(cell.algorithm, {}))
+    return config_name, overrides
+
+
+def cell_hyperparameters(cell: Cell, spec: SweepSpec, resolve_schedules: bool = True) -> tuple[str, dict[str, Any], int]:
+    """
+    The resolved hyperparameters of a cell, its entry with its overrides: (algorithm file name, kwargs, n_envs),
+    with ``env_kwargs`` among the kwargs (if the entry has them). They key the cell (:func:`cell_settings`) and
+    are checked before any cell starts; the cell itself is built by rl_zoo3's experiment manager from the same
+    entry and overrides (:func:`run_cell`).
+    """
+    config_name, overrides = cell_overrides(cell, spec)
     entries = zoo_entries(config_name, cell.algorithm)
     hyperparams = copy.deepcopy(entries.get(cell.task, entries["default"]))
-    hyperparams.update(variant_settings(spec))
-    hyperparams.update(spec.step_size_hyperparams.get((cell.task, cell.h), {}))
-    hyperparams.update(spec.hyperparams.get(cell.algorithm, {}))
+    hyperparams.update(overrides)
     hyperparams.pop("n_timesteps", None)  # the sweep's budget decides
     n_envs = int(hyperparams.pop("n_envs", 1))
     if "policy_kwargs" in hyperparams and isinstance(hyperparams["policy_kwargs"], str):
@@ -260,9 +274,9 @@ def cell_hyperparameters(cell: Cell, spec: SweepSpec, resolve_schedules: bool = 
             from rl_zoo3.utils import linear_schedule
 
             hyperparams[key] = linear_schedule(float(hyperparams[key][len("lin_") :]))
-    if cell.algorithm in SB3_ALGORITHMS:
+    if cell.algorithm in SB3_ALGORITHMS and "gamma" not in overrides:
         # The discount is a rate: the file's gamma is exp(-beta h) at the task's native h, and
-        # the per-step gamma of this cell follows its own h.
+        # the per-step gamma of this cell follows its own h (as sb3-ct-train converts it).
         from sb3_ct.zoo.registration import per_step_gamma
 
         hyperparams["gamma"] = per_step_gamma(cell.task, hyperparams.get("gamma", 0.99), cell.h)
@@ -287,9 +301,9 @@ def cell_settings(cell: Cell, spec: SweepSpec) -> str:
 def check_cells(spec: SweepSpec, source: str) -> None:
     """
     Resolve every cell's hyperparameters before any cell starts, and fail naming the cell's algorithm and the key
-    (with a did-you-mean) for a key its algorithm does not take or a key of rl_zoo3 that sweeps cannot apply.
+    (with a did-you-mean) for a key its algorithm does not take.
     """
-    from sb3_ct.zoo.registration import ENV_SETUP_KEYS, check_hyperparameters, register
+    from sb3_ct.zoo.registration import check_hyperparameters, register
 
     register()
     checked: set[tuple[str, str, float]] = set()
@@ -299,51 +313,51 @@ def check_cells(spec: SweepSpec, source: str) -> None:
         checked.add((cell.algorithm, cell.task, cell.h))
         config_name, hyperparams, _ = cell_hyperparameters(cell, spec)
         where = f"{source} (algorithm {cell.algorithm}, task {cell.task}, h={cell.h:g}, zoo_configs/{config_name}.yml)"
-        unsupported = sorted(set(hyperparams) & ENV_SETUP_KEYS)
-        if unsupported:
-            raise ValueError(
-                f"{unsupported} in {where}: a sweep cell builds its env itself and cannot apply them. Remove them from "
-                "the entry, or run that configuration with sb3-ct-train."
-            )
         check_hyperparameters(config_name, {**hyperparams, "n_envs": 1}, where)
 
 
 def run_cell(cell: Cell, spec: SweepSpec, output: Path) -> Path:
-    """Train one cell and write its episodes to ``output/cells/<cell>.csv`` (atomically)."""
+    """
+    Train one cell and write its episodes to ``output/cells/<cell>.csv`` (atomically).
+
+    The model is built as ``sb3-ct-train`` builds it, by the same experiment manager from the same entry
+    (:func:`sb3_ct.zoo.experiment_manager.experiment_manager`), so an entry means the same in both: its
+    ``env_kwargs``, ``normalize``, wrappers, schedules, callbacks and noise apply, and SB3's ``gamma`` follows
+    the cell's ``h``. rl_zoo3's run folder (``config.yml``, monitor files) goes to ``output/runs/<cell>/``.
+    """
+    import contextlib
+    import io
+
     import torch as th
-    from stable_baselines3 import DDPG, SAC, TD3
-    from stable_baselines3.common.base_class import BaseAlgorithm
-    from stable_baselines3.common.env_util import make_vec_env
-    from stable_baselines3.common.preprocessing import get_action_dim
+    from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 
     from sb3_ct.common.callbacks import IntegralReturnCallback
-    from sb3_ct.common.integral_return import VecIntegralReturn
+    from sb3_ct.common.integral_return import with_integral_return
     from sb3_ct.envs.robotics import native_step_size, takes_keyword
-    from sb3_ct.zoo.hyperparams_opt import with_action_noise
+    from sb3_ct.zoo.experiment_manager import experiment_manager
     from sb3_ct.zoo.registration import ALGORITHMS
 
     th.set_num_threads(1)
-    config_name, hyperparams, n_envs = cell_hyperparameters(cell, spec)
-    env_kwargs: dict[str, Any] = {**hyperparams.pop("env_kwargs", {}), "h": cell.h}
+    config_name, overrides = cell_overrides(cell, spec)
+    _, hyperparams, n_envs = cell_hyperparameters(cell, spec)
+    env_kwargs: dict[str, Any] = {**hyperparams.get("env_kwargs", {}), "h": cell.h}
     if takes_noise_level(cell.task):
         env_kwargs.update(sigma=cell.sigma, noise_scaling=spec.noise_scaling)
     if cell.h > native_step_size(cell.task) and takes_keyword(cell.task, "allow_larger_step"):
         env_kwargs.update(allow_larger_step=True)  # a step size the sweep file asks for explicitly
-    env = make_vec_env(cell.task, n_envs=n_envs, seed=cell.seed, env_kwargs=env_kwargs)
-    hyperparams = with_action_noise(hyperparams, get_action_dim(env.action_space), default_std=0.1)
-    algorithms: dict[str, type[BaseAlgorithm]] = {**ALGORITHMS, "ddpg": DDPG, "sac": SAC, "td3": TD3}
-    algorithm = algorithms[config_name]
-    policy = hyperparams.pop("policy", "MlpPolicy")
-    if config_name not in ALGORITHMS:  # the package's algorithms wrap their env themselves
-        discount_rate = -math.log(hyperparams.get("gamma", 0.99)) / cell.h
-        env = VecIntegralReturn(env, cell.h, discount_rate)
-    model = algorithm(policy, env, seed=cell.seed, **hyperparams)
-    recorder = IntegralReturnCallback()
     if "env_steps" in spec.budget:
         total = int(spec.budget["env_steps"])
     else:  # physical seconds per env
         total = round(spec.budget["seconds"] / cell.h) * n_envs
-    model.learn(total, callback=recorder)
+    manager = experiment_manager(config_name, cell.task, output / "runs" / cell.name, total, cell.seed, overrides, env_kwargs)
+    with contextlib.redirect_stdout(io.StringIO()):  # rl_zoo3 prints every hyperparameter of every cell
+        model, _ = manager.setup_experiment()  # type: ignore[misc]
+    if config_name not in ALGORITHMS:  # the package's algorithms record integral returns themselves
+        env = model.get_env()
+        assert env is not None and isinstance(model, OffPolicyAlgorithm)
+        model.set_env(with_integral_return(env, cell.h, -math.log(model.gamma) / cell.h))
+    recorder = IntegralReturnCallback()
+    model.learn(total, callback=[recorder, *manager.callbacks])
     table = pd.DataFrame(recorder.episodes).rename(columns={"timesteps": "env_steps"})
     for key, value in asdict(cell).items():
         table[key] = value

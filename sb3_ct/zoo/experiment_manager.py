@@ -311,3 +311,51 @@ class ContinuousTimeExperimentManager(ExperimentManager):
         if eval_callback.is_pruned:
             raise optuna.exceptions.TrialPruned()
         return eval_callback.last_mean_reward
+
+
+def experiment_manager(
+    algo: str,
+    env_id: str,
+    log_folder: str | os.PathLike,
+    n_timesteps: int,
+    seed: int,
+    hyperparams: dict[str, Any] | None = None,
+    env_kwargs: dict[str, Any] | None = None,
+    verbose: int = 0,
+) -> ContinuousTimeExperimentManager:
+    """
+    The experiment manager that ``sb3-ct-train --algo <algo> --env <env_id> -n <n_timesteps> --seed <seed>
+    --hyperparams ... --env-kwargs ... -f <log_folder> --eval-freq -1`` builds, for code that trains through
+    the same config -> env -> model path without the command line (the sweep's cells). Call
+    ``setup_experiment()`` for the model; ``callbacks`` then holds the entry's callbacks.
+
+    :param algo: the algorithm's name (``ctddpg``, ``ddpg``, ...); its entry is read from ``zoo_configs/<algo>.yml``
+    :param env_id: the env's Gymnasium ID
+    :param log_folder: where rl_zoo3 writes the run's folder (``config.yml``, ``args.yml``, monitor files)
+    :param n_timesteps: the training budget in env steps (replaces the entry's ``n_timesteps``)
+    :param seed: the seed of the env and the model
+    :param hyperparams: overrides of the entry, as ``--hyperparams`` gives them
+    :param env_kwargs: the env's kwargs, as ``--env-kwargs`` gives them (they replace the entry's ``env_kwargs``)
+    :param verbose: the model's verbosity
+    """
+    import argparse
+
+    from sb3_ct.zoo.registration import default_config, register
+
+    register()
+    args = argparse.Namespace(
+        algo=algo, env=env_id, n_timesteps=n_timesteps, seed=seed, hyperparams=hyperparams, env_kwargs=env_kwargs
+    )
+    return ContinuousTimeExperimentManager(
+        args,
+        algo,
+        env_id,
+        str(log_folder),
+        n_timesteps=n_timesteps,
+        eval_freq=-1,
+        hyperparams=hyperparams,
+        env_kwargs=env_kwargs,
+        seed=seed,
+        verbose=verbose,
+        config=str(default_config(algo)),
+    )

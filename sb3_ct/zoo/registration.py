@@ -28,9 +28,9 @@ from sb3_ct.zoo.hyperparams_opt import HYPERPARAMS_CONVERTER, HYPERPARAMS_SAMPLE
 ALGORITHMS: dict[str, type[BaseAlgorithm]] = {"ctddpg": CTDDPG, "dau": DAU, "ctspg": CTSPG}
 ZOO_CONFIGS = Path(__file__).resolve().parent.parent / "zoo_configs"
 
-# Keys of an rl_zoo3 YAML entry that only rl_zoo3's ExperimentManager applies, to the env and the callbacks
-# (the sweep, which builds its env itself, refuses them)
-ENV_SETUP_KEYS = frozenset(
+# Keys of an rl_zoo3 YAML entry that rl_zoo3's ExperimentManager consumes (for the env, the callbacks, the
+# noise, ...), not the algorithm
+ZOO_KEYS = frozenset(
     {
         "normalize",
         "normalize_kwargs",
@@ -41,20 +41,17 @@ ENV_SETUP_KEYS = frozenset(
         "eval_env_kwargs",
         "monitor_kwargs",
         "n_eval_envs",
+        "n_timesteps",
+        "policy",
+        "n_envs",
+        "noise_type",
+        "noise_std",
+        "env_kwargs",
+        "policy_kwargs",
+        "replay_buffer_class",
+        "replay_buffer_kwargs",
     }
 )
-# Keys of an rl_zoo3 YAML entry that rl_zoo3 itself consumes, not the algorithm
-ZOO_KEYS = ENV_SETUP_KEYS | {
-    "n_timesteps",
-    "policy",
-    "n_envs",
-    "noise_type",
-    "noise_std",
-    "env_kwargs",
-    "policy_kwargs",
-    "replay_buffer_class",
-    "replay_buffer_kwargs",
-}
 
 
 def per_step_gamma(env_id: str, gamma: float, h: float) -> float:
