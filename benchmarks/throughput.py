@@ -5,7 +5,8 @@ Throughput of CT-DDPG against SB3's DDPG, measured side by side in one process.
 
 Prints:
 - env steps per second while collecting (policy inference + env step + buffer write), both algorithms;
-- seconds per gradient step at batch 256 (CT-DDPG with L drawn from [2, 10]), and the ratio;
+- seconds per gradient step at batch 256 (CT-DDPG with L drawn from [2, 10], each advantage estimator),
+  and its ratio to DDPG's;
 - milliseconds to sample 256 windows of 10 from a SequenceReplayBuffer of 1M transitions;
 - path-steps per second of LQVecEnv with N = 256 paths at h = 1e-5.
 
@@ -26,6 +27,7 @@ from stable_baselines3.common.noise import NormalActionNoise
 
 import sb3_ct  # noqa: F401
 from sb3_ct import CTDDPG, SequenceReplayBuffer
+from sb3_ct.common.martingale import ADVANTAGE_GRADIENTS
 from sb3_ct.envs import LQVecEnv
 from sb3_ct.envs.lq import MODEL_AGNOSTIC
 
@@ -40,18 +42,27 @@ def median_time(function, repeats: int) -> float:
 
 
 def make_models(env_id: str, hidden: int, fill_steps: int):
+    """SB3's DDPG and CT-DDPG with each of its advantage estimators (``advantage_gradient``), same networks."""
     common = dict(batch_size=256, learning_starts=fill_steps + 1, seed=0, buffer_size=100_000)
-    ctddpg = CTDDPG("MlpPolicy", env_id, policy_kwargs=dict(net_arch=[hidden, hidden]), window_length=(2, 10), **common)
-    env = ctddpg.get_env()
-    n_actions = env.action_space.shape[0]
-    ddpg = DDPG(
+    models = {}
+    for estimator in ADVANTAGE_GRADIENTS:
+        models[f"CTDDPG {estimator}"] = CTDDPG(
+            "MlpPolicy",
+            env_id,
+            policy_kwargs=dict(net_arch=[hidden, hidden]),
+            window_length=(2, 10),
+            advantage_gradient=estimator,
+            **common,
+        )
+    n_actions = models["CTDDPG window_start"].get_env().action_space.shape[0]
+    models["DDPG"] = DDPG(
         "MlpPolicy",
         env_id,
         policy_kwargs=dict(net_arch=[hidden, hidden]),
         action_noise=NormalActionNoise(np.zeros(n_actions), 0.1 * np.ones(n_actions)),
         **common,
     )
-    return {"CTDDPG": ctddpg, "DDPG": ddpg}
+    return models
 
 
 def benchmark_algorithms(env_id: str, hidden: int, fill_steps: int, gradient_steps: int, repeats: int) -> None:
@@ -69,13 +80,11 @@ def benchmark_algorithms(env_id: str, hidden: int, fill_steps: int, gradient_ste
             step_time[name].append(median_time(lambda m=model: m.train(gradient_steps=gradient_steps, batch_size=256), 1))
     per_step = {name: statistics.median(times) / gradient_steps for name, times in step_time.items()}
     print(f"\n== {env_id}, hidden {hidden}, batch 256, CT-DDPG L ~ U[2, 10], torch threads {th.get_num_threads()} ==")
-    print(f"{'':10s}{'env steps/s':>14s}{'ms / gradient step':>22s}")
+    print(f"{'':22s}{'env steps/s':>14s}{'ms / gradient step':>22s}{'x DDPG':>10s}")
     for name in models:
-        print(f"{name:10s}{collect_rate[name]:14.0f}{per_step[name] * 1e3:22.2f}")
-    print(
-        f"ratio CTDDPG/DDPG: gradient step {per_step['CTDDPG'] / per_step['DDPG']:.2f}x (target <= 4x), "
-        f"env steps/s {collect_rate['CTDDPG'] / collect_rate['DDPG']:.2f}x"
-    )
+        ratio = per_step[name] / per_step["DDPG"]
+        print(f"{name:22s}{collect_rate[name]:14.0f}{per_step[name] * 1e3:22.2f}{ratio:10.2f}")
+    print("target: the default estimator (window_start) <= 3x DDPG's gradient step (stretch 2.5x)")
 
 
 def benchmark_window_sampling(n_transitions: int, obs_dim: int, repeats: int) -> None:

@@ -196,12 +196,24 @@ class CTDDPG(ContinuousTimeAlgorithm):
         ``q_psi(x~, a) = qbar_psi(x~, a) - qbar_psi(x~, mu_phi(x~))`` on every window step (eq. 4.1),
         the policy output detached.
 
+        Only the steps whose ``q`` carries a gradient go through autograd: with ``"window_start"`` the window
+        starts (``2 B`` rows of the advantage network), the later steps in one pass without gradient.
+
         :param windows: the sampled windows
         :param start_policy_actions: ``mu_phi`` at the window starts, already computed for the actor step
         """
         batch, length = windows.mask.shape
+        if self.advantage_gradient == "window_start" and length > 1:
+            start_rates = self._recentred_advantage_rates(
+                windows.observations[:, 0], windows.actions[:, 0], start_policy_actions.detach()
+            )
+            with th.no_grad():
+                later_obs = windows.observations[:, 1:].reshape(batch * (length - 1), *windows.observations.shape[2:])
+                later_rates = self._recentred_advantage_rates(
+                    later_obs, windows.actions[:, 1:].reshape(batch * (length - 1), -1), self.actor(later_obs)
+                )
+            return th.cat([start_rates[:, None], later_rates.reshape(batch, length - 1)], dim=1)
         obs = windows.observations.reshape(batch * length, *windows.observations.shape[2:])
-        actions = windows.actions.reshape(batch * length, -1)
         policy_actions = start_policy_actions.detach()
         if length > 1:
             with th.no_grad():
@@ -209,10 +221,15 @@ class CTDDPG(ContinuousTimeAlgorithm):
             policy_actions = th.cat(
                 [policy_actions[:, None], later_policy_actions.reshape(batch, length - 1, -1)], dim=1
             ).reshape(batch * length, -1)
-        # Both evaluations of qbar in one batched pass
+        return self._recentred_advantage_rates(obs, windows.actions.reshape(batch * length, -1), policy_actions).reshape(
+            batch, length
+        )
+
+    def _recentred_advantage_rates(self, obs: th.Tensor, actions: th.Tensor, policy_actions: th.Tensor) -> th.Tensor:
+        """``qbar(x, a) - qbar(x, mu(x))`` for ``(N, ...)`` rows, both evaluations in one batched pass."""
         qbar = self.critic.advantage_rate(th.cat([obs, obs]), th.cat([actions, policy_actions]))
-        qbar_taken, qbar_policy = qbar.split(batch * length)
-        return (qbar_taken - qbar_policy).reshape(batch, length)
+        qbar_taken, qbar_policy = qbar.split(len(obs))
+        return (qbar_taken - qbar_policy).reshape(len(obs))
 
     def martingale_target(self, windows: WindowSamples, start_policy_actions: th.Tensor) -> th.Tensor:
         """
