@@ -54,7 +54,14 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--n-envs", type=int, default=8)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--no-progress-bar", action="store_true")
+    parser.add_argument(
+        "--num-threads", type=int, default=1, help="torch threads (default 1: the small networks run fastest on one)"
+    )
     args = parser.parse_args(argv)
+    if args.num_threads > 0:
+        import torch as th
+
+        th.set_num_threads(args.num_threads)
 
     args.output_dir.mkdir(parents=True, exist_ok=True)
     env = make_vec_env("sb3_ct/ModelAgnosticLQ-v0", n_envs=args.n_envs, seed=args.seed, env_kwargs=dict(h=args.h))
