@@ -158,6 +158,10 @@ class CTDDPGPolicy(BasePolicy):
         return self.actor(observation)
 
     def set_training_mode(self, mode: bool) -> None:
+        # predict() and train() call this at every step; walking every module to set its flag costs more than
+        # a forward pass of small networks, so it is skipped when the mode does not change
+        if mode == self.training == self.actor.training == self.critic.training:
+            return
         self.actor.set_training_mode(mode)
         self.critic.set_training_mode(mode)
         self.training = mode
