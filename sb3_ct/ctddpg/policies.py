@@ -39,6 +39,7 @@ class AdvantageValueCritic(nn.Module):
     def set_training_mode(self, mode: bool) -> None:
         self.advantage.set_training_mode(mode)
         self.value.set_training_mode(mode)
+        self.training = mode
 
 
 class CTDDPGPolicy(BasePolicy):

@@ -12,7 +12,11 @@ puts it in rl_zoo3's train module). Over rl_zoo3's it
 - turns an entry's ``gamma`` for SB3's algorithms, which is per step at the task's own ``h``, into the per-step
   ``gamma`` of the ``h`` chosen with ``--env-kwargs h:...``;
 - refuses, before anything is built, entries with keys the algorithm does not take, config files without an
-  entry for the env, and action spaces the package's algorithms cannot use.
+  entry for the env, and action spaces the package's algorithms cannot use;
+- tunes on a database storage with Optuna's heartbeat, so that the trial of a worker that died is failed
+  (once) instead of running forever, and opens a fresh database with retries when workers race to create it.
+
+:func:`experiment_manager` builds the same manager without the command line, for the sweep's cells.
 """
 
 from __future__ import annotations
@@ -107,7 +111,7 @@ def best_trial_hint(study: optuna.Study) -> str:
     return f"Its best trial is {best.number} (score {best.value:.6g}): retrain it with --trial-id {best.number}."
 
 
-def trial_params(storage: str, study_name: str, trial_id: int) -> tuple[optuna.trial.FrozenTrial, str]:
+def find_trial(storage: str, study_name: str, trial_id: int) -> tuple[optuna.trial.FrozenTrial, str]:
     """Trial ``trial_id`` of the study and the hint naming the best trial; clear errors for a bad id."""
     study = load_study(storage, study_name)
     trials = study.trials
@@ -157,7 +161,7 @@ class ContinuousTimeExperimentManager(ExperimentManager):
     def _trial_hyperparameters(self, trial_id: int, hyperparams: dict[str, Any]) -> dict[str, Any]:
         if not (self.storage and self.study_name):
             raise ValueError(f"--trial-id {trial_id} needs the study it belongs to: pass --storage and --study-name.")
-        trial, hint = trial_params(self.storage, self.study_name, trial_id)
+        trial, hint = find_trial(self.storage, self.study_name, trial_id)
         converted = HYPERPARAMS_CONVERTER[self.algo](trial.params)
         if "action_noise" in converted:
             # the trial ran without noise: the entry's noise_type must not bring it back
