@@ -23,6 +23,7 @@ from sb3_ct.ctddpg.policies import AdvantageValueCritic
 from sb3_ct.ctspg.policies import CTSPGPolicy, MlpPolicy
 
 SelfCTSPG = TypeVar("SelfCTSPG", bound="CTSPG")
+CONSISTENCY_ESTIMATORS = ("split", "squared_mean")
 
 
 class CTSPG(ContinuousTimeAlgorithm):
@@ -37,7 +38,14 @@ class CTSPG(ContinuousTimeAlgorithm):
 
         P = mean_batch ( (1/n) sum_i [ q_psi(x~, a_i) - gamma log pi(a_i | x~) ] )^2
 
-    and the terminal constraint. The policy moves towards ``pi ∝ exp(q / gamma)`` by minimizing
+    and the terminal constraint. The square of a sample mean is a biased estimate of the squared expectation:
+    its gradient also holds ``(1/(2n)) d/dpsi Var_{a ~ pi}(q - gamma log pi)``, which pulls ``q`` towards
+    ``gamma log pi + c``, i.e. towards copying the current policy, and which at small ``h`` outweighs the
+    martingale signal on ``q`` (it enters ``L_M`` at scale ``h^2``). So by default the penalty is estimated
+    with two independent halves of the samples (``consistency_estimator="split"``), whose product is unbiased::
+
+        P = mean_batch ( mean_{i <= n/2} [q - gamma log pi](a_i) ) ( mean_{i > n/2} [q - gamma log pi](a_i) )
+ The policy moves towards ``pi ∝ exp(q / gamma)`` by minimizing
     ``h E_{a ~ pi}[ gamma log pi(a | x~) - q_psi(x~, a) ]`` with the reparameterization trick.
     The Gaussian is tanh-squashed into the action space as SB3's SAC does, with the tanh correction
     in ``log pi``. Deterministic predictions use the mean action.
@@ -52,6 +60,8 @@ class CTSPG(ContinuousTimeAlgorithm):
     :param temperature: entropy temperature ``gamma`` (paper: 0.1)
     :param n_action_samples: actions per state ``n`` in the consistency penalty (paper: 20)
     :param consistency_weight: weight of the consistency penalty in the critic loss
+    :param consistency_estimator: ``"split"`` (default: the product of two independent half-sample means,
+        unbiased) or ``"squared_mean"`` (the square of the mean of all samples, biased, as the penalty reads)
     :param window_length: ``1`` (default, the original one-step target), an int ``L > 1``, or a
         ``(low, high)`` pair drawn per gradient step
     """
@@ -86,6 +96,7 @@ class CTSPG(ContinuousTimeAlgorithm):
         temperature: float = 0.1,
         n_action_samples: int = 20,
         consistency_weight: float = 1.0,
+        consistency_estimator: str = "split",
         dt: float | None = None,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
@@ -101,6 +112,13 @@ class CTSPG(ContinuousTimeAlgorithm):
             raise ValueError(f"n_action_samples must be >= 1 (paper: 20), got {n_action_samples}.")
         if consistency_weight < 0:
             raise ValueError(f"consistency_weight must be >= 0, got {consistency_weight}.")
+        if consistency_estimator not in CONSISTENCY_ESTIMATORS:
+            raise ValueError(f"consistency_estimator must be one of {CONSISTENCY_ESTIMATORS}, got {consistency_estimator!r}.")
+        if consistency_estimator == "split" and int(n_action_samples) < 2:
+            raise ValueError(
+                f"consistency_estimator='split' needs n_action_samples >= 2 (two halves), got {n_action_samples}; "
+                "use more samples, or consistency_estimator='squared_mean'."
+            )
         super().__init__(
             policy,
             env,
@@ -133,6 +151,7 @@ class CTSPG(ContinuousTimeAlgorithm):
         self.temperature = float(temperature)
         self.n_action_samples = int(n_action_samples)
         self.consistency_weight = float(consistency_weight)
+        self.consistency_estimator = consistency_estimator
         if _init_setup_model:
             self._setup_model()
 
@@ -165,7 +184,9 @@ class CTSPG(ContinuousTimeAlgorithm):
 
     def consistency_penalty(self, states: th.Tensor) -> th.Tensor:
         """
-        ``mean_batch ((1/n) sum_i [q(x~, a_i) - gamma log pi(a_i | x~)])^2`` with ``a_i ~ pi(. | x~)`` (eq. 3.3).
+        The consistency penalty of eq. (3.3), ``mean_batch (E_{a ~ pi}[q(x~, a) - gamma log pi(a | x~)])^2``,
+        from ``n`` actions ``a_i ~ pi(. | x~)`` per state: the product of the means of two independent halves
+        (``"split"``, unbiased) or the square of the mean of all (``"squared_mean"``).
 
         Differentiable in ``psi`` only: the actions and their log-probabilities are sampled without gradient.
         """
@@ -174,7 +195,10 @@ class CTSPG(ContinuousTimeAlgorithm):
             actions, log_prob = self.actor.action_log_prob(repeated)
         q_values = self.critic.advantage_rate(repeated, actions)
         residual = (q_values - self.temperature * log_prob).reshape(len(states), self.n_action_samples)
-        return (residual.mean(dim=1) ** 2).mean()
+        if self.consistency_estimator == "squared_mean":
+            return (residual.mean(dim=1) ** 2).mean()
+        half = self.n_action_samples // 2
+        return (residual[:, :half].mean(dim=1) * residual[:, half:].mean(dim=1)).mean()
 
     def train(self, gradient_steps: int, batch_size: int = 256) -> None:
         assert self.dt is not None
