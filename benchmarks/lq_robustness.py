@@ -28,7 +28,7 @@ import torch as th
 import yaml
 from stable_baselines3.common.env_util import make_vec_env
 
-from sb3_ct import CTDDPG, DAU
+from sb3_ct import CTDDPG, CTSPG, DAU
 from sb3_ct.common.evaluation import evaluate_integral_return
 from sb3_ct.envs import LQVecEnv
 from sb3_ct.envs.lq import MODEL_AGNOSTIC, LQProblem
@@ -52,6 +52,9 @@ VARIANTS: dict[str, tuple[type, str, dict[str, Any]]] = {
     # a window of fixed duration (Theorem 4.3's L h = delta) in place of L ~ U[2, 10]
     "ctddpg_window_time": (CTDDPG, "ctddpg", dict(window_length=1, window_time=0.05)),
     "dau": (DAU, "dau", {}),
+    "ctspg": (CTSPG, "ctspg", {}),
+    # CT-SPG's consistency penalty estimated without bias, from two independent halves of the samples
+    "ctspg_split": (CTSPG, "ctspg", dict(consistency_estimator="split")),
 }
 
 

@@ -123,6 +123,6 @@ def test_split_consistency_penalty_is_unbiased_where_the_squared_mean_is_not(tin
     assert estimates["squared_mean"] == pytest.approx(variance / 20, rel=0.1)  # the bias Var / n
     assert abs(estimates["split"]) < 0.1 * variance / 20
     with pytest.raises(ValueError, match="n_action_samples >= 2"):
-        CTSPG("MlpPolicy", env, n_action_samples=1, **tiny_kwargs)
+        CTSPG("MlpPolicy", env, n_action_samples=1, consistency_estimator="split", **tiny_kwargs)
     with pytest.raises(ValueError, match="consistency_estimator"):
         CTSPG("MlpPolicy", env, consistency_estimator="mean", **tiny_kwargs)

@@ -23,7 +23,7 @@ from sb3_ct.ctddpg.policies import AdvantageValueCritic
 from sb3_ct.ctspg.policies import CTSPGPolicy, MlpPolicy
 
 SelfCTSPG = TypeVar("SelfCTSPG", bound="CTSPG")
-CONSISTENCY_ESTIMATORS = ("split", "squared_mean")
+CONSISTENCY_ESTIMATORS = ("squared_mean", "split")
 
 
 class CTSPG(ContinuousTimeAlgorithm):
@@ -41,10 +41,13 @@ class CTSPG(ContinuousTimeAlgorithm):
     and the terminal constraint. The square of a sample mean is a biased estimate of the squared expectation:
     its gradient also holds ``(1/(2n)) d/dpsi Var_{a ~ pi}(q - gamma log pi)``, which pulls ``q`` towards
     ``gamma log pi + c``, i.e. towards copying the current policy, and which at small ``h`` outweighs the
-    martingale signal on ``q`` (it enters ``L_M`` at scale ``h^2``). So by default the penalty is estimated
-    with two independent halves of the samples (``consistency_estimator="split"``), whose product is unbiased::
+    martingale signal on ``q`` (it enters ``L_M`` at scale ``h^2``). ``consistency_estimator="split"`` uses
+    two independent halves of the samples, whose product is unbiased::
 
         P = mean_batch ( mean_{i <= n/2} [q - gamma log pi](a_i) ) ( mean_{i > n/2} [q - gamma log pi](a_i) )
+
+    It is not the default: measured on Pendulum (``h = 0.05``, ``0.01``) and the model-agnostic LQ problem,
+    3 seeds each, it did no better, and worse on the LQ problem (docs/results.md).
  The policy moves towards ``pi ∝ exp(q / gamma)`` by minimizing
     ``h E_{a ~ pi}[ gamma log pi(a | x~) - q_psi(x~, a) ]`` with the reparameterization trick.
     The Gaussian is tanh-squashed into the action space as SB3's SAC does, with the tanh correction
@@ -60,8 +63,8 @@ class CTSPG(ContinuousTimeAlgorithm):
     :param temperature: entropy temperature ``gamma`` (paper: 0.1)
     :param n_action_samples: actions per state ``n`` in the consistency penalty (paper: 20)
     :param consistency_weight: weight of the consistency penalty in the critic loss
-    :param consistency_estimator: ``"split"`` (default: the product of two independent half-sample means,
-        unbiased) or ``"squared_mean"`` (the square of the mean of all samples, biased, as the penalty reads)
+    :param consistency_estimator: ``"squared_mean"`` (default: the square of the mean of all samples, biased,
+        as the penalty reads) or ``"split"`` (the product of two independent half-sample means, unbiased)
     :param window_length: ``1`` (default, the original one-step target), an int ``L > 1``, or a
         ``(low, high)`` pair drawn per gradient step
     """
@@ -96,7 +99,7 @@ class CTSPG(ContinuousTimeAlgorithm):
         temperature: float = 0.1,
         n_action_samples: int = 20,
         consistency_weight: float = 1.0,
-        consistency_estimator: str = "split",
+        consistency_estimator: str = "squared_mean",
         dt: float | None = None,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,

@@ -20,7 +20,7 @@ A sweep file::
 ``ddpg_nstep`` is SB3's DDPG with ``n_steps = n_step`` and ``ctspg_window`` is CT-SPG with
 ``L ~ U[2, 10]`` (``ctspg`` has ``L = 1``), the paper's two variants (``ctspg_window_full`` and
 ``ctspg_window_tail`` take the paper's full gradient and the tail estimator for ``L > 1``;
-``ctspg_squared_mean`` has the biased consistency penalty CT-SPG had before); ``ctddpg_paper`` is CT-DDPG
+``ctspg_split`` has the unbiased split-sample consistency penalty); ``ctddpg_paper`` is CT-DDPG
 with the paper's actor (``critic_warmup_steps=0, pre_tanh_penalty=0``), ``ctddpg_no_penalty`` with
 the critic warm-up alone, ``ctddpg_no_warmup`` with the pre-tanh penalty alone, and ``ctddpg_tail``
 with ``advantage_gradient="tail"``.
@@ -72,7 +72,7 @@ PACKAGE_ALGORITHMS = (
     "dau",
     "ctspg",
     "ctspg_window",
-    "ctspg_squared_mean",
+    "ctspg_split",
     "ctspg_window_full",
     "ctspg_window_tail",
 )
@@ -80,8 +80,8 @@ PACKAGE_ALGORITHMS = (
 VARIANTS: dict[str, tuple[str, Callable[[SweepSpec], dict[str, Any]]]] = {
     "ddpg_nstep": ("ddpg", lambda spec: {"n_steps": spec.n_step}),  # the paper's DDPG-TD(L)
     "ctspg_window": ("ctspg", lambda spec: {"window_length": (2, 10)}),  # the paper's CT-SPG with L > 1
-    # CT-SPG with the penalty's biased estimate (the square of one mean of all samples), as before "split"
-    "ctspg_squared_mean": ("ctspg", lambda spec: {"consistency_estimator": "squared_mean"}),
+    # CT-SPG with the consistency penalty's unbiased split-sample estimate in place of the square of one mean
+    "ctspg_split": ("ctspg", lambda spec: {"consistency_estimator": "split"}),
     # L > 1 with the paper's full gradient ("as in Algorithm 1"), and with the tail sub-window estimator
     "ctspg_window_full": ("ctspg", lambda spec: {"window_length": (2, 10), "advantage_gradient": "window"}),
     "ctspg_window_tail": ("ctspg", lambda spec: {"window_length": (2, 10), "advantage_gradient": "tail"}),
