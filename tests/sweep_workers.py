@@ -14,24 +14,22 @@ from sb3_ct.experiments.shared_sweep import CellQueue
 CELL_KEYS = ["algorithm", "task", "h", "sigma", "seed"]
 
 
+def start_tuning_worker(
+    storage: str, cwd: Path, seed: int, study_name: str = "shared", n_timesteps: int = 200, n_trials: int = 2, *extra: str
+) -> subprocess.Popen:
+    """One DAU tuning worker of ``n_trials`` short trials on ``study_name``."""
+    tune = ["--algo", "dau", "--env", "sb3_ct/ModelAgnosticLQ-v0", "-n", str(n_timesteps), "-f", "logs", "-optimize"]
+    tune += ["-params", "learning_starts:50", "n_envs:1", "batch_size:32", "policy_kwargs:dict(net_arch=[16])"]
+    tune += ["--n-trials", str(n_trials), "--n-evaluations", "1", "--eval-episodes", "1"]
+    tune += ["--storage", storage, "--study-name", study_name, "--seed", str(seed), *extra]
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    command = [sys.executable, "-m", "sb3_ct.zoo.train", *tune]
+    return subprocess.Popen(command, cwd=cwd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
 def run_tuning_workers(storage: str, cwd: Path, n_workers: int = 2) -> None:
     """``n_workers`` DAU tuning workers of two short trials each on the study ``shared``, at the same time."""
-    tune = ["--algo", "dau", "--env", "sb3_ct/ModelAgnosticLQ-v0", "-n", "200", "-f", "logs", "-optimize"]
-    tune += ["-params", "learning_starts:50", "n_envs:1", "batch_size:32", "policy_kwargs:dict(net_arch=[16])"]
-    tune += ["--n-trials", "2", "--n-evaluations", "1", "--eval-episodes", "1"]
-    tune += ["--storage", storage, "--study-name", "shared"]
-    env = {**os.environ, "OMP_NUM_THREADS": "1"}
-    workers = [
-        subprocess.Popen(
-            [sys.executable, "-m", "sb3_ct.zoo.train", *tune, "--seed", str(seed)],
-            cwd=cwd,
-            env=env,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
-        )
-        for seed in range(1, n_workers + 1)
-    ]
+    workers = [start_tuning_worker(storage, cwd, seed) for seed in range(1, n_workers + 1)]
     for worker in workers:
         _, stderr = worker.communicate(timeout=400)
         assert worker.returncode == 0, stderr[-3000:]

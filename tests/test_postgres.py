@@ -10,7 +10,13 @@ import optuna
 import pandas as pd
 import yaml
 from optuna.trial import TrialState
-from sweep_workers import check_every_cell_ran_once, run_tuning_workers, run_workers, start_worker
+from sweep_workers import (
+    check_every_cell_ran_once,
+    run_tuning_workers,
+    run_workers,
+    start_tuning_worker,
+    start_worker,
+)
 
 from sb3_ct.experiments.shared_sweep import CellQueue
 
@@ -103,15 +109,10 @@ def test_a_killed_sweep_worker_loses_no_cell_and_counts_none_twice(postgres_stor
 
 
 def test_a_killed_tuning_worker_leaves_one_failed_trial_and_the_others_go_on(postgres_storage, tmp_path):
-    tune = ["--algo", "dau", "--env", ENV, "-n", "1500", "-f", "logs", "-optimize", "--n-trials", "4"]
-    tune += ["-params", "learning_starts:50", "n_envs:1", "batch_size:32", "policy_kwargs:dict(net_arch=[16])"]
-    tune += ["--n-evaluations", "1", "--eval-episodes", "1", "--storage", postgres_storage, "--study-name", "tuning"]
-    tune += ["--heartbeat-interval", "1", "--grace-period", "2"]
-    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    heartbeat = ("--heartbeat-interval", "1", "--grace-period", "2")
 
     def worker(seed: int) -> subprocess.Popen:
-        command = [sys.executable, "-m", "sb3_ct.zoo.train", *tune, "--seed", str(seed)]
-        return subprocess.Popen(command, cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        return start_tuning_worker(postgres_storage, tmp_path, seed, "tuning", 1500, 4, *heartbeat)
 
     victim = worker(1)
     deadline = time.time() + 120

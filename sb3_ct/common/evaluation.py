@@ -211,18 +211,16 @@ class IntegralReturnEvalCallback(EvalCallback):
         self.evaluations_plain: list[list[float]] = []
 
     def _init_callback(self) -> None:
-        # SB3's check of the env types, less the recorder the package's algorithms wrap their training env in
+        # SB3's set-up, whose check of the env types is made here less the recorder that the package's
+        # algorithms wrap their training env in
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message="Training and eval env are not of the same type")
+            super()._init_callback()
         training_env = self.training_env
         while isinstance(training_env, VecIntegralReturn):
             training_env = training_env.venv
         if not isinstance(training_env, type(self.eval_env)):
             warnings.warn(f"Training and eval env are not of the same type {training_env} != {self.eval_env}")
-        if self.best_model_save_path is not None:
-            os.makedirs(self.best_model_save_path, exist_ok=True)
-        if self.log_path is not None:
-            os.makedirs(os.path.dirname(self.log_path), exist_ok=True)
-        if self.callback_on_new_best is not None:
-            self.callback_on_new_best.init_callback(self.model)
         integral_return_rates(self.model, self.eval_env, discount_rate=self.discount_rate)  # fails now, not mid-run
 
     def _on_step(self) -> bool:
