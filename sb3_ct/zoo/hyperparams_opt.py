@@ -70,17 +70,16 @@ def convert_ct_params(params: dict[str, Any]) -> dict[str, Any]:
     return hyperparams
 
 
-def with_action_noise(hyperparams: dict[str, Any], n_actions: int, default_std: float = 0.0) -> dict[str, Any]:
+def with_action_noise(hyperparams: dict[str, Any], n_actions: int) -> dict[str, Any]:
     """
-    Replace rl_zoo3's ``noise_type`` / ``noise_std`` by an ``action_noise`` object, for code that builds
-    the model straight from the kwargs (a tuning trial, a sweep cell) instead of through rl_zoo3.
+    Replace rl_zoo3's ``noise_type`` / ``noise_std`` by an ``action_noise`` object, for a tuning trial,
+    whose sampled kwargs go to the model's constructor without rl_zoo3's noise handling.
 
-    :param hyperparams: the kwargs; ``noise_type`` and ``noise_std`` are removed from them
+    :param hyperparams: the kwargs; ``noise_type`` and ``noise_std`` (default 0) are removed from them
     :param n_actions: size of the action space
-    :param default_std: the standard deviation when ``noise_std`` is absent
     """
     noise_type = hyperparams.pop("noise_type", None)
-    noise_std = hyperparams.pop("noise_std", default_std)
+    noise_std = hyperparams.pop("noise_std", 0.0)
     if noise_type == "normal":
         hyperparams["action_noise"] = NormalActionNoise(np.zeros(n_actions), noise_std * np.ones(n_actions))
     elif noise_type == "ornstein-uhlenbeck":
