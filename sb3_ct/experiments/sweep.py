@@ -262,10 +262,11 @@ def cell_overrides(cell: Cell, spec: SweepSpec) -> tuple[str, dict[str, Any]]:
     return config_name, overrides
 
 
-def cell_hyperparameters(cell: Cell, spec: SweepSpec, resolve_schedules: bool = True) -> tuple[str, dict[str, Any], int]:
+def cell_hyperparameters(cell: Cell, spec: SweepSpec) -> tuple[str, dict[str, Any], int]:
     """
     The resolved hyperparameters of a cell, its entry with its overrides: (algorithm file name, kwargs, n_envs),
-    with ``env_kwargs`` among the kwargs (if the entry has them). They key the cell (:func:`cell_settings`) and
+    with ``env_kwargs`` among the kwargs (if the entry has them) and rl_zoo3's schedules (``lin_<value>``) as
+    they are written, for the experiment manager to build. They key the cell (:func:`cell_settings`) and
     are checked before any cell starts; the cell itself is built by rl_zoo3's experiment manager from the same
     entry and overrides (:func:`run_cell`).
     """
@@ -279,11 +280,6 @@ def cell_hyperparameters(cell: Cell, spec: SweepSpec, resolve_schedules: bool = 
         hyperparams["policy_kwargs"] = eval(hyperparams["policy_kwargs"])  # rl_zoo3's convention
     if isinstance(hyperparams.get("window_length"), list):
         hyperparams["window_length"] = tuple(hyperparams["window_length"])
-    for key in ("learning_rate",) if resolve_schedules else ():  # rl_zoo3's "lin_<value>" schedules
-        if isinstance(hyperparams.get(key), str) and hyperparams[key].startswith("lin_"):
-            from rl_zoo3.utils import linear_schedule
-
-            hyperparams[key] = linear_schedule(float(hyperparams[key][len("lin_") :]))
     if cell.algorithm in SB3_ALGORITHMS and "gamma" not in overrides:
         # The discount is a rate: the file's gamma is exp(-beta h) at the task's native h, and
         # the per-step gamma of this cell follows its own h (as sb3-ct-train converts it).
@@ -301,7 +297,7 @@ def cell_settings(cell: Cell, spec: SweepSpec) -> str:
     import hashlib
     import json
 
-    config_name, hyperparams, n_envs = cell_hyperparameters(cell, spec, resolve_schedules=False)
+    config_name, hyperparams, n_envs = cell_hyperparameters(cell, spec)
     settings = dict(config=config_name, hyperparams=hyperparams, n_envs=n_envs, budget=spec.budget)
     settings.update(noise_scaling=spec.noise_scaling)
     text = json.dumps(settings, sort_keys=True, default=repr)
