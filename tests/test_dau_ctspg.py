@@ -126,3 +126,27 @@ def test_split_consistency_penalty_is_unbiased_where_the_squared_mean_is_not(tin
         CTSPG("MlpPolicy", env, n_action_samples=1, consistency_estimator="split", **tiny_kwargs)
     with pytest.raises(ValueError, match="consistency_estimator"):
         CTSPG("MlpPolicy", env, consistency_estimator="mean", **tiny_kwargs)
+
+
+def test_ctddpg_ou_exploration_is_in_physical_time(tiny_kwargs):
+    from sb3_ct import CTDDPG
+
+    env = make_vec_env("sb3_ct/Pendulum-v1", n_envs=2, env_kwargs=dict(h=0.002))
+    model = CTDDPG("MlpPolicy", env, action_noise="ou", exploration_std=0.1, **tiny_kwargs)
+    assert isinstance(model.action_noise, OrnsteinUhlenbeckActionNoise) and model.action_noise._dt == 0.002
+    # the stationary std of the Euler-stepped process is sigma / sqrt(2 theta - theta^2 h), here 0.1 within 1%
+    draws = np.array([model.action_noise() for _ in range(200_000)])[20_000:]
+    assert draws.std() == pytest.approx(0.1, rel=0.05)
+    # the correlation time 1/theta is in seconds: the autocorrelation at a lag of 0.1 s is exp(-0.75)
+    lag = round(0.1 / 0.002)
+    assert np.corrcoef(draws[:-lag, 0], draws[lag:, 0])[0, 1] == pytest.approx(math.exp(-0.75), abs=0.05)
+    model.learn(200)  # SB3 vectorizes the noise over the 2 envs
+    model.replay_buffer.reset()
+    model.set_env(make_vec_env("sb3_ct/Pendulum-v1", n_envs=2, env_kwargs=dict(h=0.01)))
+    assert model.dt == 0.01 and all(noise._dt == 0.01 for noise in model.action_noise.noises)
+    gaussian = CTDDPG("MlpPolicy", env, exploration_std=0.3, **tiny_kwargs).action_noise
+    assert isinstance(gaussian, NormalActionNoise) and np.allclose(gaussian._sigma, 0.3)
+    with pytest.raises(ValueError, match="Ornstein-Uhlenbeck"):
+        CTDDPG("MlpPolicy", env, action_noise="gaussian", **tiny_kwargs)
+    with pytest.raises(ValueError, match="exploration_std"):
+        CTDDPG("MlpPolicy", env, exploration_std=-1.0, **tiny_kwargs)

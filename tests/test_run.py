@@ -81,6 +81,22 @@ def test_window_length_draws(tiny_kwargs):
     assert model.draw_window_length() == 7
 
 
+def test_window_time_range_is_in_physical_time(tiny_kwargs):
+    lengths = {}
+    for h in (0.05, 0.01, 0.002):
+        env = make_vec_env("sb3_ct/Pendulum-v1", n_envs=1, env_kwargs=dict(h=h))
+        model = CTDDPG("MlpPolicy", env, window_time=(0.02, 0.1), **tiny_kwargs)
+        lengths[h] = {model.draw_window_length() for _ in range(2000)}
+    # 0.02-0.1 s: never below one step at h = 0.05, the paper's 2-10 steps at h = 0.01
+    assert lengths == {0.05: {1, 2}, 0.01: set(range(2, 11)), 0.002: set(range(10, 51))}
+    # the range follows the env's step size
+    model.replay_buffer.reset()
+    model.set_env(make_vec_env("sb3_ct/Pendulum-v1", n_envs=1, env_kwargs=dict(h=0.01)))
+    assert {model.draw_window_length() for _ in range(500)} == set(range(2, 11))
+    with pytest.raises(ValueError, match="low <= high"):
+        CTDDPG("MlpPolicy", env, window_time=(0.1, 0.02), **tiny_kwargs)
+
+
 def test_integral_return_matches_the_env():
     # 4 steps of h=0.25 with constant reward rate -1 and terminal payoff -G (x_T - w)^2
     env = make_vec_env(

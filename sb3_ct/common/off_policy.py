@@ -124,7 +124,7 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
         replay_buffer_class: type[ReplayBuffer] | None,
         replay_buffer_kwargs: dict[str, Any] | None,
         window_length: WindowLength,
-        window_time: float | None,
+        window_time: float | tuple[float, float] | None,
         discount_rate: float,
         terminal_weight: float,
         advantage_gradient: str,
@@ -236,13 +236,7 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
         """The inclusive range ``(low, high)`` from which each gradient step draws its window length."""
         assert self.dt is not None
         if self.window_time is not None:
-            if not self.window_time >= self.dt:
-                raise ValueError(
-                    f"window_time={self.window_time} s is shorter than one step h={self.dt} s: "
-                    f"use window_time >= h, or set window_length instead."
-                )
-            length = round(self.window_time / self.dt)
-            return length, length
+            return self._window_range_in_time(self.window_time, self.dt)
         window = self.window_length
         if isinstance(window, (list, tuple)):
             if len(window) != 2:
@@ -254,6 +248,26 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
             raise ValueError(
                 f"window_length must be >= 1 (an int, or a (low, high) pair with 1 <= low <= high), got {window!r}."
             )
+        return low, high
+
+    @staticmethod
+    def _window_range_in_time(window_time: float | tuple[float, float], dt: float) -> tuple[int, int]:
+        """``L = round(delta / h)``, or the range of ``round(low / h) .. round(high / h)``, never below one step."""
+        durations = tuple(window_time) if isinstance(window_time, (list, tuple)) else (window_time, window_time)
+        if (
+            len(durations) != 2
+            or not all(isinstance(d, (int, float)) and d > 0 for d in durations)
+            or durations[1] < durations[0]
+        ):
+            raise ValueError(
+                f"window_time must be a duration in seconds > 0, or a (low, high) pair with 0 < low <= high, got {window_time!r}."
+            )
+        if durations[1] < dt / 2:
+            raise ValueError(
+                f"window_time={window_time} s is shorter than one step h={dt} s: "
+                f"use window_time >= h, or set window_length instead."
+            )
+        low, high = (max(1, round(duration / dt)) for duration in durations)
         return low, high
 
     def _setup_model(self) -> None:

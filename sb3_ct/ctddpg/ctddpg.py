@@ -7,7 +7,12 @@ from typing import Any, ClassVar, TypeVar
 import numpy as np
 import torch as th
 from stable_baselines3.common.buffers import ReplayBuffer
-from stable_baselines3.common.noise import ActionNoise, NormalActionNoise
+from stable_baselines3.common.noise import (
+    ActionNoise,
+    NormalActionNoise,
+    OrnsteinUhlenbeckActionNoise,
+    VectorizedActionNoise,
+)
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.preprocessing import get_action_dim
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
@@ -28,6 +33,10 @@ from sb3_ct.ctddpg.policies import AdvantageValueCritic, CTDDPGPolicy, MlpPolicy
 SelfCTDDPG = TypeVar("SelfCTDDPG", bound="CTDDPG")
 
 DEFAULT_EXPLORATION_STD = 0.1
+# Ornstein-Uhlenbeck exploration in physical time, DAU's original (Tallec, Blier, Ollivier 2019):
+# d eps = -theta eps dt + sigma dW, stepped with dt = h, so its correlation time 1/theta does not depend on h
+OU_THETA = 7.5
+OU_SIGMA = 1.5
 DEFAULT_CRITIC_WARMUP_STEPS = 500
 DEFAULT_PRE_TANH_PENALTY = 1e-3
 # a scaled action beyond this is counted as at the bound (tanh' < 0.02)
@@ -63,14 +72,23 @@ class CTDDPG(ContinuousTimeAlgorithm):
         Alternatively pass a tuple of frequency and unit like ``(5, "step")`` or ``(2, "episode")``.
     :param gradient_steps: How many gradient steps to do after each rollout (see ``train_freq``);
         ``-1`` means as many gradient steps as steps done in the environment during the rollout.
-    :param action_noise: exploration noise added to the scaled action, ``"default"`` for the paper's
-        Gaussian noise of standard deviation 0.1, ``None`` for none, or any SB3 ``ActionNoise``
+    :param action_noise: exploration noise added to the scaled action: ``"default"`` for the paper's
+        i.i.d. Gaussian noise (standard deviation 0.1), ``"ou"`` for an Ornstein-Uhlenbeck process in
+        physical time (``theta = 7.5`` per second, ``sigma = 1.5``, stepped with ``dt = h``: DAU's original),
+        ``None`` for none, or any SB3 ``ActionNoise``. i.i.d. noise moves the state by about
+        ``sqrt(L) h std`` over a window of ``L`` steps, the Ornstein-Uhlenbeck process by about ``L h std``
+    :param exploration_std: standard deviation of the ``"default"`` Gaussian noise, or the stationary standard
+        deviation ``sigma / sqrt(2 theta)`` of the ``"ou"`` process (``sigma`` then follows from it); ``None``
+        for 0.1 and 1.5 / sqrt(15) = 0.39 respectively
     :param replay_buffer_class: :class:`SequenceReplayBuffer` (default) or a subclass
     :param replay_buffer_kwargs: Keyword arguments to pass to the replay buffer on creation
     :param window_length: number of transitions ``L`` per window: an int, or a ``(low, high)`` pair
         from which ``L`` is drawn uniformly for each gradient step (paper: ``(2, 10)``)
-    :param window_time: window duration ``delta`` in seconds; overrides ``window_length`` with
-        ``L = round(delta / h)``, which keeps ``L h`` fixed as ``h`` changes
+    :param window_time: window duration ``delta`` in seconds, or a ``(low, high)`` range of durations;
+        overrides ``window_length`` with ``L = round(delta / h)`` (drawn uniformly from
+        ``round(low / h) .. round(high / h)``, at least 1), which keeps ``L h`` fixed as ``h`` changes
+        (Theorem 4.3). Pendulum's entry in ``zoo_configs/`` uses ``(0.02, 0.1)``: the paper's ``(2, 10)``
+        steps at ``h = 0.01``, which stopped learning within the budget at ``h = 0.002`` (docs/results.md)
     :param discount_rate: discount rate ``beta`` per second; the per-step factor is ``exp(-beta h)``
     :param terminal_weight: weight ``alpha`` of the terminal value constraint ``(V(x_T) - g(x_T))^2``
     :param advantage_gradient: which advantage rates of a window carry the gradient of the critic
@@ -128,7 +146,7 @@ class CTDDPG(ContinuousTimeAlgorithm):
         replay_buffer_class: type[ReplayBuffer] | None = None,
         replay_buffer_kwargs: dict[str, Any] | None = None,
         window_length: WindowLength = (2, 10),
-        window_time: float | None = None,
+        window_time: float | tuple[float, float] | None = None,
         discount_rate: float = 0.8,
         terminal_weight: float = 0.002,
         advantage_gradient: str = "window_start",
@@ -136,6 +154,7 @@ class CTDDPG(ContinuousTimeAlgorithm):
         policy_delay: int = 1,
         pre_tanh_penalty: float = DEFAULT_PRE_TANH_PENALTY,
         horizon_bootstrap: str = "value",
+        exploration_std: float | None = None,
         dt: float | None = None,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
@@ -177,19 +196,38 @@ class CTDDPG(ContinuousTimeAlgorithm):
         if not (isinstance(pre_tanh_penalty, (int, float)) and pre_tanh_penalty >= 0):
             raise ValueError(f"pre_tanh_penalty (lambda) must be a number >= 0, 0 for none, got {pre_tanh_penalty!r}.")
         self.pre_tanh_penalty = float(pre_tanh_penalty)
+        if not (exploration_std is None or (isinstance(exploration_std, (int, float)) and exploration_std > 0)):
+            raise ValueError(f"exploration_std must be a number > 0, or None for the default, got {exploration_std!r}.")
+        self.exploration_std = exploration_std
         self.action_noise = self._make_action_noise(action_noise)
         if _init_setup_model:
             self._setup_model()
 
     def _make_action_noise(self, action_noise: ActionNoise | str | None) -> ActionNoise | None:
-        if isinstance(action_noise, str):
-            if action_noise != "default":
-                raise ValueError(f"action_noise must be 'default', None or an ActionNoise instance, got {action_noise!r}.")
-            if getattr(self, "action_space", None) is None:
-                return None  # loading: the saved noise is restored
-            n_actions = get_action_dim(self.action_space)
-            return NormalActionNoise(np.zeros(n_actions), DEFAULT_EXPLORATION_STD * np.ones(n_actions))
-        return action_noise
+        if not isinstance(action_noise, str):
+            return action_noise
+        if action_noise not in ("default", "ou"):
+            raise ValueError(
+                f"action_noise must be 'default' (i.i.d. Gaussian), 'ou' (Ornstein-Uhlenbeck in physical time), "
+                f"None or an ActionNoise instance, got {action_noise!r}."
+            )
+        if getattr(self, "action_space", None) is None:
+            return None  # loading: the saved noise is restored
+        ones = np.ones(get_action_dim(self.action_space))
+        if action_noise == "default":
+            std = DEFAULT_EXPLORATION_STD if self.exploration_std is None else self.exploration_std
+            return NormalActionNoise(0 * ones, std * ones)
+        assert self.dt is not None
+        sigma = OU_SIGMA if self.exploration_std is None else self.exploration_std * np.sqrt(2 * OU_THETA)
+        return OrnsteinUhlenbeckActionNoise(mean=0 * ones, sigma=sigma * ones, theta=OU_THETA, dt=self.dt)
+
+    def _follow_env_step_size(self) -> None:
+        super()._follow_env_step_size()
+        # an Ornstein-Uhlenbeck process in physical time steps with the env's h
+        noise = self.action_noise
+        for process in noise.noises if isinstance(noise, VectorizedActionNoise) else [noise]:
+            if isinstance(process, OrnsteinUhlenbeckActionNoise):
+                process._dt = self.dt
 
     def _advantage_rates(self, windows: WindowSamples, start_policy_actions: th.Tensor) -> th.Tensor:
         """

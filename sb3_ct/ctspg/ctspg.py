@@ -89,7 +89,7 @@ class CTSPG(ContinuousTimeAlgorithm):
         replay_buffer_class: type[ReplayBuffer] | None = None,
         replay_buffer_kwargs: dict[str, Any] | None = None,
         window_length: WindowLength = 1,
-        window_time: float | None = None,
+        window_time: float | tuple[float, float] | None = None,
         discount_rate: float = 0.8,
         terminal_weight: float = 0.002,
         advantage_gradient: str = "window_start",

@@ -4,11 +4,9 @@ from __future__ import annotations
 
 from typing import Any, Literal, TypeVar
 
-import numpy as np
 import torch as th
 from stable_baselines3.common.buffers import ReplayBuffer
-from stable_baselines3.common.noise import ActionNoise, OrnsteinUhlenbeckActionNoise
-from stable_baselines3.common.preprocessing import get_action_dim
+from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
 
 from sb3_ct.common.schedules import StepScaledSchedule
@@ -16,10 +14,6 @@ from sb3_ct.ctddpg.ctddpg import CTDDPG, DEFAULT_CRITIC_WARMUP_STEPS, DEFAULT_PR
 from sb3_ct.ctddpg.policies import CTDDPGPolicy
 
 SelfDAU = TypeVar("SelfDAU", bound="DAU")
-
-# Exploration of the original, an Ornstein-Uhlenbeck process in physical time
-OU_THETA = 7.5
-OU_SIGMA = 1.5
 
 
 class DAU(CTDDPG):
@@ -46,6 +40,7 @@ class DAU(CTDDPG):
     :param lr_scaling: ``None`` (default, the paper's baseline) or ``"dt"`` (the original's scaling)
     :param action_noise: ``"default"`` (Gaussian 0.1, as CT-DDPG), ``"ou"`` (the original's), ``None``
         or any SB3 ``ActionNoise``
+    :param exploration_std: the noise's standard deviation (see :class:`~sb3_ct.ctddpg.CTDDPG`)
     """
 
     def __init__(
@@ -69,6 +64,7 @@ class DAU(CTDDPG):
         policy_delay: int = 1,
         pre_tanh_penalty: float = DEFAULT_PRE_TANH_PENALTY,
         horizon_bootstrap: str = "value",
+        exploration_std: float | None = None,
         dt: float | None = None,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
@@ -102,6 +98,7 @@ class DAU(CTDDPG):
             policy_delay=policy_delay,
             pre_tanh_penalty=pre_tanh_penalty,
             horizon_bootstrap=horizon_bootstrap,
+            exploration_std=exploration_std,
             dt=dt,
             stats_window_size=stats_window_size,
             tensorboard_log=tensorboard_log,
@@ -110,17 +107,6 @@ class DAU(CTDDPG):
             seed=seed,
             device=device,
             _init_setup_model=_init_setup_model,
-        )
-
-    def _make_action_noise(self, action_noise: ActionNoise | str | None) -> ActionNoise | None:
-        if action_noise != "ou":
-            return super()._make_action_noise(action_noise)
-        if getattr(self, "action_space", None) is None:
-            return None  # loading: the saved noise is restored
-        assert self.dt is not None
-        n_actions = get_action_dim(self.action_space)
-        return OrnsteinUhlenbeckActionNoise(
-            mean=np.zeros(n_actions), sigma=OU_SIGMA * np.ones(n_actions), theta=OU_THETA, dt=self.dt
         )
 
     def _setup_lr_schedule(self) -> None:

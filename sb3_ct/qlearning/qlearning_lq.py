@@ -15,7 +15,12 @@ env's paths)::
 
     delta_k = V(t_{k+1}, x_{k+1}) - V(t_k, x_k) + (r_k - q(t_k, x_k, a_k)) h - beta V(t_k, x_k) h
 
-with ``V(T, x) = g(x)`` at the last step. It is not an SB3 ``OffPolicyAlgorithm`` (it has no
+with ``V(T, x) = g(x)`` at the last step. ``update="step"`` is the online one-step form the paper analyses
+(its Section 4.3, eq. "semi_grad"): after every step, ``theta += eta_V (1/h) mean(dV/dtheta delta_k)`` and the
+same for ``psi``. With ``eta = alpha h`` the ``T / h`` updates of an episode add up to the episode-wise update of
+rate ``alpha``; a per-update rate held fixed as ``h`` shrinks makes an episode's drift grow like ``1 / h``.
+
+It is not an SB3 ``OffPolicyAlgorithm`` (it has no
 networks or replay buffer) but uses the package's envs and SB3's logger.
 """
 
@@ -36,10 +41,12 @@ class QLearningLQ:
     :param env: an :class:`~sb3_ct.envs.LQVecEnv` of the model-aware setting (its paths are averaged)
     :param target: the terminal target ``w``
     :param temperature: entropy temperature ``gamma``
-    :param value_learning_rate: step size of ``theta``
-    :param q_learning_rate: step size of ``psi``
+    :param value_learning_rate: step size of ``theta`` (per episode, or per update with ``update="step"``)
+    :param q_learning_rate: step size of ``psi`` (per episode, or per update with ``update="step"``)
     :param psi_init: initial ``(psi1, psi2, psi3)``
     :param max_q_step: largest change of each ``psi`` component in one update
+    :param update: ``"episode"`` (default: one update per episode from the sum over its steps) or ``"step"``
+        (the one-step semi-gradient ``(1/h) dV/dtheta delta_k`` after every step, with per-update rates)
     :param seed: seed of the policy's action noise
     :param verbose: 1 to print the logger's table every ``log_interval`` episodes
     """
@@ -53,6 +60,7 @@ class QLearningLQ:
         q_learning_rate: float = 0.1,
         psi_init: tuple[float, float, float] = (0.0, 0.0, 0.0),
         max_q_step: float = 0.25,
+        update: str = "episode",
         seed: int | None = None,
         verbose: int = 0,
     ):
@@ -60,7 +68,12 @@ class QLearningLQ:
             raise TypeError(f"QLearningLQ runs on sb3_ct.envs.LQVecEnv, got {type(env).__name__}.")
         if not temperature > 0:
             raise ValueError(f"temperature must be positive, got {temperature}.")
+        if update not in ("episode", "step"):
+            raise ValueError(
+                f"update must be 'episode' (one update per episode) or 'step' (after every step), got {update!r}."
+            )
         self.env = env
+        self.update = update
         self.problem = env.problem
         self.dt = env.dt
         self.target = float(target)
@@ -132,12 +145,13 @@ class QLearningLQ:
                 value, value_gradient = self._value_and_gradient(remaining, x)
                 q, q_gradient = self._q_and_gradient(remaining, x, applied)
                 delta = next_value - value + (reward - q) * h - beta * value * h
-                theta_step += (value_gradient * delta).mean(axis=1)
-                psi_step += (q_gradient * delta).mean(axis=1)
-            # V is linear in theta (linear TD is stable); psi enters q through exp, so its
-            # steps are clipped to keep one noisy episode from throwing it far
-            self.theta += self.value_learning_rate * theta_step
-            self.psi += np.clip(self.q_learning_rate * psi_step, -self.max_q_step, self.max_q_step)
+                if self.update == "step":  # eq. (semi_grad): the one-step TD error as a rate, 1/h
+                    self._apply(value_gradient @ delta / (len(delta) * h), q_gradient @ delta / (len(delta) * h))
+                else:
+                    theta_step += (value_gradient * delta).mean(axis=1)
+                    psi_step += (q_gradient * delta).mean(axis=1)
+            if self.update == "episode":
+                self._apply(theta_step, psi_step)
             self.num_episodes += 1
             if log_interval and self.num_episodes % log_interval == 0:
                 self.logger.record("train/episodes", self.num_episodes)
@@ -145,6 +159,12 @@ class QLearningLQ:
                 self.logger.record("train/exact_value", self.exact_value())
                 self.logger.dump(self.num_episodes)
         return self
+
+    def _apply(self, theta_direction: np.ndarray, psi_direction: np.ndarray) -> None:
+        # V is linear in theta (linear TD is stable); psi enters q through exp, so its
+        # steps are clipped to keep one noisy update from throwing it far
+        self.theta += self.value_learning_rate * theta_direction
+        self.psi += np.clip(self.q_learning_rate * psi_direction, -self.max_q_step, self.max_q_step)
 
     def exact_value(self, h: float | None = None) -> float:
         """
