@@ -51,6 +51,8 @@ VARIANTS: dict[str, tuple[type, str, dict[str, Any]]] = {
     "ctddpg_payoff_alpha": (CTDDPG, "ctddpg", dict(horizon_bootstrap="payoff", terminal_weight=0.002)),
     # a window of fixed duration (Theorem 4.3's L h = delta) in place of L ~ U[2, 10]
     "ctddpg_window_time": (CTDDPG, "ctddpg", dict(window_length=1, window_time=0.05)),
+    # windows of 0.02-0.1 s at every h (the paper's L ~ U[2, 10] at h = 1e-2, L ~ U[20, 100] at 1e-3)
+    "ctddpg_window_range": (CTDDPG, "ctddpg", dict(window_time=(0.02, 0.1))),
     "dau": (DAU, "dau", {}),
     "ctspg": (CTSPG, "ctspg", {}),
     # CT-SPG's consistency penalty estimated without bias, from two independent halves of the samples

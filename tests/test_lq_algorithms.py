@@ -61,3 +61,21 @@ def test_q_learning_recovers_the_model_aware_gain():
 def test_q_learning_rejects_other_envs():
     with pytest.raises(TypeError, match="LQVecEnv"):
         QLearningLQ(object())
+
+
+def test_one_step_q_learning_adds_up_to_the_episode_update():
+    """With per-update rates ``alpha h`` the online one-step updates of an episode sum to the episode-wise one."""
+    h, alpha = 0.01, 1e-6  # rates this small leave the policy (and so the paths) the same to first order
+    changes = {}
+    for update, rate in (("episode", alpha), ("step", alpha * h)):
+        env = LQVecEnv(num_envs=64, h=h, seed=3, **MODEL_AWARE)
+        model = QLearningLQ(
+            env, value_learning_rate=rate, q_learning_rate=rate, psi_init=(0.0, 1.0, 0.0), update=update, seed=3
+        )
+        theta, psi = model.theta.copy(), model.psi.copy()
+        model.learn(1)
+        changes[update] = np.concatenate([model.theta - theta, model.psi - psi])
+    assert np.all(np.abs(changes["episode"]) > 0)
+    np.testing.assert_allclose(changes["step"], changes["episode"], rtol=1e-3)
+    with pytest.raises(ValueError, match="update"):
+        QLearningLQ(LQVecEnv(num_envs=2, h=h, **MODEL_AWARE), update="batch")

@@ -73,6 +73,31 @@ def test_nsr_helpers_and_callback():
     assert callback.moving_average == pytest.approx(callback.history[-1][2])
 
 
+def test_value_gradient_with_a_fixed_window_and_the_target_synced():
+    model = fixed_model(0.01, window_length=(2, 10))
+    with th.no_grad():  # a lagged target that differs from the online network
+        model.value_target.theta.copy_(th.tensor([0.5, 0.3, 0.1]))
+    lagged = model.value_target
+    np.random.seed(1)  # the buffer samples with numpy's global generator, as SB3's
+    gradients = value_gradient_samples(model, 3, 64, window_length=4, synced_target=True)
+    assert model.value_target is lagged and th.equal(lagged.theta, th.tensor([0.5, 0.3, 0.1]))
+    # the same windows again, by hand: L = 4 and V_theta (not the lagged target) at the window end
+    np.random.seed(1)
+    for gradient in gradients:
+        _, windows, _ = model._sample_windows_and_terminals(64, 4)
+        assert windows.mask.shape[1] == 4
+        start = windows.observations[:, 0]
+        with th.no_grad():
+            rates = model._advantage_rates(windows, model.actor(start))
+            target = windowed_martingale_target(
+                windows.rewards, rates, windows.mask, model.critic.value(windows.next_observations),
+                windows.terminated, windows.terminal_rewards, dt=model.dt, discount_rate=model.discount_rate,
+            )  # fmt: skip
+        residual = model.critic.value(start) - target
+        expected = th.autograd.grad((residual**2).mean() / 2, [model.critic.value.theta])[0]
+        th.testing.assert_close(gradient, expected)
+
+
 @pytest.mark.parametrize("advantage_gradient", ["window_start", "tail"])
 def test_nsr_callback_takes_ctspg_and_the_tail_estimator(advantage_gradient):
     from sb3_ct import CTSPG

@@ -55,7 +55,14 @@ class IntegralReturnCallback(BaseCallback):
         return True
 
 
-def value_gradient_samples(model, n_batches: int, batch_size: int, scale_by_inverse_h: bool = False) -> th.Tensor:
+def value_gradient_samples(
+    model,
+    n_batches: int,
+    batch_size: int,
+    scale_by_inverse_h: bool = False,
+    window_length: int | None = None,
+    synced_target: bool = False,
+) -> th.Tensor:
     """
     ``n_batches`` stochastic gradients of the martingale loss w.r.t. the value network's parameters.
 
@@ -64,20 +71,31 @@ def value_gradient_samples(model, n_batches: int, batch_size: int, scale_by_inve
     ``scale_by_inverse_h`` it is divided by ``h``, as the one-step semi-gradient of Theorem 4.2.
 
     :param model: a trained or untrained model of the package (CT-DDPG, DAU, CT-SPG) with a filled buffer
+    :param window_length: one fixed ``L`` for every minibatch (default: the model's draw per minibatch,
+        whose differences between ``L`` then count as noise)
+    :param synced_target: bootstrap with the online value network instead of the lagged target: the
+        gradient at one network with the same ``V`` on both sides of the residual, as Theorems 4.2 and 4.3
+        assume (with the lagged target the mean gradient measures how far the network trails its target)
     :return: ``(n_batches, n_parameters)`` gradients
     """
     parameters = [p for p in model.critic.value.parameters() if p.requires_grad]
-    gradients = []
-    for _ in range(n_batches):
-        _, windows, _ = model._sample_windows_and_terminals(batch_size)
-        states = windows.observations[:, 0]
-        with th.no_grad():
-            target = model.window_start_target(windows)
-        residual = model.critic.value(states) - target
-        loss = (residual**2).mean() / 2  # gradient: dV/dtheta (V - target)
-        grads = th.autograd.grad(loss, parameters)
-        gradient = th.cat([g.reshape(-1) for g in grads])
-        gradients.append(gradient / model.dt if scale_by_inverse_h else gradient)
+    lagged_target = model.value_target
+    if synced_target:
+        model.value_target = model.critic.value  # read only: the target is evaluated under no_grad
+    try:
+        gradients = []
+        for _ in range(n_batches):
+            _, windows, _ = model._sample_windows_and_terminals(batch_size, window_length)
+            states = windows.observations[:, 0]
+            with th.no_grad():
+                target = model.window_start_target(windows)
+            residual = model.critic.value(states) - target
+            loss = (residual**2).mean() / 2  # gradient: dV/dtheta (V - target)
+            grads = th.autograd.grad(loss, parameters)
+            gradient = th.cat([g.reshape(-1) for g in grads])
+            gradients.append(gradient / model.dt if scale_by_inverse_h else gradient)
+    finally:
+        model.value_target = lagged_target
     return th.stack(gradients)
 
 

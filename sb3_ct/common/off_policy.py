@@ -260,7 +260,8 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
             or durations[1] < durations[0]
         ):
             raise ValueError(
-                f"window_time must be a duration in seconds > 0, or a (low, high) pair with 0 < low <= high, got {window_time!r}."
+                "window_time must be a duration in seconds > 0, or a (low, high) pair with 0 < low <= high, "
+                f"got {window_time!r}."
             )
         if durations[1] < dt / 2:
             raise ValueError(
@@ -360,9 +361,12 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
 
     # --- pieces of every train step ---------------------------------------------------------
 
-    def _sample_windows_and_terminals(self, batch_size: int) -> tuple[int, WindowSamples, TerminalSamples | None]:
-        """Draw ``L`` and sample ``batch_size`` windows of ``L`` steps and ``batch_size`` episode ends."""
-        window_length = self.draw_window_length()
+    def _sample_windows_and_terminals(
+        self, batch_size: int, window_length: int | None = None
+    ) -> tuple[int, WindowSamples, TerminalSamples | None]:
+        """Draw ``L`` (unless given) and sample ``batch_size`` windows of ``L`` steps and ``batch_size`` episode ends."""
+        if window_length is None:
+            window_length = self.draw_window_length()
         windows = self.replay_buffer.sample_windows(batch_size, window_length, env=self._vec_normalize_env)
         if self.horizon_bootstrap == "payoff":
             # The observation carries time, so a time limit at T is the problem's end: V(T, x) = g(x)

@@ -6,7 +6,8 @@ Figures of the paper from result tables (matplotlib).
 - :func:`plot_sweep`: one panel per task x (h, sigma), mean integral return against training
   episodes with a standard-deviation band over seeds, one line per algorithm (Figures 3 and 4);
 - :func:`plot_lq_curves`: LQ learning curves with the exact optimum ``J*`` as a line (Figures 1 and 2);
-- :func:`plot_nsr`: the value-gradient noise-to-signal ratio against training steps for several ``h`` (Figure 5);
+- :func:`plot_nsr`: the value-gradient noise-to-signal ratio against training steps for several ``h``, and
+  :func:`plot_nsr_by_step_size`: the same ratio at frozen snapshots against ``h`` (Figure 5);
 - :func:`final_performance` and :func:`final_performance_markdown`: the mean over seeds of each run's
   return over its last training episodes, one table per task (``summary.md`` beside the figures);
 - :func:`robustness` and :func:`robustness_markdown` (with ``--threshold``): per algorithm and cell, the
@@ -135,6 +136,31 @@ def plot_nsr(history: pd.DataFrame, path: str | Path, x: str = "timesteps") -> P
     ax.set_yscale("log")
     ax.set_xlabel({"timesteps": "env steps", "seconds": "physical seconds per env"}.get(x, x))
     ax.set_ylabel("NSR of the value gradient (moving average)")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_nsr_by_step_size(table: pd.DataFrame, path: str | Path) -> Path:
+    """
+    Noise-to-signal ratio at frozen snapshots against ``h``: one line per estimator, the mean of ``log10 nsr``
+    over seeds and snapshots with a band of one standard deviation (log-log axes).
+
+    :param table: columns ``estimator``, ``h`` and ``nsr`` (one row per seed, snapshot, estimator and ``h``)
+    :param path: the file to write
+    """
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for estimator, frame in table.groupby("estimator", sort=False):
+        log_nsr = np.log10(frame["nsr"]).groupby(frame["h"]).agg(["mean", "std"]).sort_index()
+        ax.plot(log_nsr.index, 10 ** log_nsr["mean"], "o-", label=estimator, markersize=4)
+        ax.fill_between(
+            log_nsr.index, 10 ** (log_nsr["mean"] - log_nsr["std"]), 10 ** (log_nsr["mean"] + log_nsr["std"]), alpha=0.2
+        )
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("step size h (s)")
+    ax.set_ylabel("NSR of the value gradient")
     ax.legend(fontsize=8)
     fig.tight_layout()
     return _save(fig, path)
