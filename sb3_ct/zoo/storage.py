@@ -8,6 +8,7 @@ from __future__ import annotations
 import os
 import socket
 import time
+import warnings
 
 import optuna
 from optuna.trial import TrialState
@@ -64,7 +65,9 @@ def fail_dead_trials(study: optuna.Study) -> int:
 
     :return: how many trials of dead processes of this machine were failed
     """
-    optuna.storages.fail_stale_trials(study)
+    with warnings.catch_warnings():  # Optuna marks it experimental; the sweep relies on it as it is
+        warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+        optuna.storages.fail_stale_trials(study)
     host = socket.gethostname()
     failed = 0
     for trial in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
