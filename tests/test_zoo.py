@@ -136,6 +136,7 @@ def test_converter_never_leaks_noise_type():
     assert converted["batch_size"] == 64 and converted["policy_kwargs"] == dict(net_arch=[32, 32])
     converted = convert_ct_params(dict(noise_type="normal", noise_std=0.2, window_low=2, window_span=3))
     assert converted["noise_type"] == "normal" and converted["window_length"] == (2, 5)
+    assert converted["window_time"] is None  # an entry's window in seconds would override the sampled one
 
 
 def learning_rate_of(model) -> float:

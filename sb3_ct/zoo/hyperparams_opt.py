@@ -60,6 +60,7 @@ def convert_ct_params(params: dict[str, Any]) -> dict[str, Any]:
     if "window_low" in params:
         low = params.pop("window_low")
         hyperparams["window_length"] = (low, low + params.pop("window_span", 0))
+        hyperparams["window_time"] = None  # the sampled window, in steps, replaces an entry's window in seconds
     if "noise_type" in params:
         noise_type, noise_std = params.pop("noise_type"), params.pop("noise_std", 0.0)
         if noise_type is None:
