@@ -28,45 +28,45 @@ CONSISTENCY_ESTIMATORS = ("squared_mean", "split")
 
 class CTSPG(ContinuousTimeAlgorithm):
     """
-       Continuous-time stochastic policy gradient / q-learning (CT-SPG, Jia & Zhou 2023).
+    Continuous-time stochastic policy gradient / q-learning (CT-SPG, Jia & Zhou 2023).
 
-       A Gaussian policy ``pi_phi`` with entropy temperature ``gamma``, a q-function ``q_psi`` and a value
-       function ``V_theta``. The critic minimizes the same windowed martingale loss as CT-DDPG (with
-       ``q_psi`` in place of the re-centred advantage; ``window_length=1`` is the original, ``L > 1``
-       the paper's extension), plus the consistency penalty of eq. (3.3), estimated with
-       ``n_action_samples`` actions ``a_i ~ pi(. | x~)`` per state::
+    A Gaussian policy ``pi_phi`` with entropy temperature ``gamma``, a q-function ``q_psi`` and a value
+    function ``V_theta``. The critic minimizes the same windowed martingale loss as CT-DDPG (with
+    ``q_psi`` in place of the re-centred advantage; ``window_length=1`` is the original, ``L > 1``
+    the paper's extension), plus the consistency penalty of eq. (3.3), estimated with
+    ``n_action_samples`` actions ``a_i ~ pi(. | x~)`` per state::
 
-           P = mean_batch ( (1/n) sum_i [ q_psi(x~, a_i) - gamma log pi(a_i | x~) ] )^2
+        P = mean_batch ( (1/n) sum_i [ q_psi(x~, a_i) - gamma log pi(a_i | x~) ] )^2
 
-       and the terminal constraint. The square of a sample mean is a biased estimate of the squared expectation:
-       its gradient also holds ``(1/(2n)) d/dpsi Var_{a ~ pi}(q - gamma log pi)``, which pulls ``q`` towards
-       ``gamma log pi + c``, i.e. towards copying the current policy, and which at small ``h`` outweighs the
-       martingale signal on ``q`` (it enters ``L_M`` at scale ``h^2``). ``consistency_estimator="split"`` uses
-       two independent halves of the samples, whose product is unbiased::
+    and the terminal constraint. The square of a sample mean is a biased estimate of the squared expectation:
+    its gradient also holds ``(1/(2n)) d/dpsi Var_{a ~ pi}(q - gamma log pi)``, which pulls ``q`` towards
+    ``gamma log pi + c``, i.e. towards copying the current policy, and which at small ``h`` outweighs the
+    martingale signal on ``q`` (it enters ``L_M`` at scale ``h^2``). ``consistency_estimator="split"`` uses
+    two independent halves of the samples, whose product is unbiased::
 
-           P = mean_batch ( mean_{i <= n/2} [q - gamma log pi](a_i) ) ( mean_{i > n/2} [q - gamma log pi](a_i) )
+        P = mean_batch ( mean_{i <= n/2} [q - gamma log pi](a_i) ) ( mean_{i > n/2} [q - gamma log pi](a_i) )
 
-       It is not the default: measured on Pendulum (``h = 0.05``, ``0.01``) and the model-agnostic LQ problem,
-       3 seeds each, it did no better, and worse on the LQ problem (docs/results.md).
+    It is not the default: measured on Pendulum (``h = 0.05``, ``0.01``) and the model-agnostic LQ problem,
+    3 seeds each, it did no better, and worse on the LQ problem (docs/results.md).
     The policy moves towards ``pi ∝ exp(q / gamma)`` by minimizing
-       ``h E_{a ~ pi}[ gamma log pi(a | x~) - q_psi(x~, a) ]`` with the reparameterization trick.
-       The Gaussian is tanh-squashed into the action space as SB3's SAC does, with the tanh correction
-       in ``log pi``. Deterministic predictions use the mean action.
+    ``h E_{a ~ pi}[ gamma log pi(a | x~) - q_psi(x~, a) ]`` with the reparameterization trick.
+    The Gaussian is tanh-squashed into the action space as SB3's SAC does, with the tanh correction
+    in ``log pi``. Deterministic predictions use the mean action.
 
-       Parameters shared with :class:`~sb3_ct.ctddpg.CTDDPG` are documented there; in addition:
+    Parameters shared with :class:`~sb3_ct.ctddpg.CTDDPG` are documented there; in addition:
 
-       :param advantage_gradient: ``"window_start"`` (default), ``"window"`` or ``"tail"``, as CT-DDPG's
-       :param critic_warmup_steps: gradient steps of the critic alone before the policy's first step
-           (default 0 here: the entropy term keeps the Gaussian policy from saturating; see CT-DDPG's)
-       :param policy_delay: the policy is updated once every ``policy_delay`` critic updates
-       :param horizon_bootstrap: ``"value"`` or ``"payoff"``, as CT-DDPG's
-       :param temperature: entropy temperature ``gamma`` (paper: 0.1)
-       :param n_action_samples: actions per state ``n`` in the consistency penalty (paper: 20)
-       :param consistency_weight: weight of the consistency penalty in the critic loss
-       :param consistency_estimator: ``"squared_mean"`` (default: the square of the mean of all samples, biased,
-           as the penalty reads) or ``"split"`` (the product of two independent half-sample means, unbiased)
-       :param window_length: ``1`` (default, the original one-step target), an int ``L > 1``, or a
-           ``(low, high)`` pair drawn per gradient step
+    :param advantage_gradient: ``"window_start"`` (default), ``"window"`` or ``"tail"``, as CT-DDPG's
+    :param critic_warmup_steps: gradient steps of the critic alone before the policy's first step
+        (default 0 here: the entropy term keeps the Gaussian policy from saturating; see CT-DDPG's)
+    :param policy_delay: the policy is updated once every ``policy_delay`` critic updates
+    :param horizon_bootstrap: ``"value"`` or ``"payoff"``, as CT-DDPG's
+    :param temperature: entropy temperature ``gamma`` (paper: 0.1)
+    :param n_action_samples: actions per state ``n`` in the consistency penalty (paper: 20)
+    :param consistency_weight: weight of the consistency penalty in the critic loss
+    :param consistency_estimator: ``"squared_mean"`` (default: the square of the mean of all samples, biased,
+        as the penalty reads) or ``"split"`` (the product of two independent half-sample means, unbiased)
+    :param window_length: ``1`` (default, the original one-step target), an int ``L > 1``, or a
+        ``(low, high)`` pair drawn per gradient step
     """
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": MlpPolicy}
