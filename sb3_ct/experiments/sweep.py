@@ -23,8 +23,8 @@ A sweep file::
 ``ctspg_split`` has the unbiased split-sample consistency penalty); ``ctddpg_paper`` is CT-DDPG
 with the paper's actor (``critic_warmup_steps=0, pre_tanh_penalty=0``), ``ctddpg_no_penalty`` with
 the critic warm-up alone, ``ctddpg_no_warmup`` with the pre-tanh penalty alone, and ``ctddpg_tail``
-with ``advantage_gradient="tail"``, ``ctddpg_window_time`` with windows of 0.02-0.1 s at every ``h``
-(``window_time=(0.02, 0.1)``).
+with ``advantage_gradient="tail"``, ``ctddpg_step_window`` with the paper's windows of 2-10 steps at every ``h``
+(where the entry has a window in seconds, as Pendulum's ``window_time=(0.02, 0.1)``).
 ``--only FIELD=VALUES`` runs a part of a sweep (a later run of the whole sweep skips what that part
 wrote), and ``--resume-from TABLE`` counts the cells of a saved ``results.csv`` as done. Each cell
 (task, h, sigma, algorithm, seed) trains with the hyperparameters of ``zoo_configs/<algo>.yml`` for its
@@ -70,7 +70,7 @@ PACKAGE_ALGORITHMS = (
     "ctddpg_no_penalty",
     "ctddpg_no_warmup",
     "ctddpg_tail",
-    "ctddpg_window_time",
+    "ctddpg_step_window",
     "dau",
     "ctspg",
     "ctspg_window",
@@ -92,8 +92,8 @@ VARIANTS: dict[str, tuple[str, Callable[[SweepSpec], dict[str, Any]]]] = {
     "ctddpg_no_penalty": ("ctddpg", lambda spec: {"pre_tanh_penalty": 0.0}),  # the critic warm-up alone
     "ctddpg_no_warmup": ("ctddpg", lambda spec: {"critic_warmup_steps": 0}),  # the pre-tanh penalty alone
     "ctddpg_tail": ("ctddpg", lambda spec: {"advantage_gradient": "tail"}),  # tail sub-window estimator
-    # windows of 0.02-0.1 s of physical time at every h (the paper's 2-10 steps at h = 0.01)
-    "ctddpg_window_time": ("ctddpg", lambda spec: {"window_time": (0.02, 0.1)}),
+    # the paper's windows of 2-10 steps at every h, in place of an entry's window in seconds
+    "ctddpg_step_window": ("ctddpg", lambda spec: {"window_time": None, "window_length": (2, 10)}),
 }
 SWEEP_KEYS = {
     "tasks",

@@ -34,7 +34,9 @@ sb3_ct/Pendulum-v1:
   policy_kwargs: "dict(net_arch=[64, 64])"
   discount_rate: 0.8
   terminal_weight: 0.002
-  window_length: [2, 10]
+  # windows of 0.02-0.1 s at every h (the paper's 2-10 steps at h = 0.01): with 2-10 steps CT-DDPG did not reach
+  # -5.0 at h = 0.002 on any of 8 seeds, with 0.02-0.1 s it learned on 10 of 10 (docs/results.md)
+  window_time: [0.02, 0.1]
   noise_type: 'normal'
   noise_std: 0.1
 
