@@ -2,11 +2,13 @@
 
 from pathlib import Path
 
+import gymnasium as gym
 import pandas as pd
 import pytest
 import yaml
 from sweep_workers import check_every_cell_ran_once, run_workers
 
+from sb3_ct import CTDDPG
 from sb3_ct.experiments.sweep import COLUMNS, SweepSpec, cell_hyperparameters, main
 
 FAST = {"learning_starts": 60, "batch_size": 16, "n_envs": 1, "policy_kwargs": "dict(net_arch=[8])"}
@@ -87,6 +89,20 @@ def test_ctspg_window_is_ctspg_with_windows_of_2_to_10():
     assert lengths["ctspg"][0] == lengths["ctspg_window"][0] == "ctspg"
     assert lengths["ctspg"][1]["window_length"] == 1
     assert lengths["ctspg_window"][1]["window_length"] == (2, 10)
+
+
+def test_pendulum_ctddpg_windows_are_in_seconds_and_the_step_window_variant_restores_steps():
+    spec = SweepSpec.from_dict(
+        {**SPEC, "tasks": ["sb3_ct/Pendulum-v1"], "step_sizes": [0.002], "algorithms": ["ctddpg", "ctddpg_step_window"]}
+    )
+    resolved = {cell.algorithm: cell_hyperparameters(cell, spec)[1] for cell in spec.cells}
+    assert resolved["ctddpg"]["window_time"] == [0.02, 0.1]
+    assert resolved["ctddpg_step_window"]["window_time"] is None
+    assert resolved["ctddpg_step_window"]["window_length"] == (2, 10)
+    env = gym.make("sb3_ct/Pendulum-v1", h=0.002)
+    models = {name: CTDDPG("MlpPolicy", env, **{k: v for k, v in kwargs.items() if k.startswith("window")})
+              for name, kwargs in resolved.items()}  # fmt: skip
+    assert models["ctddpg"]._window_range == (10, 50) and models["ctddpg_step_window"]._window_range == (2, 10)
 
 
 def test_sb3_gamma_follows_the_step_size():
