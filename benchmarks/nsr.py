@@ -13,7 +13,7 @@ per estimate and the target synced to the online value network, ``--n-batches`` 
 (256 windows each) give NSR = mean squared deviation / squared norm of their mean. Estimators: ``L = 1``
 (DAU's one-step target), ``L = 6`` steps (the mean of the paper's ``L ~ U[2, 10]``) and ``L h = 0.1`` s (Theorem
 4.3's regime). The networks are the same for all three, so only the estimator differs. Writes ``nsr.csv``
-and ``nsr.png`` (NSR against ``h``, mean and spread of ``log10 NSR`` over seeds and snapshots).
+and ``nsr.png`` (NSR against ``h``, a panel per snapshot, mean and spread of ``log10 NSR`` over seeds).
 
 ``--mode training`` is the earlier measurement during training, against the lagged Polyak target, with ``L``
 drawn per minibatch: DAU, CT-DDPG with ``L ~ U[2, 10]`` and with ``window_time`` trained at each ``h`` for the same
@@ -168,9 +168,11 @@ def main(argv: list[str] | None = None) -> None:
         table = pd.DataFrame([row for seed in args.seeds for row in snapshot_nsr(seed, args)])
         table.to_csv(args.output / "nsr.csv", index=False)
         plot_nsr_by_step_size(table, args.output / "nsr.png")
-        summary = table.groupby(["estimator", "h"], sort=False)["nsr"].agg(["median", "min", "max"])
-        print("\nNSR of the value gradient at frozen snapshots, target synced (over seeds and snapshots)")
-        print(summary["median"].unstack("h").to_string(float_format=lambda value: f"{value:.3g}"))
+        print("\nNSR of the value gradient at frozen snapshots, target synced (median over seeds)")
+        for fraction, snapshot in table.groupby("training_fraction"):
+            print(f"\nsnapshot after {fraction:.0%} of training (rows: estimator, columns: h)")
+            summary = snapshot.groupby(["estimator", "h"], sort=False)["nsr"].median().unstack("h")
+            print(summary.to_string(float_format=lambda value: f"{value:.3g}"))
         return
     args.step_sizes = args.step_sizes or [0.05, 0.01, 0.002]
     names = ("DAU", "CT-DDPG, L~U[2,10]", f"CT-DDPG, Lh={args.window_time:g}s")

@@ -142,7 +142,7 @@ def test_step_size_hyperparams_and_tasks_without_a_noise_level():
 def test_plots_from_a_results_table(tmp_path):
     import numpy as np
 
-    from sb3_ct.experiments.plotting import plot_lq_curves, plot_nsr, plot_sweep, seed_statistics
+    from sb3_ct.experiments.plotting import plot_lq_curves, plot_nsr, plot_nsr_by_step_size, plot_sweep, seed_statistics
 
     rng = np.random.default_rng(0)
     rows = [
@@ -169,6 +169,16 @@ def test_plots_from_a_results_table(tmp_path):
     assert plot_lq_curves(table[table.task == "sb3_ct/Pendulum-v1"], 0.0, tmp_path / "lq.png").is_file()
     history = pd.DataFrame(dict(algorithm=["dau", "dau"], h=[0.01, 0.01], timesteps=[1, 2], nsr=[3.0, 2.0]))
     assert plot_nsr(history, tmp_path / "nsr.png").is_file()
+    snapshots = pd.DataFrame(
+        [
+            dict(estimator=estimator, h=h, training_fraction=fraction, seed=seed, nsr=0.1 * (1 + seed) / h)
+            for estimator in ("DAU (L = 1)", "CT-DDPG, L h = 0.1 s")
+            for h in (0.05, 0.01, 0.002)
+            for fraction in (0.5, 1.0)
+            for seed in range(2)
+        ]
+    )
+    assert plot_nsr_by_step_size(snapshots, tmp_path / "nsr_h.png").stat().st_size > 10_000
 
 
 @pytest.mark.parametrize("path", sorted((Path(__file__).parents[1] / "sweeps").glob("*.yml")), ids=lambda path: path.name)

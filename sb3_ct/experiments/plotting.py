@@ -143,25 +143,29 @@ def plot_nsr(history: pd.DataFrame, path: str | Path, x: str = "timesteps") -> P
 
 def plot_nsr_by_step_size(table: pd.DataFrame, path: str | Path) -> Path:
     """
-    Noise-to-signal ratio at frozen snapshots against ``h``: one line per estimator, the mean of ``log10 nsr``
-    over seeds and snapshots with a band of one standard deviation (log-log axes).
+    Noise-to-signal ratio at frozen snapshots against ``h``: one panel per snapshot (its ``training_fraction``),
+    one line per estimator, the mean of ``log10 nsr`` over seeds with a band of one standard deviation.
 
-    :param table: columns ``estimator``, ``h`` and ``nsr`` (one row per seed, snapshot, estimator and ``h``)
+    :param table: columns ``estimator``, ``h``, ``training_fraction`` and ``nsr`` (a row per seed, snapshot,
+        estimator and ``h``)
     :param path: the file to write
     """
     plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(6, 4))
-    for estimator, frame in table.groupby("estimator", sort=False):
-        log_nsr = np.log10(frame["nsr"]).groupby(frame["h"]).agg(["mean", "std"]).sort_index()
-        ax.plot(log_nsr.index, 10 ** log_nsr["mean"], "o-", label=estimator, markersize=4)
-        ax.fill_between(
-            log_nsr.index, 10 ** (log_nsr["mean"] - log_nsr["std"]), 10 ** (log_nsr["mean"] + log_nsr["std"]), alpha=0.2
-        )
-    ax.set_xscale("log")
-    ax.set_yscale("log")
-    ax.set_xlabel("step size h (s)")
-    ax.set_ylabel("NSR of the value gradient")
-    ax.legend(fontsize=8)
+    fractions = sorted(table["training_fraction"].unique())
+    fig, axes = plt.subplots(1, len(fractions), figsize=(4.5 * len(fractions), 3.8), squeeze=False, sharey=True)
+    for ax, fraction in zip(axes[0], fractions, strict=True):
+        snapshot = table[table["training_fraction"] == fraction]
+        for estimator, frame in snapshot.groupby("estimator", sort=False):
+            log_nsr = np.log10(frame["nsr"]).groupby(frame["h"]).agg(["mean", "std"]).sort_index().fillna(0.0)
+            ax.plot(log_nsr.index, 10 ** log_nsr["mean"], "o-", label=estimator, markersize=4)
+            low, high = 10 ** (log_nsr["mean"] - log_nsr["std"]), 10 ** (log_nsr["mean"] + log_nsr["std"])
+            ax.fill_between(log_nsr.index, low, high, alpha=0.2)
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("step size h (s)")
+        ax.set_title(f"snapshot after {fraction:.0%} of training", fontsize=9)
+    axes[0][0].set_ylabel("NSR of the value gradient")
+    axes[0][-1].legend(fontsize=8)
     fig.tight_layout()
     return _save(fig, path)
 
