@@ -12,7 +12,8 @@ Variants, all from the same rates ``alpha`` per episode (those of ``benchmarks/l
   (``eta = alpha 1e-3``) held fixed at every ``h``, as a discrete-time method keeps its learning rate.
 
 It prints the gain every ``--log-every`` episodes (so whether it was still moving shows) and writes one row
-per (variant, h, seed, episode) with the gain and the exact value of the mean policy on the Euler grid.
+per (variant, h, seed, episode) with the gain and the exact value of the mean policy on the Euler grid; a run
+whose parameters overflow stops there with a row marked ``diverged``.
 """
 
 from __future__ import annotations
@@ -50,7 +51,12 @@ def run(variant: str, h: float, seed: int, n_episodes: int, n_paths: int, log_ev
     model = make_model(variant, h, n_paths, seed)
     rows, start = [], time.time()
     for episode in range(1, n_episodes + 1):
-        model.learn(1, log_interval=0)
+        try:
+            model.learn(1, log_interval=0)
+        except FloatingPointError as error:
+            print(f"{variant:16s} h={h:g} seed={seed} episode {episode:4d}: {error}", flush=True)
+            rows.append(dict(variant=variant, h=h, seed=seed, episode=episode, paths=n_paths, diverged=True))
+            break
         if episode % log_every == 0 or episode == n_episodes:
             rows.append(
                 dict(
@@ -63,6 +69,7 @@ def run(variant: str, h: float, seed: int, n_episodes: int, n_paths: int, log_ev
                     gain_error=abs(model.gain - TRUE_GAIN) / TRUE_GAIN,
                     exact_value=model.exact_value(h=h),
                     wall_seconds=time.time() - start,
+                    diverged=False,
                 )
             )
             print(f"{variant:16s} h={h:g} seed={seed} episode {episode:4d}: gain {model.gain:8.3f}", flush=True)
@@ -89,7 +96,7 @@ def main() -> None:
                 rows += run(variant, h, seed, args.episodes, args.paths, args.log_every)
     table = pd.DataFrame(rows)
     final = table.sort_values("episode").groupby(["variant", "h", "seed"]).tail(1)
-    print(final[["variant", "h", "seed", "episode", "gain", "gain_error", "exact_value"]].to_string(index=False))
+    print(final[["variant", "h", "seed", "episode", "gain", "gain_error", "exact_value", "diverged"]].to_string(index=False))
     if args.output is not None:
         args.output.parent.mkdir(parents=True, exist_ok=True)
         table.to_csv(args.output, index=False)

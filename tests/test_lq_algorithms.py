@@ -79,3 +79,11 @@ def test_one_step_q_learning_adds_up_to_the_episode_update():
     np.testing.assert_allclose(changes["step"], changes["episode"], rtol=1e-3)
     with pytest.raises(ValueError, match="update"):
         QLearningLQ(LQVecEnv(num_envs=2, h=h, **MODEL_AWARE), update="batch")
+
+
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")  # numpy overflows on the way, before the check
+def test_one_step_q_learning_with_an_episode_rate_per_update_diverges_with_a_clear_error():
+    env = LQVecEnv(num_envs=16, h=1e-3, seed=0, **MODEL_AWARE)
+    model = QLearningLQ(env, value_learning_rate=0.5, q_learning_rate=10.0, update="step", seed=0)
+    with pytest.raises(FloatingPointError, match="lower the learning rates"):
+        model.learn(20)

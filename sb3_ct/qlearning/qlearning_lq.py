@@ -93,7 +93,16 @@ class QLearningLQ:
         return float(self.psi[1])
 
     def policy_variance(self, remaining: float) -> float:
-        return self.temperature * math.exp(self.psi[0] + self.psi[2] * remaining)
+        exponent = self.psi[0] + self.psi[2] * remaining
+        if not exponent < 700:  # exp overflows float64 beyond about 709
+            self._diverged()
+        return self.temperature * math.exp(exponent)
+
+    def _diverged(self) -> None:
+        raise FloatingPointError(
+            f"q-learning diverged after {self.num_episodes} episodes (theta = {self.theta}, psi = {self.psi}): lower "
+            "the learning rates (with update='step' they are per update; alpha * h matches an episode-wise rate alpha)."
+        )
 
     def _q_and_gradient(self, remaining: float, x: np.ndarray, a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         psi1, psi2, psi3 = self.psi
@@ -165,6 +174,8 @@ class QLearningLQ:
         # steps are clipped to keep one noisy update from throwing it far
         self.theta += self.value_learning_rate * theta_direction
         self.psi += np.clip(self.q_learning_rate * psi_direction, -self.max_q_step, self.max_q_step)
+        if not (np.all(np.isfinite(self.theta)) and np.all(np.isfinite(self.psi))):
+            self._diverged()
 
     def exact_value(self, h: float | None = None) -> float:
         """
