@@ -115,7 +115,12 @@ def test_ctrl_c_in_the_train_command_leaves_a_usable_model(tmp_path):
     while "total_timesteps" not in log and time.time() < deadline:  # training has started
         log += process.stdout.readline()
     process.send_signal(signal.SIGINT)
-    process.communicate(timeout=120)
+    try:
+        process.communicate(timeout=300)
+    except subprocess.TimeoutExpired:  # seen once on a machine with 5 busy processes on 2 cores: show why
+        process.kill()
+        output, _ = process.communicate()
+        pytest.fail(f"the train command did not stop within 300 s of Ctrl-C; its last output:\n{(log + output)[-3000:]}")
     model_path = tmp_path / "logs" / "ctddpg" / "sb3_ct-ModelAgnosticLQ-v0_1" / "sb3_ct-ModelAgnosticLQ-v0.zip"
     assert model_path.is_file()
     model = CTDDPG.load(model_path, buffer_size=1)

@@ -223,6 +223,7 @@ class CTDDPG(ContinuousTimeAlgorithm):
 
     def _follow_env_step_size(self) -> None:
         super()._follow_env_step_size()
+        assert self.dt is not None
         # an Ornstein-Uhlenbeck process in physical time steps with the env's h
         noise = self.action_noise
         for process in noise.noises if isinstance(noise, VectorizedActionNoise) else [noise]:
