@@ -1,0 +1,82 @@
+"""
+CT-DDPG's learned gain along training on the model-aware LQ problem (true gain 2.5), several seeds.
+
+    python benchmarks/model_aware_gain.py --seeds 0 1 --vector-steps 32000 --output results/model_aware_gain.csv
+
+The settings of ``benchmarks/lq_section51.py`` (``LinearQuadraticPolicy``, 16 paths, ``h = 1e-3``, ``L = 100``,
+learning rate 3e-3, ``terminal_weight = 1``, ``advantage_gradient`` as given, ``"window"`` by default), run
+longer, with the gain recorded every ``--log-every`` vector steps: does it settle within 5 % of 2.5?
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import pandas as pd
+import torch as th
+from stable_baselines3.common.callbacks import BaseCallback
+
+from sb3_ct import CTDDPG
+from sb3_ct.ctddpg.lq_policies import LinearQuadraticPolicy
+from sb3_ct.envs import LQVecEnv
+from sb3_ct.envs.lq import MODEL_AWARE, LQProblem
+
+N_PATHS = 16
+
+
+class GainLog(BaseCallback):
+    def __init__(self, every: int, seed: int, h: float):
+        super().__init__()
+        self.every, self.seed, self.h = every, seed, h
+        self.rows: list[dict] = []
+
+    def _on_step(self) -> bool:
+        if self.n_calls % self.every == 0:
+            gain = self.model.actor.gain.item()
+            episodes = self.n_calls * N_PATHS * self.h  # T = 1
+            self.rows.append(dict(seed=self.seed, vector_steps=self.n_calls, episodes=episodes, gain=gain))
+            print(f"seed {self.seed}: {episodes:6.0f} episodes, gain {gain:7.3f}", flush=True)
+        return True
+
+
+def run(seed: int, args: argparse.Namespace) -> list[dict]:
+    problem = LQProblem(**MODEL_AWARE)
+    env = LQVecEnv(num_envs=N_PATHS, h=args.h, seed=seed, **MODEL_AWARE)
+    model = CTDDPG(
+        LinearQuadraticPolicy,
+        env,
+        learning_rate=3e-3,
+        window_length=args.window_length,
+        advantage_gradient=args.advantage_gradient,
+        discount_rate=problem.beta,
+        terminal_weight=1.0,
+        learning_starts=100 * N_PATHS,
+        policy_kwargs=dict(target=MODEL_AWARE["w"]),
+        seed=seed,
+    )
+    log = GainLog(args.log_every, seed, args.h)
+    model.learn(args.vector_steps * N_PATHS, callback=log)
+    return log.rows
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
+    parser.add_argument("--h", type=float, default=1e-3)
+    parser.add_argument("--vector-steps", type=int, default=32_000)
+    parser.add_argument("--log-every", type=int, default=2000)
+    parser.add_argument("--window-length", type=int, default=100)
+    parser.add_argument("--advantage-gradient", default="window", choices=["window", "window_start", "tail"])
+    parser.add_argument("--output", type=Path, default=None)
+    args = parser.parse_args()
+    th.set_num_threads(1)
+    table = pd.DataFrame([row for seed in args.seeds for row in run(seed, args)])
+    print(table.pivot(index="episodes", columns="seed", values="gain").to_string(float_format=lambda v: f"{v:.3f}"))
+    if args.output is not None:
+        args.output.parent.mkdir(parents=True, exist_ok=True)
+        table.to_csv(args.output, index=False)
+
+
+if __name__ == "__main__":
+    main()
