@@ -109,6 +109,9 @@ def test_ctrl_c_in_the_train_command_leaves_a_usable_model(tmp_path):
         stderr=subprocess.STDOUT,
         text=True,
         env={**os.environ, "OMP_NUM_THREADS": "1"},
+        # as from a terminal: a child inherits an ignored SIGINT (something in a pytest-xdist worker ignores it),
+        # and Python then installs no KeyboardInterrupt handler, so Ctrl-C would never reach the train command
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     log = ""
     deadline = time.time() + 120
