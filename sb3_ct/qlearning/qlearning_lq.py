@@ -16,7 +16,7 @@ env's paths)::
     delta_k = V(t_{k+1}, x_{k+1}) - V(t_k, x_k) + (r_k - q(t_k, x_k, a_k)) h - beta V(t_k, x_k) h
 
 with ``V(T, x) = g(x)`` at the last step. ``update="step"`` is the online one-step form the paper analyses
-(its Section 4.3, eq. "semi_grad"): after every step, ``theta += eta_V (1/h) mean(dV/dtheta delta_k)`` and the
+(the semi-gradient of Theorem 4.2, with its 1/h): after every step, ``theta += eta_V (1/h) mean(dV/dtheta delta_k)`` and the
 same for ``psi``. With ``eta = alpha h`` the ``T / h`` updates of an episode add up to the episode-wise update of
 rate ``alpha``; a per-update rate held fixed as ``h`` shrinks makes an episode's drift grow like ``1 / h``.
 
