@@ -35,7 +35,12 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.env_util import make_vec_env
 
 from sb3_ct import CTDDPG, DAU
-from sb3_ct.common.callbacks import GradientNoiseRatioCallback, noise_to_signal_ratio, value_gradient_samples
+from sb3_ct.common.callbacks import (
+    GradientNoiseRatioCallback,
+    gradient_signal_and_noise,
+    noise_to_signal_ratio,
+    value_gradient_samples,
+)
 from sb3_ct.experiments.plotting import plot_nsr, plot_nsr_by_step_size
 
 NATIVE_H = 0.05
@@ -96,7 +101,7 @@ def snapshot_nsr(seed: int, args: argparse.Namespace) -> list[dict]:
             probe.learn(round(args.collect_seconds / h) * N_ENVS)
             for estimator, window_length in estimators(h).items():
                 gradients = value_gradient_samples(probe, args.n_batches, 256, window_length=window_length, synced_target=True)
-                mean = gradients.mean(dim=0)
+                signal, noise = gradient_signal_and_noise(gradients)
                 rows.append(
                     dict(
                         seed=seed,
@@ -106,8 +111,8 @@ def snapshot_nsr(seed: int, args: argparse.Namespace) -> list[dict]:
                         estimator=estimator,
                         window_length=window_length,
                         nsr=noise_to_signal_ratio(gradients),
-                        mean_gradient_norm=float(mean.norm()),
-                        noise=float(((gradients - mean) ** 2).sum(dim=1).mean()),
+                        mean_gradient_norm=signal**0.5,
+                        noise=noise,
                     )
                 )
             print(

@@ -99,11 +99,19 @@ def value_gradient_samples(
     return th.stack(gradients)
 
 
+def gradient_signal_and_noise(gradients: th.Tensor) -> tuple[float, float]:
+    """
+    Squared norm of the mean and mean squared deviation (the variance summed over parameters) of a
+    stochastic gradient, from samples ``(n, n_parameters)``.
+    """
+    mean = gradients.mean(dim=0)
+    return float(mean.pow(2).sum()), float(((gradients - mean) ** 2).sum(dim=1).mean())
+
+
 def noise_to_signal_ratio(gradients: th.Tensor) -> float:
     """Variance over squared norm of a stochastic gradient, from samples ``(n, n_parameters)``."""
-    mean = gradients.mean(dim=0)
-    variance = ((gradients - mean) ** 2).sum(dim=1).mean()
-    return float(variance / mean.pow(2).sum().clamp_min(1e-30))
+    signal, noise = gradient_signal_and_noise(gradients)
+    return noise / max(signal, 1e-30)
 
 
 class GradientNoiseRatioCallback(BaseCallback):

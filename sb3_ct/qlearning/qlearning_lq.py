@@ -154,11 +154,12 @@ class QLearningLQ:
                 value, value_gradient = self._value_and_gradient(remaining, x)
                 q, q_gradient = self._q_and_gradient(remaining, x, applied)
                 delta = next_value - value + (reward - q) * h - beta * value * h
-                if self.update == "step":  # eq. (semi_grad): the one-step TD error as a rate, 1/h
-                    self._apply(value_gradient @ delta / (len(delta) * h), q_gradient @ delta / (len(delta) * h))
+                theta_direction, psi_direction = (value_gradient * delta).mean(axis=1), (q_gradient * delta).mean(axis=1)
+                if self.update == "step":  # Theorem 4.2's one-step semi-gradient: the TD error as a rate, 1/h
+                    self._apply(theta_direction / h, psi_direction / h)
                 else:
-                    theta_step += (value_gradient * delta).mean(axis=1)
-                    psi_step += (q_gradient * delta).mean(axis=1)
+                    theta_step += theta_direction
+                    psi_step += psi_direction
             if self.update == "episode":
                 self._apply(theta_step, psi_step)
             self.num_episodes += 1
