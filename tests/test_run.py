@@ -1,12 +1,16 @@
+import copy
+
 import gymnasium as gym
 import numpy as np
 import pytest
+import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import VecNormalize
 
 import sb3_ct
 from sb3_ct import CTDDPG, CTSPG, DAU
+from sb3_ct.common.policies import make_optimizer
 from sb3_ct.envs import LQVecEnv
 from sb3_ct.envs.lq import MODEL_AGNOSTIC
 
@@ -220,3 +224,32 @@ def test_integral_return_callback_scores_sb3_algorithms_the_same_way():
     assert len(recorder.episodes) == 4  # 100 steps = 50 per env: 2 episodes of 20 steps each
     episode = recorder.episodes[0]
     assert episode["undiscounted_return"] == pytest.approx(episode["integral_return"])  # discount_rate 0
+
+
+@pytest.mark.parametrize("algorithm", [CTDDPG, DAU, CTSPG])
+def test_adam_is_fused_unless_the_user_chooses_its_implementation(algorithm):
+    model = algorithm("MlpPolicy", "sb3_ct/Pendulum-v1", policy_kwargs=dict(net_arch=[8]))
+    assert model.actor.optimizer.defaults["fused"] and model.critic.optimizer.defaults["fused"]
+    foreach = dict(net_arch=[8], optimizer_kwargs=dict(foreach=True))
+    chosen = algorithm("MlpPolicy", "sb3_ct/Pendulum-v1", policy_kwargs=foreach)
+    assert chosen.actor.optimizer.defaults["foreach"] and not chosen.actor.optimizer.defaults["fused"]
+    other = algorithm("MlpPolicy", "sb3_ct/Pendulum-v1", policy_kwargs=dict(net_arch=[8], optimizer_class=th.optim.RMSprop))
+    assert isinstance(other.critic.optimizer, th.optim.RMSprop)
+
+
+def test_fused_adam_makes_the_default_update():
+    th.manual_seed(0)
+    net = th.nn.Sequential(th.nn.Linear(3, 16), th.nn.ReLU(), th.nn.Linear(16, 1))
+    twin, initial = copy.deepcopy(net), copy.deepcopy(net)
+    fused = make_optimizer(th.optim.Adam, net.parameters(), 1e-2, {})
+    default = th.optim.Adam(twin.parameters(), lr=1e-2)
+    assert fused.defaults["fused"]
+    inputs = th.randn(64, 3)
+    for _ in range(5):
+        for network, optimizer in ((net, fused), (twin, default)):
+            optimizer.zero_grad()
+            (network(inputs) ** 2).mean().backward()
+            optimizer.step()
+    for parameter, reference in zip(net.parameters(), twin.parameters(), strict=True):
+        assert th.allclose(parameter, reference, atol=1e-6)
+    assert not th.allclose(net[0].weight, initial[0].weight, atol=1e-3)  # the updates moved the weights

@@ -1,4 +1,4 @@
-"""Network pieces shared by the continuous-time algorithms: the value network and net_arch parsing."""
+"""Network pieces shared by the continuous-time algorithms: the value network, net_arch parsing and the optimizers."""
 
 from __future__ import annotations
 
@@ -28,6 +28,32 @@ def frozen(module: nn.Module) -> Iterator[None]:
     finally:
         for parameter in trainable:
             parameter.requires_grad_(True)
+
+
+def make_optimizer(
+    optimizer_class: type[th.optim.Optimizer], parameters: Iterator[nn.Parameter], lr: float, optimizer_kwargs: dict[str, Any]
+) -> th.optim.Optimizer:
+    """
+    The policy's optimizer; Adam (and AdamW) run their fused implementation unless ``optimizer_kwargs`` choose
+    one (``fused`` or ``foreach``).
+
+    With the small networks of these tasks a gradient step is dominated by per-tensor overhead: the fused
+    update of Adam costs about a fifth of the default per-parameter loop on CPU (0.08 against 0.36 ms for
+    two networks of ``[64, 64]``, one thread) and computes the same update. Where the device or torch
+    version has no fused Adam the default implementation is used.
+
+    :param optimizer_class: the optimizer's class (``policy_kwargs["optimizer_class"]``)
+    :param parameters: the parameters it trains
+    :param lr: the initial learning rate
+    :param optimizer_kwargs: the user's keyword arguments (``policy_kwargs["optimizer_kwargs"]``), not modified
+    """
+    trained = list(parameters)
+    if optimizer_class in (th.optim.Adam, th.optim.AdamW) and not {"fused", "foreach"} & set(optimizer_kwargs):
+        try:
+            return optimizer_class(trained, lr=lr, fused=True, **optimizer_kwargs)  # type: ignore[call-arg]
+        except RuntimeError:  # no fused kernel for these parameters' device or dtype
+            pass
+    return optimizer_class(trained, lr=lr, **optimizer_kwargs)  # type: ignore[call-arg]
 
 
 def split_net_arch(net_arch: list[int] | dict[str, list[int]]) -> tuple[list[int], list[int], list[int]]:

@@ -16,7 +16,6 @@ from stable_baselines3.common.noise import (
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.preprocessing import get_action_dim
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
-from stable_baselines3.common.utils import polyak_update
 from stable_baselines3.td3.policies import Actor
 
 from sb3_ct.common.buffers import WindowSamples
@@ -371,7 +370,7 @@ class CTDDPG(ContinuousTimeAlgorithm):
                     inward = (policy_actions.grad * policy_actions.sign() > 0)[at_bound]
                     logs["inward_slope_at_bound"].append(inward.float().mean().item())
 
-            polyak_update(self.critic.value.parameters(), self.value_target.parameters(), self.tau)
+            self._update_value_target(self.critic.value, self.value_target)
 
             logs["martingale_loss"].append(martingale_loss.item())
             logs["terminal_loss"].append(terminal_loss.item())

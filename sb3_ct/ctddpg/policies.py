@@ -12,7 +12,7 @@ from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from stable_baselines3.td3.policies import Actor
 from torch import nn
 
-from sb3_ct.common.policies import ValueNetwork, split_net_arch
+from sb3_ct.common.policies import ValueNetwork, make_optimizer, split_net_arch
 
 
 class AdvantageValueCritic(nn.Module):
@@ -107,17 +107,10 @@ class CTDDPGPolicy(BasePolicy):
 
     def _build(self, lr_schedule: Schedule) -> None:
         self.actor = self.make_actor()
-        self.actor.optimizer = self.optimizer_class(
-            self.actor.parameters(),
-            lr=lr_schedule(1),  # type: ignore[call-arg]
-            **self.optimizer_kwargs,
-        )
+        lr = lr_schedule(1)
+        self.actor.optimizer = make_optimizer(self.optimizer_class, self.actor.parameters(), lr, self.optimizer_kwargs)
         self.critic = AdvantageValueCritic(self.make_advantage(), self.make_value())
-        self.critic.optimizer = self.optimizer_class(
-            self.critic.parameters(),
-            lr=lr_schedule(1),  # type: ignore[call-arg]
-            **self.optimizer_kwargs,
-        )
+        self.critic.optimizer = make_optimizer(self.optimizer_class, self.critic.parameters(), lr, self.optimizer_kwargs)
         self.value_target = self.make_value()
         self.value_target.load_state_dict(self.critic.value.state_dict())
         # Target networks are never trained directly

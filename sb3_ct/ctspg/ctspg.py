@@ -8,7 +8,6 @@ import torch as th
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
-from stable_baselines3.common.utils import polyak_update
 from stable_baselines3.sac.policies import Actor as GaussianActor
 
 from sb3_ct.common.buffers import WindowSamples
@@ -245,7 +244,7 @@ class CTSPG(ContinuousTimeAlgorithm):
                 logs["actor_loss"].append(actor_loss.item())
                 logs["entropy"].append(-log_prob.mean().item())
 
-            polyak_update(self.critic.value.parameters(), self.value_target.parameters(), self.tau)
+            self._update_value_target(self.critic.value, self.value_target)
 
             logs["martingale_loss"].append(martingale_loss.item())
             logs["terminal_loss"].append(terminal_loss.item())
