@@ -132,6 +132,27 @@ def test_tail_estimator_trains_and_logs_its_loss(algorithm, tiny_kwargs, tmp_pat
         assert len(tail_loss) > 0 and (tail_loss > 0).all()
 
 
+def test_tail_terms_give_the_later_steps_test_functions_a_gradient(tiny_kwargs):
+    # "tail" once trained exactly as "window_start" (its later terms had lost their gradients): the
+    # advantage network's gradient must differ from the window-start one by the tail terms' own
+    model = CTDDPG("MlpPolicy", lq_env(), advantage_gradient="tail", window_length=4, critic_warmup_steps=0, **tiny_kwargs)
+    model.learn(200)
+    windows = model.replay_buffer.sample_windows(64, 4)
+
+    def advantage_gradient(mode: str) -> tuple[th.Tensor, th.Tensor]:
+        model.advantage_gradient = mode
+        targets = model.martingale_target(windows, model.actor(windows.observations[:, 0]))
+        target, tail_loss = model._split_tail_targets(model.critic.value, windows, targets)
+        loss = ((model.critic.value(windows.observations[:, 0]) - target) ** 2).mean() + tail_loss
+        grads = th.autograd.grad(loss, list(model.critic.advantage.parameters()))
+        return th.cat([grad.flatten() for grad in grads]), tail_loss
+
+    tail, tail_loss = advantage_gradient("tail")
+    start, no_tail_loss = advantage_gradient("window_start")
+    assert tail_loss > 0 and no_tail_loss == 0
+    assert (tail - start).norm() > 0.1 * start.norm()
+
+
 def test_frozen_gives_back_each_parameters_own_requires_grad():
     from torch import nn
 

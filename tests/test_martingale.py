@@ -83,11 +83,13 @@ def test_tail_targets_hand_computed_and_one_gradient_per_term():
         th.testing.assert_close(grad[0], th.tensor([-h if j == step else 0.0 for j in range(3)]))
 
 
-def test_tail_mode_keeps_only_the_window_start_gradient_in_the_full_target():
-    from sb3_ct.common.martingale import restrict_advantage_gradient
+def test_tail_mode_gives_the_window_start_gradient_to_g0_and_q_l_to_each_tail_term():
+    # the tail terms must keep their gradients: a restriction that detached the later steps (as
+    # "window_start" does) made "tail" train exactly as "window_start"
+    from sb3_ct.common.martingale import restrict_advantage_gradient, tail_martingale_targets
 
     q = th.tensor([[0.3, 0.1, -0.2]], requires_grad=True)
-    target = windowed_martingale_target(
+    targets = tail_martingale_targets(
         th.zeros(1, 3),
         restrict_advantage_gradient(q, "tail"),
         th.ones(1, 3),
@@ -97,5 +99,6 @@ def test_tail_mode_keeps_only_the_window_start_gradient_in_the_full_target():
         dt=0.1,
         discount_rate=0.0,
     )
-    target.sum().backward()
-    th.testing.assert_close(q.grad, th.tensor([[-0.1, 0.0, 0.0]]))
+    for step in range(3):
+        (grad,) = th.autograd.grad(targets[0, step], q, retain_graph=True)
+        th.testing.assert_close(grad, th.tensor([[-0.1 if j == step else 0.0 for j in range(3)]]))

@@ -104,14 +104,16 @@ def restrict_advantage_gradient(advantage_rates: th.Tensor, advantage_gradient: 
       ``d q_psi(t, x_t, a_t) / d psi`` of Section 4 (the paper's update of ``psi``): only ``q`` at the
       window's first step carries a gradient, the later ones enter the target as values;
     - ``"window"``: the gradient of ``L_M`` through every ``q`` of the window (Algorithm 1 read literally);
-    - ``"tail"``: as ``"window_start"`` in the full-window target; the later steps' test functions
-      enter through the tail sub-windows of :func:`tail_martingale_targets`.
+    - ``"tail"``: every ``q`` keeps its gradient, for :func:`tail_martingale_targets`, whose stop-gradient
+      gives term ``l`` the gradient of ``q_l`` alone (its ``G_0`` has the ``"window_start"`` gradient).
+      Detaching the later steps here would silence every tail term. These rates are not for
+      :func:`windowed_martingale_target`, where they would give the ``"window"`` gradient.
 
     All coincide for one-step windows.
 
     :param advantage_rates: ``(B, L)`` advantage rates of the window's steps
     :param advantage_gradient: one of :data:`ADVANTAGE_GRADIENTS`
     """
-    if advantage_gradient == "window":
+    if advantage_gradient in ("window", "tail"):
         return advantage_rates
     return th.cat([advantage_rates[:, :1], advantage_rates[:, 1:].detach()], dim=1)
