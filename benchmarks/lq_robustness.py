@@ -32,7 +32,7 @@ from sb3_ct import CTDDPG, CTSPG, DAU
 from sb3_ct.common.evaluation import evaluate_integral_return
 from sb3_ct.envs import LQVecEnv
 from sb3_ct.envs.lq import MODEL_AGNOSTIC, LQProblem
-from sb3_ct.zoo.registration import default_config
+from sb3_ct.zoo.registration import default_config, parse_policy_kwargs
 
 # (env ID of the zoo entry, problem coefficients); the optimal gain goes from -1.06 to -3.41 (general_1)
 # and from -2.69 to -1.92 (general_2) over [0, T]
@@ -74,7 +74,7 @@ class OptimalFeedback:
 def zoo_entry(config: str, env_id: str) -> dict[str, Any]:
     entries = yaml.safe_load(default_config(config).read_text())
     hyperparams = dict(entries[env_id])
-    hyperparams["policy_kwargs"] = eval(hyperparams["policy_kwargs"])  # rl_zoo3's convention
+    hyperparams["policy_kwargs"] = parse_policy_kwargs(hyperparams["policy_kwargs"])
     if isinstance(hyperparams.get("window_length"), list):
         hyperparams["window_length"] = tuple(hyperparams["window_length"])
     for key in ("noise_type", "noise_std"):  # the package's default noise is the entry's (normal, 0.1)

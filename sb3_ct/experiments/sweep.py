@@ -281,7 +281,9 @@ def cell_hyperparameters(cell: Cell, spec: SweepSpec) -> tuple[str, dict[str, An
     hyperparams.pop("n_timesteps", None)  # the sweep's budget decides
     n_envs = int(hyperparams.pop("n_envs", 1))
     if "policy_kwargs" in hyperparams and isinstance(hyperparams["policy_kwargs"], str):
-        hyperparams["policy_kwargs"] = eval(hyperparams["policy_kwargs"])  # rl_zoo3's convention
+        from sb3_ct.zoo.registration import parse_policy_kwargs
+
+        hyperparams["policy_kwargs"] = parse_policy_kwargs(hyperparams["policy_kwargs"])
     if isinstance(hyperparams.get("window_length"), list):
         hyperparams["window_length"] = tuple(hyperparams["window_length"])
     if cell.algorithm in SB3_ALGORITHMS and "gamma" not in overrides:

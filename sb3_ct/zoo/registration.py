@@ -68,6 +68,18 @@ def default_config(algo: str) -> Path:
     return ZOO_CONFIGS / f"{algo}.yml"
 
 
+def parse_policy_kwargs(policy_kwargs: str | dict[str, Any]) -> dict[str, Any]:
+    """
+    An entry's ``policy_kwargs`` as rl_zoo3 reads it: a string such as
+    ``"dict(net_arch=[32, 32], activation_fn=nn.SiLU)"`` is evaluated with ``nn`` (``torch.nn``) in scope.
+    """
+    if not isinstance(policy_kwargs, str):
+        return dict(policy_kwargs)
+    from torch import nn
+
+    return eval(policy_kwargs, {"nn": nn, "dict": dict})  # rl_zoo3's convention
+
+
 def allowed_keys(algo: str) -> set[str]:
     """Keys an rl_zoo3 YAML entry may hold for ``algo``: rl_zoo3's own and the algorithm's arguments."""
     from rl_zoo3.utils import ALGOS

@@ -97,7 +97,9 @@ sb3_ct/LQ-v0:
   tau: 0.005
   train_freq: 1
   gradient_steps: 4
-  policy_kwargs: "dict(net_arch=[32, 32])"
+  # smooth networks: with ReLU the advantage rate is piecewise linear in the action and the actor cannot
+  # settle on its argmax (a kink); SiLU cut the model-agnostic gap to J* from ~0.02 to ~0.001 (docs/results.md)
+  policy_kwargs: "dict(net_arch=[32, 32], activation_fn=nn.SiLU)"
   discount_rate: 0.0  # the LQ problems' J* is undiscounted (beta = 0)
   terminal_weight: 1.0
   noise_type: 'normal'
@@ -113,7 +115,9 @@ sb3_ct/ModelAgnosticLQ-v0:
   tau: 0.005
   train_freq: 1
   gradient_steps: 4
-  policy_kwargs: "dict(net_arch=[32, 32])"
+  # smooth networks: with ReLU the advantage rate is piecewise linear in the action and the actor cannot
+  # settle on its argmax (a kink); SiLU cut the model-agnostic gap to J* from ~0.02 to ~0.001 (docs/results.md)
+  policy_kwargs: "dict(net_arch=[32, 32], activation_fn=nn.SiLU)"
   discount_rate: 0.0  # the LQ problems' J* is undiscounted (beta = 0)
   terminal_weight: 1.0
   noise_type: 'normal'
