@@ -8,7 +8,8 @@ Each run trains with the shipped ``zoo_configs/<algo>.yml`` entry of its env (``
 or ``sb3_ct/LQ-v0``: 8 envs, its ``n_timesteps``), then scores the deterministic policy on 4,096 paths
 against the optimal feedback ``a*(t, x)`` run on the same paths (common random numbers: the difference
 has a small standard error). ``gap`` is the learned policy's integral return minus the optimal one's on
-the Euler grid of ``h`` (0 is optimal). It also prints the policy's error on a grid of ``(t, x)``.
+the Euler grid of ``h`` (0 is optimal). It also prints the policy's error on a grid of ``(t, x)``;
+``--save-dir`` keeps the models for ``benchmarks/lq_diagnostics.py`` (where, in time, the gap is lost).
 
 ``general_1`` and ``general_2`` are general LQ problems (every coefficient non-zero, a terminal payoff,
 ``general_1`` discounted) whose optimal gain and offset vary with time.
@@ -27,6 +28,7 @@ import pandas as pd
 import torch as th
 import yaml
 from stable_baselines3.common.env_util import make_vec_env
+from torch import nn
 
 from sb3_ct import CTDDPG, CTSPG, DAU
 from sb3_ct.common.evaluation import evaluate_integral_return
@@ -41,6 +43,15 @@ PROBLEMS: dict[str, tuple[str, dict[str, float]]] = {
     "general_1": ("sb3_ct/LQ-v0", dict(A=-0.5, B=1.0, C=0.2, D=0.3, Q=1.0, R=0.5, S=0.2, G=2.0, w=0.5, beta=0.5)),
     "general_2": ("sb3_ct/LQ-v0", dict(A=0.5, B=0.5, C=0.3, D=0.2, Q=0.5, R=0.2, S=-0.1, G=1.0, w=-0.5, beta=0.0)),
 }
+# The LQ entries' networks and batch before SiLU (and, for sb3_ct/LQ-v0, batches of 1024)
+RELU_ENTRY: dict[str, Any] = dict(policy_kwargs=dict(net_arch=[32, 32]), batch_size=256)
+
+
+def linear_decay(progress_remaining: float) -> float:
+    """The entries' learning rate 1e-3 decayed linearly to 0 over training (SB3's schedule convention)."""
+    return 1e-3 * progress_remaining
+
+
 # algorithm, zoo file, settings over the zoo entry
 VARIANTS: dict[str, tuple[type, str, dict[str, Any]]] = {
     "ctddpg": (CTDDPG, "ctddpg", {}),
@@ -53,7 +64,18 @@ VARIANTS: dict[str, tuple[type, str, dict[str, Any]]] = {
     "ctddpg_window_time": (CTDDPG, "ctddpg", dict(window_length=1, window_time=0.05)),
     # windows of 0.02-0.1 s at every h (the paper's L ~ U[2, 10] at h = 1e-2, L ~ U[20, 100] at 1e-3)
     "ctddpg_window_range": (CTDDPG, "ctddpg", dict(window_time=(0.02, 0.1))),
+    # the entries before SiLU networks (ReLU, the paper's activation) and batches of 1024, and ablations of them
+    "ctddpg_relu": (CTDDPG, "ctddpg", dict(RELU_ENTRY)),
+    "ctddpg_relu_tail": (CTDDPG, "ctddpg", dict(RELU_ENTRY, advantage_gradient="tail")),
+    "ctddpg_relu_64": (CTDDPG, "ctddpg", dict(RELU_ENTRY, policy_kwargs=dict(net_arch=[64, 64]))),
+    "ctddpg_relu_lr_decay": (CTDDPG, "ctddpg", dict(RELU_ENTRY, learning_rate=linear_decay)),
+    "ctddpg_tanh": (CTDDPG, "ctddpg", dict(batch_size=256, policy_kwargs=dict(net_arch=[32, 32], activation_fn=nn.Tanh))),
+    "ctddpg_lr_decay": (CTDDPG, "ctddpg", dict(batch_size=256, learning_rate=linear_decay)),
+    "ctddpg_batch_256": (CTDDPG, "ctddpg", dict(batch_size=256)),
+    "ctddpg_batch_1024": (CTDDPG, "ctddpg", dict(batch_size=1024)),
     "dau": (DAU, "dau", {}),
+    "dau_relu": (DAU, "dau", dict(RELU_ENTRY)),
+    "dau_batch_1024": (DAU, "dau", dict(batch_size=1024)),
     "ctspg": (CTSPG, "ctspg", {}),
     # CT-SPG's consistency penalty estimated without bias, from two independent halves of the samples
     "ctspg_split": (CTSPG, "ctspg", dict(consistency_estimator="split")),
@@ -107,7 +129,13 @@ PROBLEM_KEYS = ("A", "B", "C", "D", "Q", "R", "S", "G", "w", "beta", "T", "x_low
 
 
 def run(
-    problem_name: str, h: float, seed: int, variant: str, n_timesteps: int | None = None, n_eval_paths: int = 4096
+    problem_name: str,
+    h: float,
+    seed: int,
+    variant: str,
+    n_timesteps: int | None = None,
+    n_eval_paths: int = 4096,
+    save_dir: Path | None = None,
 ) -> dict[str, Any]:
     env_id, coefficients = PROBLEMS[problem_name]
     algorithm, config, settings = VARIANTS[variant]
@@ -123,6 +151,8 @@ def run(
     start = time.time()
     model.learn(total)
     seconds = time.time() - start
+    if save_dir is not None:  # for benchmarks/lq_diagnostics.py
+        model.save(save_dir / f"{problem_name}_h{h:g}_{variant}_s{seed}.zip")
     problem = env.get_attr("problem")[0]
     paths = {key: getattr(problem, key) for key in PROBLEM_KEYS}
     scores = [
@@ -155,6 +185,7 @@ def main() -> None:
     parser.add_argument("--variants", nargs="+", default=["ctddpg", "dau"], choices=list(VARIANTS))
     parser.add_argument("--n-timesteps", type=int, default=None, help="training steps (default: the zoo entry's)")
     parser.add_argument("--output", type=Path, default=None, help="a CSV table, appended to and resumed from")
+    parser.add_argument("--save-dir", type=Path, default=None, help="save each trained model here (lq_diagnostics.py)")
     args = parser.parse_args()
     th.set_num_threads(1)
     done = pd.read_csv(args.output) if args.output is not None and args.output.is_file() else pd.DataFrame()
@@ -168,7 +199,7 @@ def main() -> None:
                     key = (problem_name, h, variant, seed, total)
                     if any((r["problem"], r["h"], r["variant"], r["seed"], r["n_timesteps"]) == key for r in rows):
                         continue
-                    rows.append(run(problem_name, h, seed, variant, total))
+                    rows.append(run(problem_name, h, seed, variant, total, save_dir=args.save_dir))
                     print({k: round(v, 4) if isinstance(v, float) else v for k, v in rows[-1].items()}, flush=True)
                     if args.output is not None:
                         args.output.parent.mkdir(parents=True, exist_ok=True)

@@ -99,7 +99,9 @@ sb3_ct/LQ-v0:
   policy: 'MlpPolicy'
   n_envs: 8
   learning_rate: !!float 1e-3
-  batch_size: 256
+  # 4x the windows per gradient step, the same env steps: general_2's gap to J* -0.102 -> -0.062 (mean of 3 seeds),
+  # general_1's unchanged (-0.024) (docs/results.md)
+  batch_size: 1024
   learning_starts: 1000
   tau: 0.005
   train_freq: 1
