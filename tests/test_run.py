@@ -253,3 +253,12 @@ def test_fused_adam_makes_the_default_update():
     for parameter, reference in zip(net.parameters(), twin.parameters(), strict=True):
         assert th.allclose(parameter, reference, atol=1e-6)
     assert not th.allclose(net[0].weight, initial[0].weight, atol=1e-3)  # the updates moved the weights
+
+
+def test_demo_writes_its_model_table_and_curve(tmp_path, capsys):
+    from sb3_ct.experiments import demo
+
+    demo.main(["--output-dir", str(tmp_path), "--timesteps", "2000", "--no-progress-bar"])
+    assert {"ctddpg_lq.zip", "episodes.csv", "learning_curve.png"} <= {path.name for path in tmp_path.iterdir()}
+    assert "exact optimum J* = 0.0000" in capsys.readouterr().out
+    assert isinstance(CTDDPG.load(tmp_path / "ctddpg_lq.zip").actor.mu[1], th.nn.SiLU)

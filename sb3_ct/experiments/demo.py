@@ -16,6 +16,7 @@ import os
 from pathlib import Path
 
 import pandas as pd
+import torch as th
 from stable_baselines3.common.env_util import make_vec_env
 
 from sb3_ct import CTDDPG
@@ -59,8 +60,6 @@ def main(argv: list[str] | None = None) -> None:
     )
     args = parser.parse_args(argv)
     if args.num_threads > 0:
-        import torch as th
-
         th.set_num_threads(args.num_threads)
 
     args.output_dir.mkdir(parents=True, exist_ok=True)
@@ -72,7 +71,9 @@ def main(argv: list[str] | None = None) -> None:
         gradient_steps=4,
         learning_starts=1000,
         seed=args.seed,
-        policy_kwargs=dict(net_arch=[32, 32]),
+        # smooth networks, as the LQ entries of zoo_configs/: a ReLU advantage network is piecewise linear in the
+        # action and the actor does not settle on its argmax (docs/results.md)
+        policy_kwargs=dict(net_arch=[32, 32], activation_fn=th.nn.SiLU),
     )
     recorder = IntegralReturnCallback()
     model.learn(args.timesteps, callback=recorder, progress_bar=not args.no_progress_bar)
