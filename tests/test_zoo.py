@@ -12,11 +12,12 @@ import pytest
 import yaml
 from optuna.trial import TrialState
 from sweep_workers import run_tuning_workers
+from torch import nn
 
 from sb3_ct import CTDDPG, CTSPG, DAU
 from sb3_ct.envs import ENV_IDS
 from sb3_ct.zoo.hyperparams_opt import convert_ct_params
-from sb3_ct.zoo.registration import ZOO_CONFIGS, check_hyperparameters, per_step_gamma, register
+from sb3_ct.zoo.registration import ZOO_CONFIGS, check_hyperparameters, parse_policy_kwargs, per_step_gamma, register
 from sb3_ct.zoo.train import with_package_defaults
 
 ENV = "sb3_ct/ModelAgnosticLQ-v0"
@@ -115,6 +116,10 @@ def test_every_config_entry_is_valid():
             assert env_id in entries, (algo, env_id)
             check_hyperparameters(algo, entries[env_id], f"{algo}.yml")
             assert entries[env_id]["policy"] in ALGOS[algo].policy_aliases or entries[env_id]["policy"] == "MlpPolicy"
+            # every entry's policy_kwargs reads as rl_zoo3 reads it (nn in scope), in sweeps and benchmarks too
+            assert isinstance(parse_policy_kwargs(entries[env_id].get("policy_kwargs", "dict()")), dict)
+    lq_entry = yaml.safe_load((ZOO_CONFIGS / "ctddpg.yml").read_text())["sb3_ct/LQ-v0"]
+    assert parse_policy_kwargs(lq_entry["policy_kwargs"]) == dict(net_arch=[32, 32], activation_fn=nn.SiLU)
 
 
 def test_package_defaults_for_the_train_command():

@@ -39,7 +39,7 @@ def make_optimizer(
 
     With the small networks of these tasks a gradient step is dominated by per-tensor overhead: the fused
     update of Adam costs about a fifth of the default per-parameter loop on CPU (0.08 against 0.36 ms for
-    two networks of ``[64, 64]``, one thread) and computes the same update. Where the device or torch
+    two networks of ``[64, 64]``, one thread) and computes the same update up to rounding. Where the device or torch
     version has no fused Adam the default implementation is used.
 
     :param optimizer_class: the optimizer's class (``policy_kwargs["optimizer_class"]``)
