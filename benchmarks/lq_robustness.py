@@ -76,6 +76,7 @@ VARIANTS: dict[str, tuple[type, str, dict[str, Any]]] = {
     "ctddpg_lr_decay": (CTDDPG, "ctddpg", dict(batch_size=256, learning_rate=linear_decay)),
     "ctddpg_batch_256": (CTDDPG, "ctddpg", dict(batch_size=256)),
     "ctddpg_exploration_0.2": (CTDDPG, "ctddpg", dict(exploration_std=0.2)),
+    "ctddpg_gradient_steps_8": (CTDDPG, "ctddpg", dict(gradient_steps=8)),
     "ctddpg_batch_1024": (CTDDPG, "ctddpg", dict(batch_size=1024)),
     "dau": (DAU, "dau", {}),
     "dau_relu": (DAU, "dau", dict(RELU_ENTRY)),
