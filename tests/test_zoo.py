@@ -16,6 +16,7 @@ from torch import nn
 
 from sb3_ct import CTDDPG, CTSPG, DAU
 from sb3_ct.envs import ENV_IDS
+from sb3_ct.zoo.experiment_manager import keep_entry_policy_kwargs
 from sb3_ct.zoo.hyperparams_opt import convert_ct_params
 from sb3_ct.zoo.registration import ZOO_CONFIGS, check_hyperparameters, parse_policy_kwargs, per_step_gamma, register
 from sb3_ct.zoo.train import with_package_defaults
@@ -79,6 +80,19 @@ def test_two_trial_optimization_and_loading_trial_zero(tmp_path):
     saved = dict(yaml.unsafe_load(config.read_text()))
     assert saved["learning_rate"] == pytest.approx(learning_rate)
     assert "noise_type" not in saved or saved["noise_type"] is not None
+    # the trial's network width over the entry's SiLU, not in place of it
+    width = study.trials[0].params["net_width"]
+    assert parse_policy_kwargs(saved["policy_kwargs"]) == dict(net_arch=[width, width], activation_fn=nn.SiLU)
+
+
+def test_sampled_policy_kwargs_add_to_the_entrys():
+    entry = {"policy_kwargs": "dict(net_arch=[32, 32], activation_fn=nn.SiLU)"}
+    merged = keep_entry_policy_kwargs(entry, {"policy_kwargs": dict(net_arch=[64, 64]), "batch_size": 64})
+    assert isinstance(merged["policy_kwargs"], str) and merged["batch_size"] == 64
+    assert parse_policy_kwargs(merged["policy_kwargs"]) == dict(net_arch=[64, 64], activation_fn=nn.SiLU)
+    evaluated = keep_entry_policy_kwargs({"policy_kwargs": dict(activation_fn=nn.SiLU)}, {"policy_kwargs": dict(net_arch=[8])})
+    assert evaluated["policy_kwargs"] == dict(activation_fn=nn.SiLU, net_arch=[8])
+    assert keep_entry_policy_kwargs({}, {"policy_kwargs": dict(net_arch=[8])}) == {"policy_kwargs": dict(net_arch=[8])}
 
 
 def test_distributed_tuning_on_one_storage(tmp_path):

@@ -21,6 +21,7 @@ puts it in rl_zoo3's train module). Over rl_zoo3's it
 
 from __future__ import annotations
 
+import ast
 import os
 from collections import OrderedDict
 from pathlib import Path
@@ -36,8 +37,32 @@ from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_ct.common.evaluation import IntegralReturnEvalCallback
 from sb3_ct.envs import NAMESPACE
-from sb3_ct.zoo.registration import ALGORITHMS, ZOO_CONFIGS, check_hyperparameters, per_step_gamma
+from sb3_ct.zoo.registration import ALGORITHMS, ZOO_CONFIGS, check_hyperparameters, parse_policy_kwargs, per_step_gamma
 from sb3_ct.zoo.storage import WORKER, fail_dead_trials, open_storage
+
+
+def keep_entry_policy_kwargs(entry: dict[str, Any], sampled: dict[str, Any]) -> dict[str, Any]:
+    """
+    Sampled (or a trial's) hyperparameters whose ``policy_kwargs`` add to the entry's instead of replacing them:
+    a sampled ``net_arch`` keeps the entry's ``activation_fn`` (the LQ entries' SiLU). rl_zoo3 replaces the
+    whole dict. An entry still written as a string stays a string, so the saved config reads back.
+
+    :param entry: the entry's hyperparameters (``policy_kwargs`` a string or a dict)
+    :param sampled: the sampled hyperparameters
+    :return: ``sampled`` with the merged ``policy_kwargs``
+    """
+    if "policy_kwargs" not in sampled or "policy_kwargs" not in entry:
+        return sampled
+    base, update = entry["policy_kwargs"], sampled["policy_kwargs"]
+    if isinstance(base, str):
+        try:
+            ast.literal_eval(repr(update))  # plain values only (net_arch), so the string evaluates back
+            merged: str | dict[str, Any] = f"dict({base}, **{update!r})"
+        except (ValueError, SyntaxError):
+            merged = {**parse_policy_kwargs(base), **update}
+    else:
+        merged = {**base, **update}
+    return {**sampled, "policy_kwargs": merged}
 
 
 class TrialIntegralReturnEvalCallback(IntegralReturnEvalCallback):
@@ -145,7 +170,7 @@ class ContinuousTimeExperimentManager(ExperimentManager):
         finally:
             self.trial_id = trial_id
         if trial_id is not None:
-            hyperparams.update(self._trial_hyperparameters(trial_id, hyperparams))
+            hyperparams.update(keep_entry_policy_kwargs(hyperparams, self._trial_hyperparameters(trial_id, hyperparams)))
             hyperparams.update(self.custom_hyperparams or {})
         elif self.storage and self.study_name and not self.optimize_hyperparameters:
             print(
@@ -278,7 +303,7 @@ class ContinuousTimeExperimentManager(ExperimentManager):
             "policy": kwargs.get("policy"),  # the samplers leave out the width of fixed-form policies
         }
         sampled = HYPERPARAMS_SAMPLER[self.algo](trial, self.n_actions, self.n_envs, additional_args)
-        kwargs.update(sampled)
+        kwargs.update(keep_entry_policy_kwargs(kwargs, sampled))
         trial.set_user_attr("hyperparameters", {key: repr(value) for key, value in sorted(sampled.items())})
         trial.set_user_attr("worker", WORKER)  # who ran it, in a shared study
         env = self.create_envs(self.n_envs, no_log=True)
