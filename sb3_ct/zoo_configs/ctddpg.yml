@@ -95,7 +95,9 @@ sb3_ct/Walker2d-v5:
   noise_std: 0.1
 
 sb3_ct/LQ-v0:
-  n_timesteps: !!float 3e4
+  # 3x the steps of the model-agnostic entry: general_1 within 0.02 of J* on 3 of 3 seeds with 90k, 1 of 3 with
+  # 30k; general_2 -0.053 against -0.062 (mean of 3 seeds, docs/results.md)
+  n_timesteps: !!float 9e4
   policy: 'MlpPolicy'
   n_envs: 8
   learning_rate: !!float 1e-3
