@@ -38,7 +38,7 @@ CURVATURE_STEP = 0.1  # scaled action units
 
 
 def critic_probes(model: CTDDPG, obs: np.ndarray, actions: np.ndarray, bound: float) -> dict[str, np.ndarray]:
-    """The critic's greedy action, its curvature in the action at ``actions`` (env units) and ``V``."""
+    """The critic's greedy action and its curvature in the action at ``actions`` (env units)."""
     states = th.as_tensor(obs)
     scaled = th.as_tensor(actions[:, None] / bound, dtype=th.float32)  # the critic sees scaled actions
     with th.no_grad():
@@ -48,8 +48,7 @@ def critic_probes(model: CTDDPG, obs: np.ndarray, actions: np.ndarray, bound: fl
         greedy = ACTION_GRID[rates.argmax(dim=1)].numpy() * bound
         up, down, mid = (model.critic.advantage_rate(states, scaled + step) for step in (CURVATURE_STEP, -CURVATURE_STEP, 0.0))
         curvature = ((up + down - 2 * mid) / CURVATURE_STEP**2 / 2).numpy() / bound**2
-        values = model.critic.value(states).numpy()
-    return dict(greedy=greedy, curvature=curvature, values=values)
+    return dict(greedy=greedy, curvature=curvature)
 
 
 def diagnose(model: CTDDPG, problem_name: str, h: float, n_paths: int = 4096) -> dict[str, np.ndarray]:
@@ -81,9 +80,10 @@ def diagnose(model: CTDDPG, problem_name: str, h: float, n_paths: int = 4096) ->
         sums["tracking"][b] += np.mean(np.abs(actions[:N_PROBED] - probes["greedy"]))
         sums["curvature"][b] += np.mean(probes["curvature"])
         sums["true_curvature"][b] += -weight
-        sums["value_vs_optimal"][b] += np.mean(probes["values"] - problem.value(t, x[:N_PROBED]))
         with th.no_grad():
-            mean_values.append(model.critic.value(th.as_tensor(obs)).mean().item())
+            values = model.critic.value(th.as_tensor(obs)).numpy()  # V once per step, every path
+        sums["value_vs_optimal"][b] += np.mean(values[:N_PROBED] - problem.value(t, x[:N_PROBED]))
+        mean_values.append(float(values.mean()))
         obs, reward, _, infos = env.step(actions.reshape(-1, 1).astype(np.float32))
         rewards.append(reward.astype(np.float64))
     return_to_go = np.array([problem.terminal_payoff(info["terminal_observation"][0]) for info in infos])
