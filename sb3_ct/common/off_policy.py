@@ -27,6 +27,7 @@ from stable_baselines3.common.vec_env import VecEnv
 from sb3_ct.common.buffers import SequenceReplayBuffer, TerminalSamples, WindowSamples
 from sb3_ct.common.integral_return import INTEGRAL_EPISODE_KEY, with_integral_return
 from sb3_ct.common.martingale import ADVANTAGE_GRADIENTS
+from sb3_ct.common.noise import vectorize_action_noise
 
 WindowLength = int | tuple[int, int]
 HORIZON_BOOTSTRAPS = ("value", "payoff")
@@ -460,6 +461,7 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
         assert self.env is not None and self.dt is not None
         # before SB3's set-up, which resets the env through the wrapper
         self.env = with_integral_return(self.env, self.dt, self.discount_rate)
+        self.action_noise = vectorize_action_noise(self.action_noise, self.env.num_envs)
         return super()._setup_learn(total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar)
 
     def _episode_steps(self) -> int | None:
