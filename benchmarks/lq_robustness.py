@@ -78,9 +78,14 @@ VARIANTS: dict[str, tuple[type, str, dict[str, Any]]] = {
     "ctddpg_exploration_0.2": (CTDDPG, "ctddpg", dict(exploration_std=0.2)),
     "ctddpg_gradient_steps_8": (CTDDPG, "ctddpg", dict(gradient_steps=8)),
     "ctddpg_batch_1024": (CTDDPG, "ctddpg", dict(batch_size=1024)),
+    # Ornstein-Uhlenbeck exploration in physical time (correlation time 0.13 s): a window's later actions keep
+    # the start's perturbation, so the window carries more information on the advantage's action slope
+    "ctddpg_ou": (CTDDPG, "ctddpg", dict(action_noise="ou")),
+    "ctddpg_ou_0.1": (CTDDPG, "ctddpg", dict(action_noise="ou", exploration_std=0.1)),
     "dau": (DAU, "dau", {}),
     "dau_relu": (DAU, "dau", dict(RELU_ENTRY)),
     "dau_batch_1024": (DAU, "dau", dict(batch_size=1024)),
+    "dau_ou": (DAU, "dau", dict(action_noise="ou")),
     "ctspg": (CTSPG, "ctspg", {}),
     # CT-SPG's consistency penalty estimated without bias, from two independent halves of the samples
     "ctspg_split": (CTSPG, "ctspg", dict(consistency_estimator="split")),

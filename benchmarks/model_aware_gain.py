@@ -6,6 +6,9 @@ CT-DDPG's learned gain along training on the model-aware LQ problem (true gain 2
 The settings of ``benchmarks/lq_section51.py`` (``LinearQuadraticPolicy``, 16 paths, ``h = 1e-3``, ``L = 100``,
 learning rate 3e-3, ``terminal_weight = 1``, ``advantage_gradient`` as given, ``"window"`` by default), run
 longer, with the gain recorded every ``--log-every`` vector steps: does it settle within 5 % of 2.5?
+``--action-noise ou`` explores with CT-DDPG's Ornstein-Uhlenbeck process in physical time (``--exploration-std``
+its stationary std, default 0.39 in the scaled action space) in place of i.i.d. Gaussian noise of 0.1;
+``--final-learning-rate`` decays the learning rate linearly to it over the run.
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ from pathlib import Path
 import pandas as pd
 import torch as th
 from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.utils import get_linear_fn
 
 from sb3_ct import CTDDPG
 from sb3_ct.ctddpg.lq_policies import LinearQuadraticPolicy
@@ -26,16 +30,16 @@ N_PATHS = 16
 
 
 class GainLog(BaseCallback):
-    def __init__(self, every: int, seed: int, h: float):
+    def __init__(self, every: int, seed: int, h: float, settings: dict):
         super().__init__()
-        self.every, self.seed, self.h = every, seed, h
+        self.every, self.seed, self.h, self.settings = every, seed, h, settings
         self.rows: list[dict] = []
 
     def _on_step(self) -> bool:
         if self.n_calls % self.every == 0:
             gain = self.model.actor.gain.item()
             episodes = self.n_calls * N_PATHS * self.h  # T = 1
-            self.rows.append(dict(seed=self.seed, vector_steps=self.n_calls, episodes=episodes, gain=gain))
+            self.rows.append(dict(seed=self.seed, vector_steps=self.n_calls, episodes=episodes, gain=gain, **self.settings))
             print(f"seed {self.seed}: {episodes:6.0f} episodes, gain {gain:7.3f}", flush=True)
         return True
 
@@ -46,16 +50,26 @@ def run(seed: int, args: argparse.Namespace) -> list[dict]:
     model = CTDDPG(
         LinearQuadraticPolicy,
         env,
-        learning_rate=3e-3,
+        learning_rate=get_linear_fn(args.learning_rate, args.final_learning_rate, 1.0),
         window_length=args.window_length,
         advantage_gradient=args.advantage_gradient,
         discount_rate=problem.beta,
         terminal_weight=1.0,
         learning_starts=100 * N_PATHS,
+        action_noise=args.action_noise,
+        exploration_std=args.exploration_std,
         policy_kwargs=dict(target=MODEL_AWARE["w"]),
         seed=seed,
     )
-    log = GainLog(args.log_every, seed, args.h)
+    settings = dict(
+        advantage_gradient=args.advantage_gradient,
+        window_length=args.window_length,
+        action_noise=args.action_noise,
+        exploration_std=model.exploration_std,
+        learning_rate=args.learning_rate,
+        final_learning_rate=args.final_learning_rate,
+    )
+    log = GainLog(args.log_every, seed, args.h, settings)
     model.learn(args.vector_steps * N_PATHS, callback=log)
     return log.rows
 
@@ -68,8 +82,14 @@ def main() -> None:
     parser.add_argument("--log-every", type=int, default=2000)
     parser.add_argument("--window-length", type=int, default=100)
     parser.add_argument("--advantage-gradient", default="window", choices=["window", "window_start", "tail"])
+    parser.add_argument("--action-noise", default="default", choices=["default", "ou"])
+    parser.add_argument("--exploration-std", type=float, default=None, help="default: 0.1 (Gaussian), 0.39 (OU)")
+    parser.add_argument("--learning-rate", type=float, default=3e-3)
+    parser.add_argument("--final-learning-rate", type=float, default=None, help="default: constant learning rate")
     parser.add_argument("--output", type=Path, default=None)
     args = parser.parse_args()
+    if args.final_learning_rate is None:
+        args.final_learning_rate = args.learning_rate
     th.set_num_threads(1)
     table = pd.DataFrame([row for seed in args.seeds for row in run(seed, args)])
     print(table.pivot(index="episodes", columns="seed", values="gain").to_string(float_format=lambda v: f"{v:.3f}"))
