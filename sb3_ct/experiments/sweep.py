@@ -57,11 +57,15 @@ from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 import pandas as pd
 import yaml
+
+if TYPE_CHECKING:
+    from stable_baselines3.common.base_class import BaseAlgorithm
+    from stable_baselines3.common.callbacks import BaseCallback
 
 SB3_ALGORITHMS = ("ddpg", "ddpg_nstep", "sac", "td3")
 PACKAGE_ALGORITHMS = (
@@ -328,14 +332,15 @@ def check_cells(spec: SweepSpec, source: str) -> None:
         check_hyperparameters(config_name, {**hyperparams, "n_envs": 1}, where)
 
 
-def run_cell(cell: Cell, spec: SweepSpec, output: Path) -> Path:
+def build_cell(cell: Cell, spec: SweepSpec, output: Path) -> tuple[BaseAlgorithm, list[BaseCallback], int]:
     """
-    Train one cell and write its episodes to ``output/cells/<cell>.csv`` (atomically).
-
-    The model is built as ``sb3-ct-train`` builds it, by the same experiment manager from the same entry
+    The model of one cell, built as ``sb3-ct-train`` builds it, by the same experiment manager from the same entry
     (:func:`sb3_ct.zoo.experiment_manager.experiment_manager`), so an entry means the same in both: its
     ``env_kwargs``, ``normalize``, wrappers, schedules, callbacks and noise apply, and SB3's ``gamma`` follows
     the cell's ``h``. rl_zoo3's run folder (``config.yml``, monitor files) goes to ``output/runs/<cell>/``.
+    Sets one torch thread for the process.
+
+    :return: (the model, the experiment manager's callbacks, the cell's env steps)
     """
     import contextlib
     import io
@@ -343,7 +348,6 @@ def run_cell(cell: Cell, spec: SweepSpec, output: Path) -> Path:
     import torch as th
     from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 
-    from sb3_ct.common.callbacks import IntegralReturnCallback
     from sb3_ct.common.integral_return import with_integral_return
     from sb3_ct.envs.robotics import native_step_size, takes_keyword
     from sb3_ct.zoo.experiment_manager import experiment_manager
@@ -368,8 +372,18 @@ def run_cell(cell: Cell, spec: SweepSpec, output: Path) -> Path:
         env = model.get_env()
         assert env is not None and isinstance(model, OffPolicyAlgorithm)
         model.set_env(with_integral_return(env, cell.h, -math.log(model.gamma) / cell.h))
+    return model, manager.callbacks, total
+
+
+def run_cell(cell: Cell, spec: SweepSpec, output: Path) -> Path:
+    """
+    Train one cell (built by :func:`build_cell`) and write its episodes to ``output/cells/<cell>.csv`` (atomically).
+    """
+    from sb3_ct.common.callbacks import IntegralReturnCallback
+
+    model, callbacks, total = build_cell(cell, spec, output)
     recorder = IntegralReturnCallback()
-    model.learn(total, callback=[recorder, *manager.callbacks])
+    model.learn(total, callback=[recorder, *callbacks])
     table = pd.DataFrame(recorder.episodes).rename(columns={"timesteps": "env_steps"})
     for key, value in asdict(cell).items():
         table[key] = value
