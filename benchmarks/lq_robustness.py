@@ -57,6 +57,8 @@ VARIANTS: dict[str, tuple[type, str, dict[str, Any]]] = {
     "ctddpg": (CTDDPG, "ctddpg", {}),
     "ctddpg_no_warmup": (CTDDPG, "ctddpg", dict(critic_warmup_steps=0)),
     "ctddpg_tail": (CTDDPG, "ctddpg", dict(advantage_gradient="tail")),
+    # the paper's full gradient: every step's test function, biased where the diffusion depends on the action
+    "ctddpg_window": (CTDDPG, "ctddpg", dict(advantage_gradient="window")),
     "ctddpg_payoff": (CTDDPG, "ctddpg", dict(horizon_bootstrap="payoff")),
     # the exact bootstrap with the paper's terminal weight, in place of the entries' 1.0
     "ctddpg_payoff_alpha": (CTDDPG, "ctddpg", dict(horizon_bootstrap="payoff", terminal_weight=0.002)),

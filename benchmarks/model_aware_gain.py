@@ -14,6 +14,7 @@ its stationary std, default 0.39 in the scaled action space) in place of i.i.d. 
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
 
 import pandas as pd
@@ -22,6 +23,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.utils import get_linear_fn
 
 from sb3_ct import CTDDPG
+from sb3_ct.ctddpg.ctddpg import DEFAULT_EXPLORATION_STD, OU_SIGMA, OU_THETA
 from sb3_ct.ctddpg.lq_policies import LinearQuadraticPolicy
 from sb3_ct.envs import LQVecEnv
 from sb3_ct.envs.lq import MODEL_AWARE, LQProblem
@@ -42,6 +44,13 @@ class GainLog(BaseCallback):
             self.rows.append(dict(seed=self.seed, vector_steps=self.n_calls, episodes=episodes, gain=gain, **self.settings))
             print(f"seed {self.seed}: {episodes:6.0f} episodes, gain {gain:7.3f}", flush=True)
         return True
+
+
+def effective_exploration_std(args: argparse.Namespace) -> float:
+    """The exploration noise's (stationary) std in the scaled action space."""
+    if args.exploration_std is not None:
+        return args.exploration_std
+    return DEFAULT_EXPLORATION_STD if args.action_noise == "default" else OU_SIGMA / math.sqrt(2 * OU_THETA)
 
 
 def run(seed: int, args: argparse.Namespace) -> list[dict]:
@@ -65,7 +74,7 @@ def run(seed: int, args: argparse.Namespace) -> list[dict]:
         advantage_gradient=args.advantage_gradient,
         window_length=args.window_length,
         action_noise=args.action_noise,
-        exploration_std=model.exploration_std,
+        exploration_std=effective_exploration_std(args),
         learning_rate=args.learning_rate,
         final_learning_rate=args.final_learning_rate,
     )
