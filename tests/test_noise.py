@@ -31,6 +31,11 @@ def test_only_gaussian_noise_for_several_envs_is_replaced():
     assert vectorize_action_noise(ou, 3) is ou and vectorize_action_noise(None, 3) is None
     with pytest.raises(TypeError, match="VectorizedActionNoise"):
         VectorizedNormalActionNoise(ou, 3)
+    # a model given an env with another number of envs gets noise of the new shape
+    vectorized = vectorize_action_noise(gaussian, 3)
+    assert vectorize_action_noise(vectorized, 3) is vectorized
+    assert vectorize_action_noise(vectorized, 2)().shape == (2, 1)
+    assert vectorize_action_noise(vectorized, 1) is gaussian
 
 
 def _collected_actions(monkeypatch, replace: bool) -> np.ndarray:

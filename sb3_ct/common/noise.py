@@ -37,7 +37,14 @@ class VectorizedNormalActionNoise(VectorizedActionNoise):
 
 
 def vectorize_action_noise(action_noise: ActionNoise | None, n_envs: int) -> ActionNoise | None:
-    """``action_noise`` for ``n_envs`` environments: Gaussian noise drawn in one call, other noises left to SB3."""
+    """
+    ``action_noise`` for ``n_envs`` environments: Gaussian noise drawn in one call (re-made when the number of
+    envs changed since it was made), other noises left to SB3.
+    """
+    if isinstance(action_noise, VectorizedNormalActionNoise):
+        if action_noise.n_envs == n_envs:
+            return action_noise
+        action_noise = action_noise.base_noise
     if n_envs > 1 and type(action_noise) is NormalActionNoise:
         return VectorizedNormalActionNoise(action_noise, n_envs)
     return action_noise
