@@ -12,7 +12,7 @@ class VectorizedNormalActionNoise(VectorizedActionNoise):
 
     SB3's :class:`~stable_baselines3.common.noise.VectorizedActionNoise` calls one noise object per env and
     stacks the draws: for Gaussian noise, which has no state to reset, that loop costs as much as the
-    actor's forward pass at every vector step (90 against 5 microseconds for 8 envs). This draws the same
+    actor's forward pass at every vector step (about 100 against 6 microseconds for 8 envs). This draws the same
     numbers from NumPy's global generator in the same order (env by env), so a run is the same as with
     SB3's wrapper, only faster.
 
@@ -31,8 +31,8 @@ class VectorizedNormalActionNoise(VectorizedActionNoise):
     def __call__(self) -> np.ndarray:
         base = self.base_noise
         assert isinstance(base, NormalActionNoise)
-        shape = (self.n_envs, *np.shape(base._mu))
-        draws = np.random.normal(np.broadcast_to(base._mu, shape), np.broadcast_to(base._sigma, shape))
+        # NumPy's normal(mu, sigma) is mu + sigma * (a standard normal draw), in this order and precision
+        draws = base._mu + base._sigma * np.random.standard_normal((self.n_envs, *np.shape(base._mu)))
         return draws.astype(base._dtype)
 
 
