@@ -20,7 +20,7 @@ from pathlib import Path
 import pandas as pd
 import torch as th
 from stable_baselines3.common.callbacks import BaseCallback
-from stable_baselines3.common.utils import get_linear_fn
+from stable_baselines3.common.utils import LinearSchedule
 
 from sb3_ct import CTDDPG
 from sb3_ct.ctddpg.ctddpg import DEFAULT_EXPLORATION_STD, OU_SIGMA, OU_THETA
@@ -59,7 +59,7 @@ def run(seed: int, args: argparse.Namespace) -> list[dict]:
     model = CTDDPG(
         LinearQuadraticPolicy,
         env,
-        learning_rate=get_linear_fn(args.learning_rate, args.final_learning_rate, 1.0),
+        learning_rate=LinearSchedule(args.learning_rate, args.final_learning_rate, 1.0),
         window_length=args.window_length,
         advantage_gradient=args.advantage_gradient,
         discount_rate=problem.beta,
