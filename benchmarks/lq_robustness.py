@@ -87,7 +87,6 @@ VARIANTS: dict[str, tuple[type, str, dict[str, Any]]] = {
     "dau": (DAU, "dau", {}),
     "dau_relu": (DAU, "dau", dict(RELU_ENTRY)),
     "dau_batch_1024": (DAU, "dau", dict(batch_size=1024)),
-    "dau_ou": (DAU, "dau", dict(action_noise="ou")),
     "ctspg": (CTSPG, "ctspg", {}),
     # CT-SPG's consistency penalty estimated without bias, from two independent halves of the samples
     "ctspg_split": (CTSPG, "ctspg", dict(consistency_estimator="split")),
