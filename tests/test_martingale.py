@@ -102,3 +102,66 @@ def test_tail_mode_gives_the_window_start_gradient_to_g0_and_q_l_to_each_tail_te
     for step in range(3):
         (grad,) = th.autograd.grad(targets[0, step], q, retain_graph=True)
         th.testing.assert_close(grad, th.tensor([[-0.1 if j == step else 0.0 for j in range(3)]]))
+
+
+def test_later_step_draws_are_uniform_and_weighted_to_the_full_sum():
+    from sb3_ct.common.martingale import sample_later_steps
+
+    th.manual_seed(0)
+    mask = th.ones(40_000, 8)
+    mask[:20_000, 3:] = 0.0  # windows of 3 valid steps (2 later ones) and full windows (7 later ones)
+    steps, weights = sample_later_steps(mask, 2)
+    assert steps.shape == weights.shape == (40_000, 2)
+    assert (steps >= 1).all() and (steps < 8).all()
+    assert (steps[:, 0] != steps[:, 1]).all()  # without replacement
+    # the weighted indicators of the draws have the later steps' mask as their mean: the target's share
+    # of the later steps is unbiased
+    counted = th.zeros_like(mask).scatter_(1, steps, weights)
+    th.testing.assert_close(counted[:, 0], th.zeros(40_000))
+    th.testing.assert_close(counted[20_000:, 1:].mean(dim=0), th.ones(7), atol=0.04, rtol=0.0)
+    # a window with no more later steps than draws keeps each of them, with weight 1
+    th.testing.assert_close(counted[:20_000, 1:3], th.ones(20_000, 2))
+    th.testing.assert_close(counted[:20_000, 3:], th.zeros(20_000, 5))
+    one_step = sample_later_steps(th.tensor([[1.0, 0.0, 0.0]]), 1)[1]
+    th.testing.assert_close(one_step, th.zeros(1, 1))  # no later step: nothing to weigh
+
+
+def test_ctddpg_target_with_later_step_draws_averages_to_the_full_target():
+    from stable_baselines3.common.env_util import make_vec_env
+
+    from sb3_ct import CTDDPG
+
+    env = make_vec_env("sb3_ct/ModelAgnosticLQ-v0", n_envs=2, seed=0, env_kwargs=dict(h=0.05))
+    model = CTDDPG(
+        "MlpPolicy", env, learning_starts=50, batch_size=32, window_length=6, critic_warmup_steps=0,
+        later_step_samples=2, policy_kwargs=dict(net_arch=[16, 16]), seed=0,
+    )  # fmt: skip
+    model.learn(300)
+    windows = model.replay_buffer.sample_windows(16, 6)
+    start_actions = model.actor(windows.observations[:, 0])
+    model.later_step_samples = None
+    full = model.martingale_target(windows, start_actions)
+    (full_gradient,) = th.autograd.grad(full.sum(), [model.critic.advantage.parameters().__next__()])
+    model.later_step_samples = 2
+    draws = th.stack([model.martingale_target(windows, start_actions).detach() for _ in range(3000)])
+    assert not th.allclose(draws[0], draws[1])  # the draws differ ...
+    # ... and average to the full window's target (standard error at most 3e-4 here; weights of 1 in place of
+    # (n - 1) / m miss it by 1.4e-2)
+    th.testing.assert_close(draws.mean(dim=0), full.detach(), atol=1.5e-3, rtol=0.0)
+    # the window start's rate carries the same gradient as with every step evaluated
+    (drawn_gradient,) = th.autograd.grad(
+        model.martingale_target(windows, start_actions).sum(), [model.critic.advantage.parameters().__next__()]
+    )
+    th.testing.assert_close(drawn_gradient, full_gradient)
+
+
+def test_later_step_samples_errors_say_what_to_do():
+    from stable_baselines3.common.env_util import make_vec_env
+
+    from sb3_ct import CTDDPG
+
+    env = make_vec_env("sb3_ct/ModelAgnosticLQ-v0", n_envs=1, env_kwargs=dict(h=0.05))
+    with pytest.raises(ValueError, match="later_step_samples must be an int >= 1"):
+        CTDDPG("MlpPolicy", env, later_step_samples=0)
+    with pytest.raises(ValueError, match="needs advantage_gradient='window_start'"):
+        CTDDPG("MlpPolicy", env, advantage_gradient="window", later_step_samples=1)

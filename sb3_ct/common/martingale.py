@@ -54,6 +54,31 @@ def windowed_martingale_target(
 ADVANTAGE_GRADIENTS = ("window_start", "window", "tail")
 
 
+def sample_later_steps(mask: th.Tensor, n_samples: int) -> tuple[th.Tensor, th.Tensor]:
+    """
+    Draw ``n_samples`` of each window's later steps ``1 .. n-1`` uniformly without replacement, with the
+    weights that keep their share of the target unbiased.
+
+    With ``"window_start"`` the later steps' advantage rates enter the target as values, and only through
+    ``sum_{l=1}^{n-1} exp(-beta l h) q_{k+l} h``: the weighted sum over a uniform draw of ``m`` of the
+    ``n - 1`` steps, each weighted ``(n - 1) / m``, has that sum as its expectation. The draw is
+    independent of the window, so the gradient of the squared residual stays unbiased; only its variance
+    grows (by the spread of ``q`` over the window, a term of order ``h`` against the increments' ``sqrt(L h)``).
+
+    :param mask: ``(B, L)`` 1.0 for valid steps; each row is a run of ones then zeros
+    :param n_samples: steps ``m`` to draw per window, ``1 <= m < L - 1`` (a window with fewer later steps
+        keeps all of them, with weight 1)
+    :return: ``(B, m)`` step indices in ``1 .. L-1`` and ``(B, m)`` weights, 0 for a drawn step past the window's end
+    """
+    later_mask = mask[:, 1:]
+    # random keys, the steps past the end last: the m smallest keys are a uniform draw of the valid steps
+    keys = th.rand(later_mask.shape, device=mask.device) + 2.0 * (later_mask < 0.5)
+    steps = keys.topk(n_samples, dim=1, largest=False).indices
+    n_later = later_mask.sum(dim=1, keepdim=True)
+    weights = later_mask.gather(1, steps) * n_later / th.clamp(n_later, max=n_samples).clamp(min=1.0)
+    return steps + 1, weights
+
+
 def tail_martingale_targets(
     reward_rates: th.Tensor,
     advantage_rates: th.Tensor,

@@ -21,6 +21,7 @@ from stable_baselines3.td3.policies import Actor
 from sb3_ct.common.buffers import WindowSamples
 from sb3_ct.common.martingale import (
     restrict_advantage_gradient,
+    sample_later_steps,
     tail_martingale_targets,
     windowed_martingale_target,
 )
@@ -96,6 +97,12 @@ class CTDDPG(ContinuousTimeAlgorithm):
         biased where the diffusion depends on the action, and unstable in our runs when window lengths
         vary) or ``"tail"`` (every step's test function against the increments after it, over the
         tail sub-windows of each window: unbiased, see docs/ctddpg.md)
+    :param later_step_samples: with ``"window_start"``, how many of a window's later steps (after its start)
+        have their advantage rate evaluated for the target: drawn uniformly without replacement for each
+        window, weighted ``(n - 1) / m`` so that the target stays an unbiased estimate of the full window's
+        (the gradient too: the draw is independent of the data). ``None`` evaluates every step. The later
+        steps are most of a gradient step's rows (the actor and two advantage evaluations each), so a small
+        number makes the step cheaper at the cost of some variance in the target
     :param critic_warmup_steps: gradient steps that train the critic alone before the actor's first
         step. Until the advantage network's action slope is fitted it is noise, and an actor that
         follows it can drive its tanh into saturation, where it stays (see docs/results.md)
@@ -149,6 +156,7 @@ class CTDDPG(ContinuousTimeAlgorithm):
         discount_rate: float = 0.8,
         terminal_weight: float = 0.002,
         advantage_gradient: str = "window_start",
+        later_step_samples: int | None = None,
         critic_warmup_steps: int = DEFAULT_CRITIC_WARMUP_STEPS,
         policy_delay: int = 1,
         pre_tanh_penalty: float = DEFAULT_PRE_TANH_PENALTY,
@@ -198,6 +206,17 @@ class CTDDPG(ContinuousTimeAlgorithm):
         if not (exploration_std is None or (isinstance(exploration_std, (int, float)) and exploration_std > 0)):
             raise ValueError(f"exploration_std must be a number > 0, or None for the default, got {exploration_std!r}.")
         self.exploration_std = exploration_std
+        if later_step_samples is not None:
+            if not (isinstance(later_step_samples, int) and later_step_samples >= 1):
+                raise ValueError(
+                    f"later_step_samples must be an int >= 1, or None for every step, got {later_step_samples!r}."
+                )
+            if advantage_gradient != "window_start":
+                raise ValueError(
+                    f"later_step_samples needs advantage_gradient='window_start' (the later steps' rates enter its "
+                    f"target as values); with {advantage_gradient!r} every step carries a gradient: pass None."
+                )
+        self.later_step_samples = later_step_samples
         self.action_noise = self._make_action_noise(action_noise)
         if _init_setup_model:
             self._setup_model()
@@ -241,6 +260,21 @@ class CTDDPG(ContinuousTimeAlgorithm):
         :param start_policy_actions: ``mu_phi`` at the window starts, already computed for the actor step
         """
         batch, length = windows.mask.shape
+        samples = self.later_step_samples
+        if self.advantage_gradient == "window_start" and samples is not None and length - 1 > samples:
+            start_rates = self._recentred_advantage_rates(
+                windows.observations[:, 0], windows.actions[:, 0], start_policy_actions.detach()
+            )
+            with th.no_grad():
+                steps, weights = sample_later_steps(windows.mask, samples)
+                rows = th.arange(batch, device=steps.device)[:, None]
+                later_obs = windows.observations[rows, steps].reshape(batch * samples, *windows.observations.shape[2:])
+                later_rates = self._recentred_advantage_rates(
+                    later_obs, windows.actions[rows, steps].reshape(batch * samples, -1), self.actor(later_obs)
+                )
+                later = th.zeros(batch, length, device=steps.device, dtype=later_rates.dtype)
+                later.scatter_(1, steps, later_rates.reshape(batch, samples) * weights)
+            return th.cat([start_rates[:, None], later[:, 1:]], dim=1)
         if self.advantage_gradient == "window_start" and length > 1:
             start_rates = self._recentred_advantage_rates(
                 windows.observations[:, 0], windows.actions[:, 0], start_policy_actions.detach()

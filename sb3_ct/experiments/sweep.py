@@ -24,7 +24,8 @@ A sweep file::
 with the paper's actor (``critic_warmup_steps=0, pre_tanh_penalty=0``), ``ctddpg_no_penalty`` with
 the critic warm-up alone, ``ctddpg_no_warmup`` with the pre-tanh penalty alone, and ``ctddpg_tail``
 with ``advantage_gradient="tail"``, ``ctddpg_step_window`` with the paper's windows of 2-10 steps at every ``h``
-(where the entry has a window in seconds, as Pendulum's ``window_time=(0.02, 0.1)``).
+(where the entry has a window in seconds, as Pendulum's ``window_time=(0.02, 0.1)``), ``ctddpg_later_1`` and
+``ctddpg_later_2`` with ``later_step_samples`` of 1 and 2.
 ``--only FIELD=VALUES`` runs a part of a sweep (a later run of the whole sweep skips what that part
 wrote), and ``--resume-from TABLE`` counts the cells of a saved ``results.csv`` as done. Each cell
 (task, h, sigma, algorithm, seed) trains with the hyperparameters of ``zoo_configs/<algo>.yml`` for its
@@ -75,6 +76,8 @@ PACKAGE_ALGORITHMS = (
     "ctddpg_no_warmup",
     "ctddpg_tail",
     "ctddpg_step_window",
+    "ctddpg_later_1",
+    "ctddpg_later_2",
     "dau",
     "ctspg",
     "ctspg_window",
@@ -98,6 +101,9 @@ VARIANTS: dict[str, tuple[str, Callable[[SweepSpec], dict[str, Any]]]] = {
     "ctddpg_tail": ("ctddpg", lambda spec: {"advantage_gradient": "tail"}),  # tail sub-window estimator
     # the paper's windows of 2-10 steps at every h, in place of an entry's window in seconds
     "ctddpg_step_window": ("ctddpg", lambda spec: {"window_time": None, "window_length": (2, 10)}),
+    # the target's later steps evaluated on a uniform draw of 1 or 2 per window (unbiased, cheaper)
+    "ctddpg_later_1": ("ctddpg", lambda spec: {"later_step_samples": 1}),
+    "ctddpg_later_2": ("ctddpg", lambda spec: {"later_step_samples": 2}),
 }
 SWEEP_KEYS = {
     "tasks",
