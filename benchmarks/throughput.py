@@ -5,8 +5,8 @@ Throughput of CT-DDPG against SB3's DDPG, measured side by side in one process.
 
 Prints:
 - env steps per second while collecting (policy inference + env step + buffer write), both algorithms;
-- seconds per gradient step at batch 256 (CT-DDPG with L drawn from [2, 10], each advantage estimator),
-  and its ratio to DDPG's;
+- seconds per gradient step at batch 256 (CT-DDPG with L drawn from [2, 10], each advantage estimator, and the
+  default ``"window_start"`` also with every later step of the window evaluated), and its ratio to DDPG's;
 - milliseconds to sample 256 windows of 10 from a SequenceReplayBuffer of 1M transitions;
 - path-steps per second of LQVecEnv with N = 256 paths at h = 1e-5.
 
@@ -42,16 +42,21 @@ def median_time(function, repeats: int) -> float:
 
 
 def make_models(env_id: str, hidden: int, fill_steps: int):
-    """SB3's DDPG and CT-DDPG with each of its advantage estimators (``advantage_gradient``), same networks."""
+    """
+    SB3's DDPG and CT-DDPG with each of its advantage estimators (``advantage_gradient``), same networks; the
+    default ``"window_start"`` (2 later steps drawn per window) also with every later step evaluated.
+    """
     common = dict(batch_size=256, learning_starts=fill_steps + 1, seed=0, buffer_size=100_000)
+    settings = {estimator: dict(advantage_gradient=estimator) for estimator in ADVANTAGE_GRADIENTS}
+    settings["window_start, every step"] = dict(advantage_gradient="window_start", later_step_samples=None)
     models = {}
-    for estimator in ADVANTAGE_GRADIENTS:
-        models[f"CTDDPG {estimator}"] = CTDDPG(
+    for name, estimator_settings in settings.items():
+        models[f"CTDDPG {name}"] = CTDDPG(
             "MlpPolicy",
             env_id,
             policy_kwargs=dict(net_arch=[hidden, hidden]),
             window_length=(2, 10),
-            advantage_gradient=estimator,
+            **estimator_settings,
             **common,
         )
     n_actions = models["CTDDPG window_start"].get_env().action_space.shape[0]
@@ -80,10 +85,10 @@ def benchmark_algorithms(env_id: str, hidden: int, fill_steps: int, gradient_ste
             step_time[name].append(median_time(lambda m=model: m.train(gradient_steps=gradient_steps, batch_size=256), 1))
     per_step = {name: statistics.median(times) / gradient_steps for name, times in step_time.items()}
     print(f"\n== {env_id}, hidden {hidden}, batch 256, CT-DDPG L ~ U[2, 10], torch threads {th.get_num_threads()} ==")
-    print(f"{'':22s}{'env steps/s':>14s}{'ms / gradient step':>22s}{'x DDPG':>10s}")
+    print(f"{'':32s}{'env steps/s':>14s}{'ms / gradient step':>22s}{'x DDPG':>10s}")
     for name in models:
         ratio = per_step[name] / per_step["DDPG"]
-        print(f"{name:22s}{collect_rate[name]:14.0f}{per_step[name] * 1e3:22.2f}{ratio:10.2f}")
+        print(f"{name:32s}{collect_rate[name]:14.0f}{per_step[name] * 1e3:22.2f}{ratio:10.2f}")
     print("target: the default estimator (window_start) <= 3x DDPG's gradient step (stretch 2.5x)")
 
 

@@ -78,11 +78,13 @@ def test_value_gradient_with_a_fixed_window_and_the_target_synced():
     with th.no_grad():  # a lagged target that differs from the online network
         model.value_target.theta.copy_(th.tensor([0.5, 0.3, 0.1]))
     lagged = model.value_target
-    np.random.seed(1)  # the buffer samples with numpy's global generator, as SB3's
+    np.random.seed(1)  # the buffer samples with numpy's global generator, as SB3's ...
+    th.manual_seed(1)  # ... and the target's later steps are drawn with torch's
     gradients = value_gradient_samples(model, 3, 64, window_length=4, synced_target=True)
     assert model.value_target is lagged and th.equal(lagged.theta, th.tensor([0.5, 0.3, 0.1]))
     # the same windows again, by hand: L = 4 and V_theta (not the lagged target) at the window end
     np.random.seed(1)
+    th.manual_seed(1)
     for gradient in gradients:
         _, windows, _ = model._sample_windows_and_terminals(64, 4)
         assert windows.mask.shape[1] == 4

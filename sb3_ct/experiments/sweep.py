@@ -25,7 +25,8 @@ with the paper's actor (``critic_warmup_steps=0, pre_tanh_penalty=0``), ``ctddpg
 the critic warm-up alone, ``ctddpg_no_warmup`` with the pre-tanh penalty alone, and ``ctddpg_tail``
 with ``advantage_gradient="tail"``, ``ctddpg_step_window`` with the paper's windows of 2-10 steps at every ``h``
 (where the entry has a window in seconds, as Pendulum's ``window_time=(0.02, 0.1)``), ``ctddpg_later_1`` and
-``ctddpg_later_2`` with ``later_step_samples`` of 1 and 2.
+``ctddpg_later_2`` with ``later_step_samples`` of 1 and 2 (2 is the default), ``ctddpg_all_later_steps`` with every
+later step of the window evaluated (``None``, as CT-DDPG did before the option).
 ``--only FIELD=VALUES`` runs a part of a sweep (a later run of the whole sweep skips what that part
 wrote), and ``--resume-from TABLE`` counts the cells of a saved ``results.csv`` as done. Each cell
 (task, h, sigma, algorithm, seed) trains with the hyperparameters of ``zoo_configs/<algo>.yml`` for its
@@ -78,6 +79,7 @@ PACKAGE_ALGORITHMS = (
     "ctddpg_step_window",
     "ctddpg_later_1",
     "ctddpg_later_2",
+    "ctddpg_all_later_steps",
     "dau",
     "ctspg",
     "ctspg_window",
@@ -101,9 +103,10 @@ VARIANTS: dict[str, tuple[str, Callable[[SweepSpec], dict[str, Any]]]] = {
     "ctddpg_tail": ("ctddpg", lambda spec: {"advantage_gradient": "tail"}),  # tail sub-window estimator
     # the paper's windows of 2-10 steps at every h, in place of an entry's window in seconds
     "ctddpg_step_window": ("ctddpg", lambda spec: {"window_time": None, "window_length": (2, 10)}),
-    # the target's later steps evaluated on a uniform draw of 1 or 2 per window (unbiased, cheaper)
+    # the target's later steps evaluated on a uniform draw of 1 or 2 per window (2: the default), or all of them
     "ctddpg_later_1": ("ctddpg", lambda spec: {"later_step_samples": 1}),
     "ctddpg_later_2": ("ctddpg", lambda spec: {"later_step_samples": 2}),
+    "ctddpg_all_later_steps": ("ctddpg", lambda spec: {"later_step_samples": None}),
 }
 SWEEP_KEYS = {
     "tasks",
