@@ -56,10 +56,9 @@ def linear_decay(progress_remaining: float) -> float:
 VARIANTS: dict[str, tuple[type, str, dict[str, Any]]] = {
     "ctddpg": (CTDDPG, "ctddpg", {}),
     "ctddpg_no_warmup": (CTDDPG, "ctddpg", dict(critic_warmup_steps=0)),
-    # the target's later steps evaluated on a uniform draw of 2 per window, weighted to stay unbiased (the
-    # default), and on every later step (the default before)
+    # the target's later steps evaluated on a uniform draw of 2 per window, weighted to stay unbiased (Pendulum's
+    # entry; the LQ entries evaluate every step)
     "ctddpg_later_2": (CTDDPG, "ctddpg", dict(later_step_samples=2)),
-    "ctddpg_all_later_steps": (CTDDPG, "ctddpg", dict(later_step_samples=None)),
     "ctddpg_tail": (CTDDPG, "ctddpg", dict(advantage_gradient="tail")),
     # the paper's full gradient: every step's test function, biased where the diffusion depends on the action
     "ctddpg_window": (CTDDPG, "ctddpg", dict(advantage_gradient="window")),

@@ -8,7 +8,9 @@ learning rate 3e-3, ``terminal_weight = 1``, ``advantage_gradient`` as given, ``
 longer, with the gain recorded every ``--log-every`` vector steps: does it settle within 5 % of 2.5?
 ``--action-noise ou`` explores with CT-DDPG's Ornstein-Uhlenbeck process in physical time (``--exploration-std``
 its stationary std, default 0.39 in the scaled action space) in place of i.i.d. Gaussian noise of 0.1;
-``--final-learning-rate`` decays the learning rate linearly to it over the run.
+``--final-learning-rate`` decays the learning rate linearly to it over the run; ``--later-step-samples`` has the
+``"window_start"`` target evaluate that many of a window's later steps (CT-DDPG's default is 2; the runs in
+``docs/figures/model_aware_gain.csv`` evaluate every one, this script's default).
 """
 
 from __future__ import annotations
@@ -62,6 +64,7 @@ def run(seed: int, args: argparse.Namespace) -> list[dict]:
         learning_rate=LinearSchedule(args.learning_rate, args.final_learning_rate, 1.0),
         window_length=args.window_length,
         advantage_gradient=args.advantage_gradient,
+        later_step_samples=args.later_step_samples,
         discount_rate=problem.beta,
         terminal_weight=1.0,
         learning_starts=100 * N_PATHS,
@@ -73,6 +76,7 @@ def run(seed: int, args: argparse.Namespace) -> list[dict]:
     settings = dict(
         advantage_gradient=args.advantage_gradient,
         window_length=args.window_length,
+        later_step_samples=args.later_step_samples,
         action_noise=args.action_noise,
         exploration_std=effective_exploration_std(args),
         learning_rate=args.learning_rate,
@@ -91,6 +95,12 @@ def main() -> None:
     parser.add_argument("--log-every", type=int, default=2000)
     parser.add_argument("--window-length", type=int, default=100)
     parser.add_argument("--advantage-gradient", default="window", choices=["window", "window_start", "tail"])
+    parser.add_argument(
+        "--later-step-samples",
+        type=int,
+        default=None,
+        help="with window_start: later steps of a window the target evaluates (default: every one, as the table's runs)",
+    )
     parser.add_argument("--action-noise", default="default", choices=["default", "ou"])
     parser.add_argument("--exploration-std", type=float, default=None, help="default: 0.1 (Gaussian), 0.39 (OU)")
     parser.add_argument("--learning-rate", type=float, default=3e-3)

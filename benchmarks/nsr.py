@@ -79,7 +79,11 @@ def estimators(h: float) -> dict[str, int]:
 
 def snapshot_nsr(seed: int, args: argparse.Namespace) -> list[dict]:
     """Train at ``--train-h``, then measure every estimator at every ``h`` on each frozen snapshot."""
-    kwargs = dict(learning_rate=3e-3, batch_size=256, policy_kwargs=dict(net_arch=[64, 64]), seed=seed)
+    # every later step of a window evaluated (the paper's estimator, and how docs/results.md's figures were made):
+    # the default draw of two would add its own variance to the ratio
+    kwargs = dict(
+        learning_rate=3e-3, batch_size=256, policy_kwargs=dict(net_arch=[64, 64]), later_step_samples=None, seed=seed
+    )
     train_h = args.train_h
     model = CTDDPG(
         "MlpPolicy",
@@ -136,9 +140,9 @@ def train_one(name: str, h: float, args: argparse.Namespace) -> pd.DataFrame:
     if name == "DAU":
         model: CTDDPG = DAU("MlpPolicy", env, **common)
     elif name == "CT-DDPG, L~U[2,10]":
-        model = CTDDPG("MlpPolicy", env, window_length=(2, 10), **common)
-    else:
-        model = CTDDPG("MlpPolicy", env, window_time=args.window_time, **common)
+        model = CTDDPG("MlpPolicy", env, window_length=(2, 10), later_step_samples=None, **common)
+    else:  # every later step evaluated, as in snapshot mode
+        model = CTDDPG("MlpPolicy", env, window_time=args.window_time, later_step_samples=None, **common)
     vector_steps_per_estimate = max(1, round(args.estimates_every / h))
     callback = GradientNoiseRatioCallback(log_freq=vector_steps_per_estimate, n_batches=16)
     start = time.perf_counter()

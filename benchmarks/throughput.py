@@ -6,7 +6,7 @@ Throughput of CT-DDPG against SB3's DDPG, measured side by side in one process.
 Prints:
 - env steps per second while collecting (policy inference + env step + buffer write), both algorithms;
 - seconds per gradient step at batch 256 (CT-DDPG with L drawn from [2, 10], each advantage estimator, and the
-  default ``"window_start"`` also with every later step of the window evaluated), and its ratio to DDPG's;
+  default ``"window_start"`` also with 2 of each window's later steps drawn for its target), and its ratio to DDPG's;
 - milliseconds to sample 256 windows of 10 from a SequenceReplayBuffer of 1M transitions;
 - path-steps per second of LQVecEnv with N = 256 paths at h = 1e-5.
 
@@ -44,11 +44,11 @@ def median_time(function, repeats: int) -> float:
 def make_models(env_id: str, hidden: int, fill_steps: int):
     """
     SB3's DDPG and CT-DDPG with each of its advantage estimators (``advantage_gradient``), same networks; the
-    default ``"window_start"`` (2 later steps drawn per window) also with every later step evaluated.
+    default ``"window_start"`` also with 2 of a window's later steps drawn for its target (Pendulum's entry).
     """
     common = dict(batch_size=256, learning_starts=fill_steps + 1, seed=0, buffer_size=100_000)
     settings = {estimator: dict(advantage_gradient=estimator) for estimator in ADVANTAGE_GRADIENTS}
-    settings["window_start, every step"] = dict(advantage_gradient="window_start", later_step_samples=None)
+    settings["window_start, 2 later steps"] = dict(advantage_gradient="window_start", later_step_samples=2)
     models = {}
     for name, estimator_settings in settings.items():
         models[f"CTDDPG {name}"] = CTDDPG(

@@ -161,12 +161,9 @@ def test_later_step_samples_errors_say_what_to_do():
     from sb3_ct import CTDDPG
 
     env = make_vec_env("sb3_ct/ModelAgnosticLQ-v0", n_envs=1, env_kwargs=dict(h=0.05))
-    for bad in (0, 1.5, True, "all"):
-        with pytest.raises(ValueError, match="later_step_samples must be an int >= 1, 'auto' or None"):
+    for bad in (0, 1.5, True, "auto"):
+        with pytest.raises(ValueError, match="later_step_samples must be an int >= 1, or None"):
             CTDDPG("MlpPolicy", env, later_step_samples=bad)
-    with pytest.raises(ValueError, match=r"needs advantage_gradient='window_start'.*pass 'auto' or None"):
+    with pytest.raises(ValueError, match=r"needs advantage_gradient='window_start'.*pass None"):
         CTDDPG("MlpPolicy", env, advantage_gradient="window", later_step_samples=1)
-    # "auto" draws 2 where the later steps are values, and evaluates every step where they carry gradients
-    assert CTDDPG("MlpPolicy", env).later_step_samples == 2
-    for estimator in ("window", "tail"):
-        assert CTDDPG("MlpPolicy", env, advantage_gradient=estimator).later_step_samples is None
+    assert CTDDPG("MlpPolicy", env).later_step_samples is None  # every step unless asked

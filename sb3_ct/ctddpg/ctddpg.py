@@ -39,8 +39,6 @@ OU_THETA = 7.5
 OU_SIGMA = 1.5
 DEFAULT_CRITIC_WARMUP_STEPS = 500
 DEFAULT_PRE_TANH_PENALTY = 1e-3
-# with "window_start", the later steps of a window whose advantage rate the target evaluates (docs/results.md)
-DEFAULT_LATER_STEP_SAMPLES = 2
 # a scaled action beyond this is counted as at the bound (tanh' < 0.02)
 SATURATION_THRESHOLD = 0.99
 
@@ -100,13 +98,13 @@ class CTDDPG(ContinuousTimeAlgorithm):
         vary) or ``"tail"`` (every step's test function against the increments after it, over the
         tail sub-windows of each window: unbiased, see docs/ctddpg.md)
     :param later_step_samples: with ``"window_start"``, how many of a window's later steps (after its start)
-        have their advantage rate evaluated for the target: drawn uniformly without replacement for each
-        window and weighted ``(n - 1) / m``, so that the target stays an unbiased estimate of the full
-        window's (and the gradient too: the draw is independent of the data). The later steps are most of a
-        gradient step's rows (the actor and two advantage evaluations each), so a draw makes the step cheaper
-        at the cost of some variance in the target. ``"auto"``: 2 with ``"window_start"`` (as good as every
-        step on Pendulum and the LQ problems, docs/results.md), every step with the other estimators, whose
-        later steps carry gradients; ``None``: every step
+        have their advantage rate evaluated for the target, ``None`` (default) for every step. The steps are
+        drawn uniformly without replacement for each window and weighted ``(n - 1) / m``, so that the target
+        stays an unbiased estimate of the full window's (the gradient too: the draw is independent of the
+        data). The later steps are most of a gradient step's rows (the actor and two advantage evaluations
+        each), so a draw makes the step cheaper at the cost of some variance in the target: Pendulum's entry in
+        ``zoo_configs/`` uses 2 (it learns as with every step), the LQ entries evaluate every step (with 2 the
+        model-agnostic problem's gap to the optimum grew from 0.0002 to 0.005-0.017, docs/results.md)
     :param critic_warmup_steps: gradient steps that train the critic alone before the actor's first
         step. Until the advantage network's action slope is fitted it is noise, and an actor that
         follows it can drive its tanh into saturation, where it stays (see docs/results.md)
@@ -160,7 +158,7 @@ class CTDDPG(ContinuousTimeAlgorithm):
         discount_rate: float = 0.8,
         terminal_weight: float = 0.002,
         advantage_gradient: str = "window_start",
-        later_step_samples: int | str | None = "auto",
+        later_step_samples: int | None = None,
         critic_warmup_steps: int = DEFAULT_CRITIC_WARMUP_STEPS,
         policy_delay: int = 1,
         pre_tanh_penalty: float = DEFAULT_PRE_TANH_PENALTY,
@@ -210,26 +208,21 @@ class CTDDPG(ContinuousTimeAlgorithm):
         if not (exploration_std is None or (isinstance(exploration_std, (int, float)) and exploration_std > 0)):
             raise ValueError(f"exploration_std must be a number > 0, or None for the default, got {exploration_std!r}.")
         self.exploration_std = exploration_std
-        self.later_step_samples = self._resolve_later_step_samples(later_step_samples, advantage_gradient)
+        self.later_step_samples = self._check_later_step_samples(later_step_samples, advantage_gradient)
         self.action_noise = self._make_action_noise(action_noise)
         if _init_setup_model:
             self._setup_model()
 
     @staticmethod
-    def _resolve_later_step_samples(later_step_samples: int | str | None, advantage_gradient: str) -> int | None:
-        if later_step_samples == "auto":
-            return DEFAULT_LATER_STEP_SAMPLES if advantage_gradient == "window_start" else None
+    def _check_later_step_samples(later_step_samples: int | None, advantage_gradient: str) -> int | None:
         if later_step_samples is None:
             return None
         if isinstance(later_step_samples, bool) or not (isinstance(later_step_samples, int) and later_step_samples >= 1):
-            raise ValueError(
-                f"later_step_samples must be an int >= 1, 'auto' or None (every step), got {later_step_samples!r}."
-            )
+            raise ValueError(f"later_step_samples must be an int >= 1, or None for every step, got {later_step_samples!r}.")
         if advantage_gradient != "window_start":
             raise ValueError(
                 f"later_step_samples={later_step_samples} needs advantage_gradient='window_start' (the later steps' "
-                f"rates enter its target as values); with {advantage_gradient!r} every step carries a gradient: "
-                "pass 'auto' or None."
+                f"rates enter its target as values); with {advantage_gradient!r} every step carries a gradient: pass None."
             )
         return later_step_samples
 

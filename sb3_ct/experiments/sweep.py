@@ -25,8 +25,8 @@ with the paper's actor (``critic_warmup_steps=0, pre_tanh_penalty=0``), ``ctddpg
 the critic warm-up alone, ``ctddpg_no_warmup`` with the pre-tanh penalty alone, and ``ctddpg_tail``
 with ``advantage_gradient="tail"``, ``ctddpg_step_window`` with the paper's windows of 2-10 steps at every ``h``
 (where the entry has a window in seconds, as Pendulum's ``window_time=(0.02, 0.1)``), ``ctddpg_later_1`` and
-``ctddpg_later_2`` with ``later_step_samples`` of 1 and 2 (2 is the default), ``ctddpg_all_later_steps`` with every
-later step of the window evaluated (``None``, as CT-DDPG did before the option).
+``ctddpg_later_2`` with ``later_step_samples`` of 1 and 2 (2 is Pendulum's entry), ``ctddpg_all_later_steps`` with
+every later step of the window evaluated (``None``, CT-DDPG's default).
 ``--only FIELD=VALUES`` runs a part of a sweep (a later run of the whole sweep skips what that part
 wrote), and ``--resume-from TABLE`` counts the cells of a saved ``results.csv`` as done. Each cell
 (task, h, sigma, algorithm, seed) trains with the hyperparameters of ``zoo_configs/<algo>.yml`` for its
@@ -100,10 +100,11 @@ VARIANTS: dict[str, tuple[str, Callable[[SweepSpec], dict[str, Any]]]] = {
     "ctddpg_paper": ("ctddpg", lambda spec: {"critic_warmup_steps": 0, "pre_tanh_penalty": 0.0}),
     "ctddpg_no_penalty": ("ctddpg", lambda spec: {"pre_tanh_penalty": 0.0}),  # the critic warm-up alone
     "ctddpg_no_warmup": ("ctddpg", lambda spec: {"critic_warmup_steps": 0}),  # the pre-tanh penalty alone
-    "ctddpg_tail": ("ctddpg", lambda spec: {"advantage_gradient": "tail"}),  # tail sub-window estimator
+    # tail sub-window estimator: every later step carries a gradient, so every one is evaluated
+    "ctddpg_tail": ("ctddpg", lambda spec: {"advantage_gradient": "tail", "later_step_samples": None}),
     # the paper's windows of 2-10 steps at every h, in place of an entry's window in seconds
     "ctddpg_step_window": ("ctddpg", lambda spec: {"window_time": None, "window_length": (2, 10)}),
-    # the target's later steps evaluated on a uniform draw of 1 or 2 per window (2: the default), or all of them
+    # the target's later steps evaluated on a uniform draw of 1 or 2 per window (2: Pendulum's entry), or all of them
     "ctddpg_later_1": ("ctddpg", lambda spec: {"later_step_samples": 1}),
     "ctddpg_later_2": ("ctddpg", lambda spec: {"later_step_samples": 2}),
     "ctddpg_all_later_steps": ("ctddpg", lambda spec: {"later_step_samples": None}),

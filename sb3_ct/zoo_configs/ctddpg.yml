@@ -37,6 +37,9 @@ sb3_ct/Pendulum-v1:
   # windows of 0.02-0.1 s at every h (the paper's 2-10 steps at h = 0.01): with 2-10 steps CT-DDPG did not reach
   # -5.0 at h = 0.002 on any of 8 seeds, with 0.02-0.1 s it learned on 10 of 10 (docs/results.md)
   window_time: [0.02, 0.1]
+  # the target evaluates 2 of a window's later steps (drawn, weighted to stay unbiased) in place of all of them:
+  # the same learning on 30 of 30 runs at h = 0.05 / 0.01 / 0.002, a cheaper gradient step (docs/results.md)
+  later_step_samples: 2
   noise_type: 'normal'
   noise_std: 0.1
 
