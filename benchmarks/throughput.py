@@ -47,6 +47,9 @@ def make_models(env_id: str, hidden: int, fill_steps: int):
     default ``"window_start"`` also with 2 of a window's later steps drawn for its target (Pendulum's entry).
     """
     common = dict(batch_size=256, learning_starts=fill_steps + 1, seed=0, buffer_size=100_000)
+    # no critic warm-up: every timed step has its actor step, as after the first 500 of a run (with the
+    # warm-up the few hundred steps timed here were all critic-only, about two thirds of the cost)
+    ct_common = dict(common, critic_warmup_steps=0)
     settings = {estimator: dict(advantage_gradient=estimator) for estimator in ADVANTAGE_GRADIENTS}
     settings["window_start, 2 later steps"] = dict(advantage_gradient="window_start", later_step_samples=2)
     models = {}
@@ -57,7 +60,7 @@ def make_models(env_id: str, hidden: int, fill_steps: int):
             policy_kwargs=dict(net_arch=[hidden, hidden]),
             window_length=(2, 10),
             **estimator_settings,
-            **common,
+            **ct_common,
         )
     n_actions = models["CTDDPG window_start"].get_env().action_space.shape[0]
     models["DDPG"] = DDPG(
@@ -85,10 +88,10 @@ def benchmark_algorithms(env_id: str, hidden: int, fill_steps: int, gradient_ste
             step_time[name].append(median_time(lambda m=model: m.train(gradient_steps=gradient_steps, batch_size=256), 1))
     per_step = {name: statistics.median(times) / gradient_steps for name, times in step_time.items()}
     print(f"\n== {env_id}, hidden {hidden}, batch 256, CT-DDPG L ~ U[2, 10], torch threads {th.get_num_threads()} ==")
-    print(f"{'':32s}{'env steps/s':>14s}{'ms / gradient step':>22s}{'x DDPG':>10s}")
+    print(f"{'':36s}{'env steps/s':>14s}{'ms / gradient step':>22s}{'x DDPG':>10s}")
     for name in models:
         ratio = per_step[name] / per_step["DDPG"]
-        print(f"{name:32s}{collect_rate[name]:14.0f}{per_step[name] * 1e3:22.2f}{ratio:10.2f}")
+        print(f"{name:36s}{collect_rate[name]:14.0f}{per_step[name] * 1e3:22.2f}{ratio:10.2f}")
     print("target: the default estimator (window_start) <= 3x DDPG's gradient step (stretch 2.5x)")
 
 
