@@ -66,8 +66,8 @@ def sample_later_steps(mask: th.Tensor, n_samples: int) -> tuple[th.Tensor, th.T
     grows (by the spread of ``q`` over the window, a term of order ``h`` against the increments' ``sqrt(L h)``).
 
     :param mask: ``(B, L)`` 1.0 for valid steps; each row is a run of ones then zeros
-    :param n_samples: steps ``m`` to draw per window, ``1 <= m < L - 1`` (a window with fewer later steps
-        keeps all of them, with weight 1)
+    :param n_samples: steps ``m >= 1`` to draw per window, at most ``L - 1`` (a window with no more than ``m``
+        later steps keeps all of them, with weight 1)
     :return: ``(B, m)`` step indices in ``1 .. L-1`` and ``(B, m)`` weights, 0 for a drawn step past the window's end
     """
     later_mask = mask[:, 1:]

@@ -259,37 +259,20 @@ class CTDDPG(ContinuousTimeAlgorithm):
         the policy output detached.
 
         Only the steps whose ``q`` carries a gradient go through autograd: with ``"window_start"`` the window
-        starts (``2 B`` rows of the advantage network), the later steps in one pass without gradient.
+        starts (``2 B`` rows of the advantage network), the later steps (all, or a weighted draw of
+        ``later_step_samples`` per window) in one pass without gradient.
 
         :param windows: the sampled windows
         :param start_policy_actions: ``mu_phi`` at the window starts, already computed for the actor step
         """
         batch, length = windows.mask.shape
-        samples = self.later_step_samples
-        if self.advantage_gradient == "window_start" and samples is not None and length - 1 > samples:
-            start_rates = self._recentred_advantage_rates(
-                windows.observations[:, 0], windows.actions[:, 0], start_policy_actions.detach()
-            )
-            with th.no_grad():
-                steps, weights = sample_later_steps(windows.mask, samples)
-                rows = th.arange(batch, device=steps.device)[:, None]
-                later_obs = windows.observations[rows, steps].reshape(batch * samples, *windows.observations.shape[2:])
-                later_rates = self._recentred_advantage_rates(
-                    later_obs, windows.actions[rows, steps].reshape(batch * samples, -1), self.actor(later_obs)
-                )
-                later = th.zeros(batch, length, device=steps.device, dtype=later_rates.dtype)
-                later.scatter_(1, steps, later_rates.reshape(batch, samples) * weights)
-            return th.cat([start_rates[:, None], later[:, 1:]], dim=1)
         if self.advantage_gradient == "window_start" and length > 1:
             start_rates = self._recentred_advantage_rates(
                 windows.observations[:, 0], windows.actions[:, 0], start_policy_actions.detach()
             )
             with th.no_grad():
-                later_obs = windows.observations[:, 1:].reshape(batch * (length - 1), *windows.observations.shape[2:])
-                later_rates = self._recentred_advantage_rates(
-                    later_obs, windows.actions[:, 1:].reshape(batch * (length - 1), -1), self.actor(later_obs)
-                )
-            return th.cat([start_rates[:, None], later_rates.reshape(batch, length - 1)], dim=1)
+                later_rates = self._later_advantage_rates(windows)
+            return th.cat([start_rates[:, None], later_rates], dim=1)
         obs = windows.observations.reshape(batch * length, *windows.observations.shape[2:])
         policy_actions = start_policy_actions.detach()
         if length > 1:
@@ -301,6 +284,28 @@ class CTDDPG(ContinuousTimeAlgorithm):
         return self._recentred_advantage_rates(obs, windows.actions.reshape(batch * length, -1), policy_actions).reshape(
             batch, length
         )
+
+    def _later_advantage_rates(self, windows: WindowSamples) -> th.Tensor:
+        """
+        ``(B, L - 1)`` advantage rates of the later steps for the ``"window_start"`` target: of every step, or,
+        with ``later_step_samples = m``, of ``m`` drawn steps per window weighted ``(n - 1) / m`` (0 elsewhere),
+        whose discounted sum is an unbiased estimate of the full one (:func:`sample_later_steps`).
+        """
+        batch, length = windows.mask.shape
+        obs_shape = windows.observations.shape[2:]
+        samples = self.later_step_samples
+        if samples is None or length - 1 <= samples:
+            later_obs = windows.observations[:, 1:].reshape(batch * (length - 1), *obs_shape)
+            later_actions = windows.actions[:, 1:].reshape(batch * (length - 1), -1)
+            return self._recentred_advantage_rates(later_obs, later_actions, self.actor(later_obs)).reshape(batch, -1)
+        steps, weights = sample_later_steps(windows.mask, samples)
+        rows = th.arange(batch, device=steps.device)[:, None]
+        drawn_obs = windows.observations[rows, steps].reshape(batch * samples, *obs_shape)
+        drawn_actions = windows.actions[rows, steps].reshape(batch * samples, -1)
+        drawn_rates = self._recentred_advantage_rates(drawn_obs, drawn_actions, self.actor(drawn_obs))
+        rates = th.zeros(batch, length, device=steps.device, dtype=drawn_rates.dtype)
+        rates.scatter_(1, steps, drawn_rates.reshape(batch, samples) * weights)
+        return rates[:, 1:]
 
     def _recentred_advantage_rates(self, obs: th.Tensor, actions: th.Tensor, policy_actions: th.Tensor) -> th.Tensor:
         """``qbar(x, a) - qbar(x, mu(x))`` for ``(N, ...)`` rows, both evaluations in one batched pass."""
