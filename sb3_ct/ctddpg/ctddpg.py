@@ -104,7 +104,7 @@ class CTDDPG(ContinuousTimeAlgorithm):
         data). The later steps are most of a gradient step's rows (the actor and two advantage evaluations
         each), so a draw makes the step cheaper at the cost of some variance in the target: Pendulum's entry in
         ``zoo_configs/`` uses 2 (it learns as with every step), the LQ entries evaluate every step (with 2 the
-        model-agnostic problem's gap to the optimum grew from 0.0002 to 0.005-0.017, docs/results.md)
+        model-agnostic problem's gap to the optimum grew from 0.0002-0.003 to 0.003-0.017, docs/results.md)
     :param critic_warmup_steps: gradient steps that train the critic alone before the actor's first
         step. Until the advantage network's action slope is fitted it is noise, and an actor that
         follows it can drive its tanh into saturation, where it stays (see docs/results.md)
