@@ -137,6 +137,8 @@ def test_step_size_hyperparams_and_tasks_without_a_noise_level():
             assert hyperparams["gradient_steps"] == 2
     with pytest.raises(ValueError, match=r"\['x0.5'\].*not in step_sizes"):
         SweepSpec.from_dict({**SPEC, "step_size_hyperparams": {"x0.5": {"train_freq": 5}}})
+    # a factor's float rounding does not make a new h: "x0.2" of Pendulum's 0.05 s is the 0.01 s of older tables
+    assert {cell.h for cell in pendulum_cells} == {0.05, 0.01}
 
 
 def test_plots_from_a_results_table(tmp_path):

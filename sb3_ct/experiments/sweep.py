@@ -249,7 +249,9 @@ def resolve_step_size(task: str, step_size: float | str, source: str) -> float:
         if step_size == "native":
             return native
         if step_size.startswith("x"):
-            return native * float(step_size[1:])
+            # to 12 significant digits: 0.05 * 0.2 is 0.010000000000000002 in floats, which would put the cells
+            # of "x0.2" and of 0.01 s under different h in a results table
+            return float(f"{native * float(step_size[1:]):.12g}")
         raise ValueError(f"Step size {step_size!r} in {source}: use seconds, 'native' or 'x<factor>' such as 'x0.2'.")
     if not step_size > 0:
         raise ValueError(f"Step size {step_size!r} in {source} must be positive.")
