@@ -9,8 +9,8 @@ longer, with the gain recorded every ``--log-every`` vector steps: does it settl
 ``--action-noise ou`` explores with CT-DDPG's Ornstein-Uhlenbeck process in physical time (``--exploration-std``
 its stationary std, default 0.39 in the scaled action space) in place of i.i.d. Gaussian noise of 0.1;
 ``--final-learning-rate`` decays the learning rate linearly to it over the run; ``--later-step-samples`` has the
-``"window_start"`` target evaluate that many of a window's later steps (CT-DDPG's default is 2; the runs in
-``docs/figures/model_aware_gain.csv`` evaluate every one, this script's default).
+``"window_start"`` target evaluate that many of a window's later steps (default: every one, as CT-DDPG's default
+and the runs in ``docs/figures/model_aware_gain.csv``; Pendulum's zoo entry draws 2).
 """
 
 from __future__ import annotations

@@ -79,8 +79,8 @@ def estimators(h: float) -> dict[str, int]:
 
 def snapshot_nsr(seed: int, args: argparse.Namespace) -> list[dict]:
     """Train at ``--train-h``, then measure every estimator at every ``h`` on each frozen snapshot."""
-    # every later step of a window evaluated (the paper's estimator, and how docs/results.md's figures were made):
-    # the default draw of two would add its own variance to the ratio
+    # every later step of a window evaluated, pinned (CT-DDPG's default, the paper's estimator, and how
+    # docs/results.md's figures were made): a draw, as Pendulum's zoo entry has, adds its own variance to the ratio
     kwargs = dict(
         learning_rate=3e-3, batch_size=256, policy_kwargs=dict(net_arch=[64, 64]), later_step_samples=None, seed=seed
     )

@@ -141,7 +141,8 @@ def test_ctddpg_target_with_later_step_draws_averages_to_the_full_target():
     start_actions = model.actor(windows.observations[:, 0])
     model.later_step_samples = None
     full = model.martingale_target(windows, start_actions)
-    (full_gradient,) = th.autograd.grad(full.sum(), [model.critic.advantage.parameters().__next__()])
+    first_layer = next(model.critic.advantage.parameters())
+    (full_gradient,) = th.autograd.grad(full.sum(), [first_layer])
     model.later_step_samples = 2
     draws = th.stack([model.martingale_target(windows, start_actions).detach() for _ in range(3000)])
     assert not th.allclose(draws[0], draws[1])  # the draws differ ...
@@ -149,9 +150,7 @@ def test_ctddpg_target_with_later_step_draws_averages_to_the_full_target():
     # (n - 1) / m miss it by 1.4e-2)
     th.testing.assert_close(draws.mean(dim=0), full.detach(), atol=1.5e-3, rtol=0.0)
     # the window start's rate carries the same gradient as with every step evaluated
-    (drawn_gradient,) = th.autograd.grad(
-        model.martingale_target(windows, start_actions).sum(), [model.critic.advantage.parameters().__next__()]
-    )
+    (drawn_gradient,) = th.autograd.grad(model.martingale_target(windows, start_actions).sum(), [first_layer])
     th.testing.assert_close(drawn_gradient, full_gradient)
 
 
