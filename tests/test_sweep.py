@@ -3,6 +3,7 @@
 from pathlib import Path
 
 import gymnasium as gym
+import numpy as np
 import pandas as pd
 import pytest
 import yaml
@@ -319,3 +320,51 @@ def test_a_cell_whose_settings_changed_runs_again(tmp_path, capsys):
     assert cell_file.stat().st_mtime_ns != first
     assert "1 rerun because their settings changed" in capsys.readouterr().out
     assert pd.read_csv(cell_file)["settings"].nunique() == 1
+
+
+def test_paired_difference_subtracts_the_baseline_seed_by_seed():
+    from sb3_ct.experiments.plotting import paired_difference, paired_difference_markdown
+
+    rows = []
+    # seeds differ by 2 (their initial states), ctddpg is 0.1 above ddpg_nstep on seeds 0 and 1 and 0.1 below on
+    # seed 2, which ddpg_nstep alone ran twice (seed 3 is unpaired)
+    finals = {"ddpg_nstep": {0: -4.0, 1: -6.0, 2: -8.0, 3: -5.0}, "ctddpg": {0: -3.9, 1: -5.9, 2: -8.1}}
+    for algorithm, seeds in finals.items():
+        for seed, value in seeds.items():
+            for episode in range(1, 6):
+                rows.append(
+                    dict(algorithm=algorithm, task="t", h=0.1, sigma=0.0, seed=seed, episode=episode,
+                         env_steps=100 * episode, wall_seconds=episode, integral_return=value)
+                )  # fmt: skip
+    table = pd.DataFrame(rows)
+    row = paired_difference(table, "ddpg_nstep").iloc[0]
+    assert row.algorithm == "ctddpg" and row.n == 3 and row.wins == 2
+    assert row["mean"] == pytest.approx(0.1 / 3) and row["min"] == pytest.approx(-0.1) and row["max"] == pytest.approx(0.1)
+    assert row["sem"] == pytest.approx(np.std([0.1, 0.1, -0.1], ddof=1) / np.sqrt(3))
+    # the spread over seeds (2) hides what the pairing shows
+    assert "| t | 0.1 | 0 | ctddpg | 3 | +0.033 ± 0.067 | -0.100 | +0.100 | 2/3 |" in paired_difference_markdown(
+        table, "ddpg_nstep"
+    )
+    with pytest.raises(ValueError, match="baseline 'sac'"):
+        paired_difference(table, "sac")
+
+
+def test_plot_keeps_the_chosen_algorithms_with_distinct_colours(tmp_path):
+    from sb3_ct.experiments.plotting import algorithm_colours, main, select_algorithms
+
+    colours = algorithm_colours([f"a{i}" for i in range(13)])
+    assert len(set(colours.values())) == 13
+    rows = [
+        dict(algorithm=algorithm, task="t", h=0.1, sigma=0.0, seed=0, episode=episode, env_steps=10 * episode,
+             wall_seconds=episode, integral_return=float(episode))
+        for algorithm in ("ctddpg", "ddpg", "sac") for episode in range(1, 4)
+    ]  # fmt: skip
+    table = pd.DataFrame(rows)
+    assert set(select_algorithms(table, ["ctddpg", "sac"])["algorithm"]) == {"ctddpg", "sac"}
+    with pytest.raises(ValueError, match="dau"):
+        select_algorithms(table, ["dau"])
+    path = tmp_path / "results.csv"
+    table.to_csv(path, index=False)
+    main([str(path), "--algorithms", "ctddpg", "ddpg", "--baseline", "ddpg"])
+    assert "sac" not in (tmp_path / "figures" / "summary.md").read_text()
+    assert "| t | 0.1 | 0 | ctddpg | 1 | +0.000 ± — |" in (tmp_path / "figures" / "paired.md").read_text()

@@ -12,13 +12,20 @@ Figures of the paper from result tables (matplotlib).
   return over its last training episodes, one table per task (``summary.md`` beside the figures);
 - :func:`robustness` and :func:`robustness_markdown` (with ``--threshold``): per algorithm and cell, the
   share of seeds whose final return reaches a threshold, and the experience and wall time until the
-  moving average of the training returns first reaches it (``robustness.md``).
+  moving average of the training returns first reaches it (``robustness.md``);
+- :func:`paired_difference` and :func:`paired_difference_markdown` (with ``--baseline``): per algorithm and
+  cell, the mean over seeds of its final return minus a baseline's on the same seed (``paired.md``). Runs
+  of one seed share the env's seeds (initial states, noise), which move the final return of every
+  algorithm alike, so the per-seed difference separates algorithms that the spread over seeds hides.
+
+``--algorithms`` keeps only the named algorithms (a figure of a few of a large sweep's variants).
 """
 
 from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -57,6 +64,32 @@ def _band(ax, frame: pd.DataFrame, x: str, label: str, smoothing: int, colour: s
     ax.fill_between(frame[x], mean - std, mean + std, color=line.get_color(), alpha=0.2, lw=0)
 
 
+def algorithm_colours(algorithms: list[str]) -> dict[str, Any]:
+    """
+    A distinct colour per algorithm: matplotlib's default cycle for up to 10, ``tab20`` for up to 20
+    (beyond that colours repeat).
+    """
+    if len(algorithms) <= 10:
+        return {algorithm: f"C{i}" for i, algorithm in enumerate(algorithms)}
+    palette = _pyplot().get_cmap("tab20").colors
+    return {algorithm: palette[i % len(palette)] for i, algorithm in enumerate(algorithms)}
+
+
+def select_algorithms(table: pd.DataFrame, algorithms: list[str] | None) -> pd.DataFrame:
+    """
+    The rows of ``table`` of the given algorithms (all rows if ``None``).
+
+    :raises ValueError: if an algorithm is not in the table
+    """
+    if algorithms is None:
+        return table
+    available = sorted(table["algorithm"].unique())
+    missing = [algorithm for algorithm in algorithms if algorithm not in available]
+    if missing:
+        raise ValueError(f"No rows of the algorithm(s) {missing} in the table; it has {available}.")
+    return table[table["algorithm"].isin(algorithms)]
+
+
 def plot_sweep(table: pd.DataFrame, path: str | Path, value: str = "integral_return", smoothing: int | None = None) -> Path:
     """
     The paper's grid: a panel per task x (h, sigma), mean ``value`` against episodes, std band over seeds.
@@ -75,7 +108,7 @@ def plot_sweep(table: pd.DataFrame, path: str | Path, value: str = "integral_ret
     panels = statistics[CELL_KEYS].drop_duplicates().sort_values(CELL_KEYS, ascending=[True, False, True]).to_numpy().tolist()
     # one colour per algorithm in every panel, also where a panel lacks some algorithms
     algorithms = sorted(statistics["algorithm"].unique())
-    colours = {algorithm: f"C{i % 10}" for i, algorithm in enumerate(algorithms)}
+    colours = algorithm_colours(algorithms)
     columns = min(len(panels), 4)
     rows = int(np.ceil(len(panels) / columns))
     fig, axes = plt.subplots(rows, columns, figsize=(4.2 * columns, 3.2 * rows), squeeze=False)
@@ -303,6 +336,59 @@ def robustness_markdown(
     return "\n".join(lines) + "\n"
 
 
+def paired_difference(
+    table: pd.DataFrame, baseline: str, value: str = "integral_return", fraction: float = 0.2
+) -> pd.DataFrame:
+    """
+    Each algorithm's final performance (as :func:`final_performance`) minus the baseline's on the same
+    seed, over the seeds that both ran, per cell.
+
+    :param table: a sweep's tidy table
+    :param baseline: the algorithm subtracted
+    :param value: the column to summarize
+    :param fraction: the share of each run's episodes (the last ones) that is averaged
+    :return: one row per algorithm (other than the baseline) and cell: ``n`` (paired seeds), ``mean``
+        difference, its standard error ``sem`` (``std / sqrt(n)``, NaN for one seed), ``min`` and ``max``
+        difference and ``wins`` (seeds where the algorithm's final performance is at least the baseline's)
+    :raises ValueError: if the baseline is not in the table
+    """
+    if baseline not in set(table["algorithm"]):
+        raise ValueError(f"The baseline {baseline!r} has no rows in the table; it has {sorted(table['algorithm'].unique())}.")
+    final = final_per_seed(table, value, fraction).rename("final").reset_index()
+    reference = final[final["algorithm"] == baseline].drop(columns="algorithm").rename(columns={"final": "baseline"})
+    paired = final[final["algorithm"] != baseline].merge(reference, on=[*CELL_KEYS, "seed"])
+    paired["difference"] = paired["final"] - paired["baseline"]
+    grouped = paired.groupby(["algorithm", *CELL_KEYS])["difference"]
+    summary = grouped.agg(n="count", mean="mean", std="std", min="min", max="max")
+    summary["sem"] = summary.pop("std") / np.sqrt(summary["n"])
+    summary["wins"] = paired.assign(win=paired["difference"] >= 0).groupby(["algorithm", *CELL_KEYS])["win"].sum()
+    return summary.reset_index()[["algorithm", *CELL_KEYS, "n", "mean", "sem", "min", "max", "wins"]]
+
+
+def paired_difference_markdown(
+    table: pd.DataFrame, baseline: str, value: str = "integral_return", fraction: float = 0.2
+) -> str:
+    """:func:`paired_difference` as one Markdown table, cells in rows, the native (largest) ``h`` first."""
+    summary = paired_difference(table, baseline, value, fraction).sort_values(
+        ["task", "h", "sigma", "mean"], ascending=[True, False, True, False]
+    )
+    lines = [
+        f"Final {value.replace('_', ' ')} (mean over the last {fraction:.0%} of training episodes) minus "
+        f"{baseline}'s on the same seed: mean ± standard error over the seeds both ran, the range, and the "
+        f"seeds where the algorithm is at least {baseline}.",
+        "",
+        f"| task | h | sigma | algorithm | seeds | difference to {baseline} | min | max | at least {baseline} |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for row in summary.itertuples(index=False):
+        sem = "—" if np.isnan(row.sem) else f"{row.sem:.3f}"
+        lines.append(
+            f"| {row.task.split('/')[-1]} | {row.h:g} | {row.sigma:g} | {row.algorithm} | {row.n} "
+            f"| {row.mean:+.3f} ± {sem} | {row.min:+.3f} | {row.max:+.3f} | {row.wins}/{row.n} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("results", type=Path, help="a sweep's results.csv")
@@ -312,8 +398,12 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--threshold", type=float, default=None, help="also write robustness.md: success rate and time to this return"
     )
+    parser.add_argument(
+        "--baseline", default=None, help="also write paired.md: each algorithm's final return minus this one's, seed by seed"
+    )
+    parser.add_argument("--algorithms", nargs="+", default=None, help="keep only these algorithms (default: all)")
     args = parser.parse_args(argv)
-    table = pd.read_csv(args.results)
+    table = select_algorithms(pd.read_csv(args.results), args.algorithms)
     output = args.output or args.results.parent / "figures"
     path = plot_sweep(table, output / f"sweep_{args.value}.png", value=args.value)
     summary = final_performance_markdown(table, args.value, args.fraction)
@@ -325,6 +415,11 @@ def main(argv: list[str] | None = None) -> None:
         (output / "robustness.md").write_text(report)
         print(report)
         print(f"Wrote {output / 'robustness.md'}")
+    if args.baseline is not None:
+        report = paired_difference_markdown(table, args.baseline, args.value, args.fraction)
+        (output / "paired.md").write_text(report)
+        print(report)
+        print(f"Wrote {output / 'paired.md'}")
 
 
 if __name__ == "__main__":
