@@ -10,7 +10,8 @@ longer, with the gain recorded every ``--log-every`` vector steps: does it settl
 its stationary std, default 0.39 in the scaled action space) in place of i.i.d. Gaussian noise of 0.1;
 ``--final-learning-rate`` decays the learning rate linearly to it over the run; ``--later-step-samples`` has the
 ``"window_start"`` target evaluate that many of a window's later steps (default: every one, as CT-DDPG's default
-and the runs in ``docs/figures/model_aware_gain.csv``; Pendulum's zoo entry draws 2).
+and the runs in ``docs/figures/model_aware_gain.csv``; Pendulum's zoo entry draws 2); ``--buffer-size`` sets the
+replay buffer's capacity (SB3's 1M transitions hold the last 62 episodes of the 16 paths at ``h = 1e-3``).
 """
 
 from __future__ import annotations
@@ -71,6 +72,7 @@ def run(seed: int, args: argparse.Namespace) -> list[dict]:
         action_noise=args.action_noise,
         exploration_std=args.exploration_std,
         policy_kwargs=dict(target=MODEL_AWARE["w"]),
+        buffer_size=args.buffer_size,
         seed=seed,
     )
     settings = dict(
@@ -81,6 +83,7 @@ def run(seed: int, args: argparse.Namespace) -> list[dict]:
         exploration_std=effective_exploration_std(args),
         learning_rate=args.learning_rate,
         final_learning_rate=args.final_learning_rate,
+        buffer_size=args.buffer_size,
     )
     log = GainLog(args.log_every, seed, args.h, settings)
     model.learn(args.vector_steps * N_PATHS, callback=log)
@@ -105,6 +108,12 @@ def main() -> None:
     parser.add_argument("--exploration-std", type=float, default=None, help="default: 0.1 (Gaussian), 0.39 (OU)")
     parser.add_argument("--learning-rate", type=float, default=3e-3)
     parser.add_argument("--final-learning-rate", type=float, default=None, help="default: constant learning rate")
+    parser.add_argument(
+        "--buffer-size",
+        type=int,
+        default=1_000_000,
+        help="replay buffer capacity in transitions (default SB3's 1M: the last 62 episodes of 16 paths at h = 1e-3)",
+    )
     parser.add_argument("--output", type=Path, default=None)
     args = parser.parse_args()
     if args.final_learning_rate is None:
