@@ -54,7 +54,9 @@ def critic_probes(model: CTDDPG, obs: np.ndarray, actions: np.ndarray, bound: fl
 def diagnose(model: CTDDPG, problem_name: str, h: float, n_paths: int = 4096) -> dict[str, np.ndarray]:
     """Per time bin, the quantities of the module docstring (averaged over the bin's steps and the paths)."""
     _, coefficients = PROBLEMS[problem_name]
-    env = LQVecEnv(num_envs=n_paths, h=h, seed=777, **coefficients)
+    # the time features the model was trained with, told apart by their number: (x, cos, sin, 1 - t/T) or (x, 1 - t/T)
+    time_features = {4: "sinusoid+fraction", 2: "fraction"}[model.observation_space.shape[0]]
+    env = LQVecEnv(num_envs=n_paths, h=h, seed=777, time_features=time_features, **coefficients)
     problem, bound = env.problem, env.action_bound
     keys = ("gap", "abs_error", "error", "abs_critic_error", "critic_error", "tracking", "curvature", "true_curvature")
     sums = {key: np.zeros(N_BINS) for key in (*keys, "value_vs_optimal")}

@@ -87,6 +87,11 @@ VARIANTS: dict[str, tuple[type, str, dict[str, Any]]] = {
     # the start's perturbation, so the window carries more information on the advantage's action slope
     "ctddpg_ou": (CTDDPG, "ctddpg", dict(action_noise="ou")),
     "ctddpg_ou_0.1": (CTDDPG, "ctddpg", dict(action_noise="ou", exploration_std=0.1)),
+    # time observed as the remaining fraction 1 - t/T alone, without the paper's sinusoid (an env kwarg)
+    # (sb3_ct/LQ-v0's entry since 2026-12-15; the model-agnostic entry keeps the paper's sinusoid as well)
+    "ctddpg_fraction": (CTDDPG, "ctddpg", dict(env_kwargs=dict(time_features="fraction"))),
+    # the paper's sinusoid and the remaining fraction: the LQ entries' time features before
+    "ctddpg_sinusoid": (CTDDPG, "ctddpg", dict(env_kwargs=dict(time_features="sinusoid+fraction"))),
     "dau": (DAU, "dau", {}),
     "dau_relu": (DAU, "dau", dict(RELU_ENTRY)),
     "dau_batch_1024": (DAU, "dau", dict(batch_size=1024)),
@@ -118,14 +123,14 @@ def zoo_entry(config: str, env_id: str) -> dict[str, Any]:
     return hyperparams
 
 
-def policy_errors(model: Any, problem: LQProblem, h: float) -> dict[str, float]:
+def policy_errors(model: Any, problem: LQProblem, h: float, time_features: str = "sinusoid+fraction") -> dict[str, float]:
     """
     Mean absolute action error and share of wrong signs (where ``|a*| > 0.1``) on a grid of ``t`` in
     ``[0, T)`` and ``x`` in ``[-0.5, 1.5]``.
     """
     times = np.linspace(0.0, problem.T - h, 6)
     states = np.linspace(-0.5, 1.5, 9)
-    env = LQVecEnv(num_envs=1, h=h, **{key: getattr(problem, key) for key in PROBLEM_KEYS})
+    env = LQVecEnv(num_envs=1, h=h, time_features=time_features, **{key: getattr(problem, key) for key in PROBLEM_KEYS})
     errors, wrong_sign = [], []
     for t in times:
         env._k = round(t / h)
@@ -159,7 +164,8 @@ def run(
     n_envs = int(hyperparams.pop("n_envs"))
     policy = hyperparams.pop("policy")
     hyperparams["discount_rate"] = coefficients["beta"]  # the problem's discount: J* is defined with it
-    env_kwargs = dict(h=h, **({} if problem_name == "model_agnostic" else coefficients))
+    variant_env_kwargs = hyperparams.pop("env_kwargs", {})
+    env_kwargs = dict(h=h, **({} if problem_name == "model_agnostic" else coefficients), **variant_env_kwargs)
     env = make_vec_env(env_id, n_envs=n_envs, seed=seed, env_kwargs=env_kwargs)
     model = algorithm(policy, env, seed=seed, **hyperparams)
     start = time.time()
@@ -169,6 +175,7 @@ def run(
         model.save(save_dir / f"{problem_name}_h{h:g}_{variant}_s{seed}.zip")
     problem = env.get_attr("problem")[0]
     paths = {key: getattr(problem, key) for key in PROBLEM_KEYS}
+    paths["time_features"] = env.get_attr("time_feature_kind")[0]
     scores = [
         evaluate_integral_return(
             policy, LQVecEnv(num_envs=n_eval_paths, h=h, seed=777, **paths), n_eval_paths, discount_rate=problem.beta
@@ -187,7 +194,7 @@ def run(
         optimal_on_paths=optimal,
         j_star=problem.optimal_value(),
         seconds=seconds,
-        **policy_errors(model, problem, h),
+        **policy_errors(model, problem, h, paths["time_features"]),
     )
 
 

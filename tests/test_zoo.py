@@ -61,6 +61,26 @@ def test_env_kwargs_reach_the_env(tmp_path):
     assert dict(saved_args)["env_kwargs"] == {"h": 0.01, "sigma": 1.0}
 
 
+def test_env_kwargs_merge_with_the_entrys(tmp_path):
+    # CT-DDPG's sb3_ct/LQ-v0 entry observes time as the remaining fraction (env_kwargs: time_features); a problem's
+    # coefficients from --env-kwargs keep it (rl_zoo3 alone would replace the entry's env_kwargs), and the eval env
+    # is built with the same kwargs (else its observations would not fit the policy)
+    args = ["--algo", "ctddpg", "--env", "sb3_ct/LQ-v0", "-n", "200", "-f", "logs", *FAST[:-2]]
+    args += ["--eval-freq", "100", "--eval-episodes", "1", "--env-kwargs", "h:0.1", "G:2.0"]
+    result = run("sb3_ct.zoo.train", *args, cwd=tmp_path)
+    assert result.returncode == 0, result.stderr[-3000:]
+    run_dir = tmp_path / "logs" / "ctddpg" / "sb3_ct-LQ-v0_1"
+    model = CTDDPG.load(run_dir / "sb3_ct-LQ-v0.zip", buffer_size=1)
+    assert model.observation_space.shape == (2,)  # (x, 1 - t/T)
+    config = dict(yaml.unsafe_load((run_dir / "sb3_ct-LQ-v0" / "config.yml").read_text()))
+    assert config["env_kwargs"] == {"time_features": "fraction", "h": 0.1, "G": 2.0}
+    # --env-kwargs win key by key
+    result = run("sb3_ct.zoo.train", *args, "time_features:'sinusoid+fraction'", cwd=tmp_path)
+    assert result.returncode == 0, result.stderr[-3000:]
+    model = CTDDPG.load(tmp_path / "logs" / "ctddpg" / "sb3_ct-LQ-v0_2" / "sb3_ct-LQ-v0.zip", buffer_size=1)
+    assert model.observation_space.shape == (4,)
+
+
 def test_two_trial_optimization_and_loading_trial_zero(tmp_path):
     storage = tmp_path / "study.log"
     tune = ["--algo", "ctddpg", "--env", ENV, "-n", "300", "-f", "logs", *FAST[:-2], "-optimize", "--n-trials", "2"]

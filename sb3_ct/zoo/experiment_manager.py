@@ -165,10 +165,18 @@ class ContinuousTimeExperimentManager(ExperimentManager):
     def read_hyperparameters(self) -> tuple[dict[str, Any], dict[str, Any]]:
         self._check_config_has_entry()
         trial_id, self.trial_id = self.trial_id, None  # the trial is applied below (rl_zoo3 skips trial 0)
+        # rl_zoo3 replaces an entry's env_kwargs by --env-kwargs as a whole (an LQ problem's coefficients would drop
+        # the entry's time_features); here they are merged, --env-kwargs winning key by key
+        command_line_env_kwargs, self.env_kwargs = self.env_kwargs, {}
         try:
             hyperparams, _ = super().read_hyperparameters()
         finally:
             self.trial_id = trial_id
+            self.env_kwargs = command_line_env_kwargs
+        if "env_kwargs" in hyperparams:
+            hyperparams["env_kwargs"] = {**hyperparams["env_kwargs"], **command_line_env_kwargs}
+            if self._eval_env_kwargs_args is None:  # the eval env is the training env (rl_zoo3's default)
+                self.eval_env_kwargs = hyperparams["env_kwargs"]
         if trial_id is not None:
             hyperparams.update(keep_entry_policy_kwargs(hyperparams, self._trial_hyperparameters(trial_id, hyperparams)))
             hyperparams.update(self.custom_hyperparams or {})
@@ -364,7 +372,8 @@ def experiment_manager(
     :param n_timesteps: the training budget in env steps (replaces the entry's ``n_timesteps``)
     :param seed: the seed of the env and the model
     :param hyperparams: overrides of the entry, as ``--hyperparams`` gives them
-    :param env_kwargs: the env's kwargs, as ``--env-kwargs`` gives them (they replace the entry's ``env_kwargs``)
+    :param env_kwargs: the env's kwargs, as ``--env-kwargs`` gives them (merged over the entry's ``env_kwargs``,
+        these winning key by key)
     :param verbose: the model's verbosity
     """
     import argparse

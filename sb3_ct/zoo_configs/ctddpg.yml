@@ -119,6 +119,11 @@ sb3_ct/LQ-v0:
   window_length: [2, 10]
   noise_type: 'normal'
   noise_std: 0.1
+  # time observed as the remaining fraction 1 - t/T alone, not with the paper's sinusoid as well: general_2's gap to
+  # J* -0.053 -> -0.022 (mean of 3 seeds, every seed closer), general_1's -0.012 -> -0.008 (docs/results.md);
+  # merged with --env-kwargs (the problem's coefficients), which win key by key
+  env_kwargs:
+    time_features: 'fraction'
 
 sb3_ct/ModelAgnosticLQ-v0:
   n_timesteps: !!float 3e4
