@@ -311,13 +311,16 @@ def robustness(
     ).reset_index()
 
 
+def _cells_in_rows(summary: pd.DataFrame) -> pd.DataFrame:
+    """A per-cell summary in the Markdown tables' order: by task, the native (largest) ``h`` first, the best mean first."""
+    return summary.sort_values(["task", "h", "sigma", "mean"], ascending=[True, False, True, False])
+
+
 def robustness_markdown(
     table: pd.DataFrame, threshold: float, value: str = "integral_return", fraction: float = 0.2, smoothing: int = 10
 ) -> str:
     """:func:`robustness` as one Markdown table, cells in rows, the native (largest) ``h`` first."""
-    summary = robustness(table, threshold, value, fraction, smoothing).sort_values(
-        ["task", "h", "sigma", "mean"], ascending=[True, False, True, False]
-    )
+    summary = _cells_in_rows(robustness(table, threshold, value, fraction, smoothing))
     lines = [
         f"Success: final {value.replace('_', ' ')} (mean over the last {fraction:.0%} of training episodes) "
         f">= {threshold:g}. Time to {threshold:g}: median over the seeds that reach it of where the moving "
@@ -369,9 +372,7 @@ def paired_difference_markdown(
     table: pd.DataFrame, baseline: str, value: str = "integral_return", fraction: float = 0.2
 ) -> str:
     """:func:`paired_difference` as one Markdown table, cells in rows, the native (largest) ``h`` first."""
-    summary = paired_difference(table, baseline, value, fraction).sort_values(
-        ["task", "h", "sigma", "mean"], ascending=[True, False, True, False]
-    )
+    summary = _cells_in_rows(paired_difference(table, baseline, value, fraction))
     lines = [
         f"Final {value.replace('_', ' ')} (mean over the last {fraction:.0%} of training episodes) minus "
         f"{baseline}'s on the same seed: mean ± standard error over the seeds both ran, the range, and the "
