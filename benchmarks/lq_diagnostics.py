@@ -30,6 +30,7 @@ from lq_robustness import PROBLEMS
 
 from sb3_ct import CTDDPG, DAU
 from sb3_ct.envs import LQVecEnv
+from sb3_ct.envs.wrappers import time_feature_size
 
 N_BINS = 10
 N_PROBED = 256  # paths whose critic is probed at every step
@@ -55,7 +56,8 @@ def diagnose(model: CTDDPG, problem_name: str, h: float, n_paths: int = 4096) ->
     """Per time bin, the quantities of the module docstring (averaged over the bin's steps and the paths)."""
     _, coefficients = PROBLEMS[problem_name]
     # the time features the model was trained with, told apart by their number: (x, cos, sin, 1 - t/T) or (x, 1 - t/T)
-    time_features = {4: "sinusoid+fraction", 2: "fraction"}[model.observation_space.shape[0]]
+    n_features = model.observation_space.shape[0] - 1
+    time_features = next(kind for kind in ("sinusoid+fraction", "fraction") if time_feature_size(kind) == n_features)
     env = LQVecEnv(num_envs=n_paths, h=h, seed=777, time_features=time_features, **coefficients)
     problem, bound = env.problem, env.action_bound
     keys = ("gap", "abs_error", "error", "abs_critic_error", "critic_error", "tracking", "curvature", "true_curvature")

@@ -123,7 +123,7 @@ def zoo_entry(config: str, env_id: str) -> dict[str, Any]:
     return hyperparams
 
 
-def policy_errors(model: Any, problem: LQProblem, h: float, time_features: str = "sinusoid+fraction") -> dict[str, float]:
+def policy_errors(model: Any, problem: LQProblem, h: float, time_features: str) -> dict[str, float]:
     """
     Mean absolute action error and share of wrong signs (where ``|a*| > 0.1``) on a grid of ``t`` in
     ``[0, T)`` and ``x`` in ``[-0.5, 1.5]``.

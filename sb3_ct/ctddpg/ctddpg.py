@@ -303,9 +303,9 @@ class CTDDPG(ContinuousTimeAlgorithm):
         drawn_obs = windows.observations[rows, steps].reshape(batch * samples, *obs_shape)
         drawn_actions = windows.actions[rows, steps].reshape(batch * samples, -1)
         drawn_rates = self._recentred_advantage_rates(drawn_obs, drawn_actions, self.actor(drawn_obs))
-        rates = th.zeros(batch, length, device=steps.device, dtype=drawn_rates.dtype)
-        rates.scatter_(1, steps, drawn_rates.reshape(batch, samples) * weights)
-        return rates[:, 1:]
+        rates = th.zeros(batch, length - 1, device=steps.device, dtype=drawn_rates.dtype)
+        rates.scatter_(1, steps - 1, drawn_rates.reshape(batch, samples) * weights)
+        return rates
 
     def _recentred_advantage_rates(self, obs: th.Tensor, actions: th.Tensor, policy_actions: th.Tensor) -> th.Tensor:
         """``qbar(x, a) - qbar(x, mu(x))`` for ``(N, ...)`` rows, both evaluations in one batched pass."""

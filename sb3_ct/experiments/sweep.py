@@ -367,8 +367,8 @@ def build_cell(cell: Cell, spec: SweepSpec, output: Path) -> tuple[BaseAlgorithm
 
     th.set_num_threads(1)
     config_name, overrides = cell_overrides(cell, spec)
-    _, hyperparams, n_envs = cell_hyperparameters(cell, spec)
-    env_kwargs: dict[str, Any] = {**hyperparams.get("env_kwargs", {}), "h": cell.h}
+    _, _, n_envs = cell_hyperparameters(cell, spec)
+    env_kwargs: dict[str, Any] = {"h": cell.h}  # merged over the entry's env_kwargs by the experiment manager
     if takes_noise_level(cell.task):
         env_kwargs.update(sigma=cell.sigma, noise_scaling=spec.noise_scaling)
     if cell.h > native_step_size(cell.task) and takes_keyword(cell.task, "allow_larger_step"):
