@@ -11,6 +11,10 @@ has a small standard error). ``gap`` is the learned policy's integral return min
 the Euler grid of ``h`` (0 is optimal). It also prints the policy's error on a grid of ``(t, x)``;
 ``--save-dir`` keeps the models for ``benchmarks/lq_diagnostics.py`` (where, in time, the gap is lost).
 
+``--eval-every N`` also scores the policy every ``N`` env steps during training (on ``--eval-paths`` paths, the
+same paths each time) and writes the gap along training to ``--trajectory-output``: whether a run is still
+closing in when its budget ends, or settled, or went wrong at some point.
+
 ``general_1`` and ``general_2`` are general LQ problems (every coefficient non-zero, a terminal payoff,
 ``general_1`` discounted) whose optimal gain and offset vary with time.
 """
@@ -27,6 +31,7 @@ import numpy as np
 import pandas as pd
 import torch as th
 import yaml
+from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.env_util import make_vec_env
 from torch import nn
 
@@ -34,7 +39,7 @@ from sb3_ct import CTDDPG, CTSPG, DAU
 from sb3_ct.common.evaluation import evaluate_integral_return
 from sb3_ct.envs import LQVecEnv
 from sb3_ct.envs.lq import MODEL_AGNOSTIC, LQProblem
-from sb3_ct.zoo.registration import default_config, parse_policy_kwargs
+from sb3_ct.zoo.registration import budget_in_steps, default_config, parse_policy_kwargs
 
 # (env ID of the zoo entry, problem coefficients); the optimal gain goes from -1.06 to -3.41 (general_1)
 # and from -2.69 to -1.92 (general_2) over [0, T]
@@ -52,7 +57,7 @@ def linear_decay(progress_remaining: float) -> float:
     return 1e-3 * progress_remaining
 
 
-# algorithm, zoo file, settings over the zoo entry
+# algorithm, zoo file, settings over the zoo entry (n_timesteps: the budget, in place of the entry's)
 VARIANTS: dict[str, tuple[type, str, dict[str, Any]]] = {
     "ctddpg": (CTDDPG, "ctddpg", {}),
     "ctddpg_no_warmup": (CTDDPG, "ctddpg", dict(critic_warmup_steps=0)),
@@ -92,6 +97,9 @@ VARIANTS: dict[str, tuple[type, str, dict[str, Any]]] = {
     "ctddpg_fraction": (CTDDPG, "ctddpg", dict(env_kwargs=dict(time_features="fraction"))),
     # the paper's sinusoid and the remaining fraction: the LQ entries' time features before
     "ctddpg_sinusoid": (CTDDPG, "ctddpg", dict(env_kwargs=dict(time_features="sinusoid+fraction"))),
+    # sb3_ct/LQ-v0's budget before 2026-12-17: 90k env steps at every h (a tenth of the experience at h = 1e-3), an
+    # update every step
+    "ctddpg_step_budget": (CTDDPG, "ctddpg", dict(n_timesteps=90_000, train_time=None)),
     "dau": (DAU, "dau", {}),
     "dau_relu": (DAU, "dau", dict(RELU_ENTRY)),
     "dau_batch_1024": (DAU, "dau", dict(batch_size=1024)),
@@ -112,9 +120,45 @@ class OptimalFeedback:
         return self.problem.optimal_action(t, obs[:, 0]).reshape(-1, 1), None
 
 
-def zoo_entry(config: str, env_id: str) -> dict[str, Any]:
+def optimality_gap(model: Any, problem: LQProblem, h: float, time_features: str, n_paths: int) -> tuple[float, float, float]:
+    """The deterministic policy's integral return minus ``a*``'s on the same ``n_paths`` paths; both returns."""
+    paths = {key: getattr(problem, key) for key in PROBLEM_KEYS}
+    learned, optimal = (
+        evaluate_integral_return(
+            policy,
+            LQVecEnv(num_envs=n_paths, h=h, seed=777, time_features=time_features, **paths),
+            n_paths,
+            discount_rate=problem.beta,
+        )[0]
+        for policy in (model, OptimalFeedback(problem))
+    )
+    return learned - optimal, learned, optimal
+
+
+class GapAlongTraining(BaseCallback):
+    """Score the policy against ``a*`` every ``eval_every`` env steps; the rows hold the gap and the policy's errors."""
+
+    def __init__(self, problem: LQProblem, h: float, time_features: str, eval_every: int, n_paths: int):
+        super().__init__()
+        self.problem, self.h, self.time_features = problem, h, time_features
+        self.eval_every, self.n_paths = eval_every, n_paths
+        self.rows: list[dict[str, float]] = []
+        self._next = eval_every
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps >= self._next:
+            self._next += self.eval_every
+            gap, _, _ = optimality_gap(self.model, self.problem, self.h, self.time_features, self.n_paths)
+            errors = policy_errors(self.model, self.problem, self.h, self.time_features)
+            self.rows.append(dict(timesteps=self.num_timesteps, gap=gap, **errors))
+            print(f"  {self.num_timesteps} steps: gap {gap:.4f}, wrong signs {errors['wrong_sign']:.3f}", flush=True)
+        return True
+
+
+def zoo_entry(config: str, env_id: str, h: float) -> dict[str, Any]:
+    """The entry's hyperparameters as the algorithm takes them, its budget in env steps at ``h``."""
     entries = yaml.safe_load(default_config(config).read_text())
-    hyperparams = dict(entries[env_id])
+    hyperparams = budget_in_steps(dict(entries[env_id]), h, f"{config}.yml")
     hyperparams["policy_kwargs"] = parse_policy_kwargs(hyperparams["policy_kwargs"])
     if isinstance(hyperparams.get("window_length"), list):
         hyperparams["window_length"] = tuple(hyperparams["window_length"])
@@ -155,10 +199,12 @@ def run(
     n_timesteps: int | None = None,
     n_eval_paths: int = 4096,
     save_dir: Path | None = None,
-) -> dict[str, Any]:
+    eval_every: int | None = None,
+    n_trajectory_paths: int = 1024,
+) -> tuple[dict[str, Any], list[dict[str, Any]]]:
     env_id, coefficients = PROBLEMS[problem_name]
     algorithm, config, settings = VARIANTS[variant]
-    hyperparams = {**zoo_entry(config, env_id), **settings}
+    hyperparams = {**zoo_entry(config, env_id, h), **settings}
     entry_timesteps = hyperparams.pop("n_timesteps")
     total = int(entry_timesteps if n_timesteps is None else n_timesteps)
     n_envs = int(hyperparams.pop("n_envs"))
@@ -168,34 +214,41 @@ def run(
     env_kwargs = dict(h=h, **({} if problem_name == "model_agnostic" else coefficients), **variant_env_kwargs)
     env = make_vec_env(env_id, n_envs=n_envs, seed=seed, env_kwargs=env_kwargs)
     model = algorithm(policy, env, seed=seed, **hyperparams)
+    problem = env.get_attr("problem")[0]
+    time_features = env.get_attr("time_feature_kind")[0]
+    trajectory = None if eval_every is None else GapAlongTraining(problem, h, time_features, eval_every, n_trajectory_paths)
     start = time.time()
-    model.learn(total)
+    model.learn(total, callback=trajectory)
     seconds = time.time() - start
     if save_dir is not None:  # for benchmarks/lq_diagnostics.py
         model.save(save_dir / f"{problem_name}_h{h:g}_{variant}_s{seed}.zip")
-    problem = env.get_attr("problem")[0]
-    paths = {key: getattr(problem, key) for key in PROBLEM_KEYS}
-    paths["time_features"] = env.get_attr("time_feature_kind")[0]
-    scores = [
-        evaluate_integral_return(
-            policy, LQVecEnv(num_envs=n_eval_paths, h=h, seed=777, **paths), n_eval_paths, discount_rate=problem.beta
-        )[0]
-        for policy in (model, OptimalFeedback(problem))
-    ]
-    learned, optimal = scores
+    gap, learned, optimal = optimality_gap(model, problem, h, time_features, n_eval_paths)
+    run_key = dict(problem=problem_name, h=h, variant=variant, seed=seed, n_timesteps=total)
+    trajectory_rows = [] if trajectory is None else [{**run_key, **row} for row in trajectory.rows]
     return dict(
         problem=problem_name,
         h=h,
         variant=variant,
         seed=seed,
         n_timesteps=total,
-        gap=learned - optimal,
+        gap=gap,
         learned=learned,
         optimal_on_paths=optimal,
         j_star=problem.optimal_value(),
         seconds=seconds,
-        **policy_errors(model, problem, h, paths["time_features"]),
-    )
+        **policy_errors(model, problem, h, time_features),
+    ), trajectory_rows
+
+
+def read_table(path: Path | None) -> pd.DataFrame:
+    return pd.read_csv(path) if path is not None and path.is_file() else pd.DataFrame()
+
+
+def write_table(table: pd.DataFrame, path: Path) -> None:
+    """Write through a temporary file, so that a run stopped while writing leaves the table whole."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    table.to_csv(f"{path}.{os.getpid()}.tmp", index=False)
+    os.replace(f"{path}.{os.getpid()}.tmp", path)
 
 
 def main() -> None:
@@ -207,25 +260,43 @@ def main() -> None:
     parser.add_argument("--n-timesteps", type=int, default=None, help="training steps (default: the zoo entry's)")
     parser.add_argument("--output", type=Path, default=None, help="a CSV table, appended to and resumed from")
     parser.add_argument("--save-dir", type=Path, default=None, help="save each trained model here (lq_diagnostics.py)")
+    parser.add_argument("--eval-every", type=int, default=None, help="also score the policy every N env steps")
+    parser.add_argument("--eval-paths", type=int, default=1024, help="paths per score along training")
+    parser.add_argument(
+        "--trajectory-output", type=Path, default=None, help="a CSV table of the gap along training (with --eval-every)"
+    )
     args = parser.parse_args()
+    if args.eval_every is not None and args.trajectory_output is None:
+        parser.error("--eval-every needs --trajectory-output, the table the gap along training goes to")
     th.set_num_threads(1)
-    done = pd.read_csv(args.output) if args.output is not None and args.output.is_file() else pd.DataFrame()
-    rows = done.to_dict("records")
+    rows = read_table(args.output).to_dict("records")
     for problem_name in args.problems:
         for h in args.h:
             for variant in args.variants:
                 for seed in args.seeds:
                     env_id, _ = PROBLEMS[problem_name]
-                    total = args.n_timesteps or int(zoo_entry(VARIANTS[variant][1], env_id)["n_timesteps"])
+                    _, config, settings = VARIANTS[variant]
+                    total = args.n_timesteps or int({**zoo_entry(config, env_id, h), **settings}["n_timesteps"])
                     key = (problem_name, h, variant, seed, total)
                     if any((r["problem"], r["h"], r["variant"], r["seed"], r["n_timesteps"]) == key for r in rows):
                         continue
-                    rows.append(run(problem_name, h, seed, variant, total, save_dir=args.save_dir))
-                    print({k: round(v, 4) if isinstance(v, float) else v for k, v in rows[-1].items()}, flush=True)
+                    row, trajectory = run(
+                        problem_name,
+                        h,
+                        seed,
+                        variant,
+                        total,
+                        save_dir=args.save_dir,
+                        eval_every=args.eval_every,
+                        n_trajectory_paths=args.eval_paths,
+                    )
+                    rows.append(row)
+                    print({k: round(v, 4) if isinstance(v, float) else v for k, v in row.items()}, flush=True)
                     if args.output is not None:
-                        args.output.parent.mkdir(parents=True, exist_ok=True)
-                        pd.DataFrame(rows).to_csv(f"{args.output}.{os.getpid()}.tmp", index=False)
-                        os.replace(f"{args.output}.{os.getpid()}.tmp", args.output)
+                        write_table(pd.DataFrame(rows), args.output)
+                    if trajectory:
+                        appended = read_table(args.trajectory_output).to_dict("records") + trajectory
+                        write_table(pd.DataFrame(appended), args.trajectory_output)
     table = pd.DataFrame(rows)
     summary = table.groupby(["problem", "h", "variant", "n_timesteps"])["gap"].agg(["mean", "min", "max", "count"])
     print(summary.to_string())

@@ -101,6 +101,26 @@ def test_window_time_range_is_in_physical_time(tiny_kwargs):
         CTDDPG("MlpPolicy", env, window_time=(0.1, 0.02), **tiny_kwargs)
 
 
+@pytest.mark.parametrize("algorithm", ALGORITHMS)
+def test_train_time_keeps_the_updates_per_second_of_experience(algorithm, tiny_kwargs):
+    updates = {}
+    for h in (0.01, 0.002):
+        env = make_vec_env("sb3_ct/Pendulum-v1", n_envs=1, env_kwargs=dict(h=h))
+        model = algorithm("MlpPolicy", env, train_time=0.01, gradient_steps=2, **tiny_kwargs)
+        assert model.train_freq.frequency == round(0.01 / h)
+        model.learn(tiny_kwargs["learning_starts"] + round(2.0 / h))  # 2 s of experience after learning_starts
+        updates[h] = model._n_updates
+    # one update of 2 gradient steps per 0.01 s at either h (the last rollout may end past learning_starts' step)
+    assert updates[0.01] == pytest.approx(400, abs=2)
+    assert updates[0.002] == pytest.approx(400, abs=2)
+    # at least one step between updates where train_time is shorter than h
+    model = algorithm("MlpPolicy", make_vec_env("sb3_ct/Pendulum-v1", env_kwargs=dict(h=0.05)), train_time=0.01, **tiny_kwargs)
+    assert model.train_freq.frequency == 1
+    for bad in (0, -0.1, float("nan")):
+        with pytest.raises(ValueError, match="train_time is the physical time"):
+            algorithm("MlpPolicy", env, train_time=bad, **tiny_kwargs)
+
+
 def test_integral_return_matches_the_env():
     # 4 steps of h=0.25 with constant reward rate -1 and terminal payoff -G (x_T - w)^2
     env = make_vec_env(

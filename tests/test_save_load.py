@@ -72,20 +72,23 @@ def pendulum(h: float, n_envs: int = 1):
 @pytest.mark.parametrize("algorithm", [CTDDPG, DAU, CTSPG])
 def test_step_size_follows_the_env_on_load_and_set_env(algorithm, tmp_path, tiny_kwargs):
     window = {} if algorithm is DAU else dict(window_time=0.2)  # DAU learns from one-step windows
-    model = algorithm("MlpPolicy", pendulum(0.05), **window, **tiny_kwargs)
+    model = algorithm("MlpPolicy", pendulum(0.05), train_time=0.1, **window, **tiny_kwargs)
     window_lengths = (lambda h: 1) if algorithm is DAU else (lambda h: round(0.2 / h))
     assert model.draw_window_length() == window_lengths(0.05)
+    assert model.train_freq.frequency == 2
     model.save(tmp_path / "model")
 
     loaded = algorithm.load(tmp_path / "model", env=pendulum(0.01))
     assert loaded.dt == 0.01
     assert loaded.gamma == pytest.approx(np.exp(-loaded.discount_rate * 0.01))
     assert loaded.draw_window_length() == window_lengths(0.01)
+    assert loaded.train_freq.frequency == 10  # train_time = 0.1 s at h = 0.01
     loaded.learn(60)
     assert loaded.get_env().dt == 0.01  # the integral returns are recorded with the new h
 
     model.set_env(pendulum(0.02))
     assert (model.dt, model.draw_window_length()) == (0.02, window_lengths(0.02))
+    assert model.train_freq.frequency == 5
     assert model.gamma == pytest.approx(np.exp(-model.discount_rate * 0.02))
     model.learn(60)
     # the buffer now holds transitions of h = 0.02: another h would mix two step sizes in one window

@@ -18,7 +18,14 @@ from sb3_ct import CTDDPG, CTSPG, DAU
 from sb3_ct.envs import ENV_IDS
 from sb3_ct.zoo.experiment_manager import keep_entry_policy_kwargs
 from sb3_ct.zoo.hyperparams_opt import convert_ct_params
-from sb3_ct.zoo.registration import ZOO_CONFIGS, check_hyperparameters, parse_policy_kwargs, per_step_gamma, register
+from sb3_ct.zoo.registration import (
+    ZOO_CONFIGS,
+    budget_in_steps,
+    check_hyperparameters,
+    parse_policy_kwargs,
+    per_step_gamma,
+    register,
+)
 from sb3_ct.zoo.train import with_package_defaults
 
 ENV = "sb3_ct/ModelAgnosticLQ-v0"
@@ -79,6 +86,33 @@ def test_env_kwargs_merge_with_the_entrys(tmp_path):
     assert result.returncode == 0, result.stderr[-3000:]
     model = CTDDPG.load(tmp_path / "logs" / "ctddpg" / "sb3_ct-LQ-v0_2" / "sb3_ct-LQ-v0.zip", buffer_size=1)
     assert model.observation_space.shape == (4,)
+
+
+def test_budget_in_physical_seconds(tmp_path):
+    # n_seconds: 30 s of experience is 300 env steps at h = 0.1 and 600 at h = 0.05; train_time keeps the updates
+    # per second of experience
+    entry = {"n_seconds": 30, "policy": "MlpPolicy", "n_envs": 1, "train_time": 0.1, "learning_starts": 50}
+    entry.update(batch_size=32, policy_kwargs="dict(net_arch=[16])")
+    config = tmp_path / "seconds.yml"
+    config.write_text(yaml.safe_dump({ENV: entry}))
+    name = ENV.replace("/", "-")
+    for run_id, h in enumerate((0.1, 0.05), start=1):
+        args = ["--algo", "ctddpg", "--env", ENV, "-conf", str(config), "-f", "logs", "--eval-freq", "-1"]
+        result = run("sb3_ct.zoo.train", *args, "--env-kwargs", f"h:{h}", cwd=tmp_path)
+        assert result.returncode == 0, result.stderr[-3000:]
+        assert f"n_seconds=30: training for {round(30 / h)} env steps of h={h} s" in result.stdout
+        model = CTDDPG.load(tmp_path / "logs" / "ctddpg" / f"{name}_{run_id}" / f"{name}.zip")
+        assert model.num_timesteps == round(30 / h)
+        assert model.train_freq.frequency == round(0.1 / h)
+    # -n (env steps) still wins, as in rl_zoo3
+    result = run("sb3_ct.zoo.train", *args, "--env-kwargs", "h:0.1", "-n", "120", cwd=tmp_path)
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert CTDDPG.load(tmp_path / "logs" / "ctddpg" / f"{name}_3" / f"{name}.zip").num_timesteps == 120
+    with pytest.raises(ValueError, match=r"both n_timesteps .* and n_seconds"):
+        budget_in_steps({"n_seconds": 30, "n_timesteps": 100}, 0.1, "seconds.yml")
+    with pytest.raises(ValueError, match="must be > 0"):
+        budget_in_steps({"n_seconds": 0}, 0.1, "seconds.yml")
+    assert budget_in_steps({"n_timesteps": 100}, 0.1, "seconds.yml") == {"n_timesteps": 100}
 
 
 def test_two_trial_optimization_and_loading_trial_zero(tmp_path):
@@ -176,6 +210,9 @@ def test_converter_never_leaks_noise_type():
     converted = convert_ct_params(dict(noise_type="normal", noise_std=0.2, window_low=2, window_span=3))
     assert converted["noise_type"] == "normal" and converted["window_length"] == (2, 5)
     assert converted["window_time"] is None  # an entry's window in seconds would override the sampled one
+    converted = convert_ct_params(dict(train_freq=4))
+    assert converted["train_freq"] == converted["gradient_steps"] == 4
+    assert converted["train_time"] is None  # as would an entry's update interval in seconds
 
 
 def learning_rate_of(model) -> float:

@@ -20,7 +20,7 @@ from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.save_util import json_to_data
-from stable_baselines3.common.type_aliases import GymEnv, Schedule
+from stable_baselines3.common.type_aliases import GymEnv, Schedule, TrainFreq, TrainFrequencyUnit
 from stable_baselines3.common.utils import safe_mean
 from stable_baselines3.common.vec_env import VecEnv
 
@@ -140,6 +140,7 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
         critic_warmup_steps: int = 0,
         policy_delay: int = 1,
         horizon_bootstrap: str = "value",
+        train_time: float | None = None,
     ):
         name = type(self).__name__
         if not isinstance(env, str) and env is not None:
@@ -160,6 +161,13 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
         if not (isinstance(policy_delay, int) and policy_delay >= 1):
             raise ValueError(
                 f"policy_delay must be an int >= 1 (1: an actor step after every critic step), got {policy_delay!r}."
+            )
+        if train_time is not None and not (
+            isinstance(train_time, (int, float)) and math.isfinite(train_time) and train_time > 0
+        ):
+            raise ValueError(
+                f"train_time is the physical time in seconds between updates and must be > 0 (or None to use "
+                f"train_freq in steps), got {train_time!r}."
             )
         if horizon_bootstrap not in HORIZON_BOOTSTRAPS:
             raise ValueError(
@@ -204,6 +212,7 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
         self.saved_by = name  # read back by load(), which refuses models of other algorithms
         self.window_length = window_length
         self.window_time = window_time
+        self.train_time = train_time
         self._window_range: tuple[int, int] | None = None
         if self.dt is not None:
             self._window_range = self._resolve_window_range()
@@ -287,6 +296,7 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
                 f"(or a subclass), got {self.replay_buffer_class.__name__}."
             )
         super()._setup_model()
+        self._resolve_train_freq()
         # every policy of the package has an actor, a critic (advantage or q, and value) and a target value
         self.actor = self.policy.actor  # type: ignore[assignment]
         self.critic = self.policy.critic  # type: ignore[assignment]
@@ -297,7 +307,8 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
     def set_env(self, env: GymEnv, force_reset: bool = True) -> None:
         """
         Set the env to learn on, as SB3's ``set_env``; the step size ``dt`` follows the new env's (unless ``dt``
-        was given explicitly), and with it ``gamma = exp(-beta h)`` and a ``window_time`` window length.
+        was given explicitly), and with it ``gamma = exp(-beta h)``, a ``window_time`` window length and a
+        ``train_time`` update frequency.
 
         :raises ValueError: if the step size changes while the replay buffer holds transitions of the old one
         """
@@ -330,7 +341,7 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
         return model
 
     def _follow_env_step_size(self) -> None:
-        """Re-derive ``dt``, ``gamma`` and the window range from the current env."""
+        """Re-derive ``dt``, ``gamma``, the window range and a ``train_time`` update frequency from the current env."""
         assert self.env is not None and self.dt is not None
         name = type(self).__name__
         env_dt = env_attribute(self.env, "dt")
@@ -353,6 +364,15 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
             self.dt = env_dt
         self.gamma = math.exp(-self.discount_rate * self.dt)
         self._window_range = self._resolve_window_range()
+        self._resolve_train_freq()
+
+    def _resolve_train_freq(self) -> None:
+        """With ``train_time``, update every ``round(train_time / h)`` steps (at least one): the same time at any ``h``."""
+        train_time = getattr(self, "train_time", None)  # models saved before train_time existed have none
+        if train_time is None:
+            return
+        assert self.dt is not None
+        self.train_freq = TrainFreq(max(1, round(train_time / self.dt)), TrainFrequencyUnit.STEP)  # type: ignore[assignment]
 
     def draw_window_length(self) -> int:
         """Window length ``L`` for one gradient step, uniform on the configured range."""

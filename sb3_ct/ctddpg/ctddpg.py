@@ -72,6 +72,10 @@ class CTDDPG(ContinuousTimeAlgorithm):
         Alternatively pass a tuple of frequency and unit like ``(5, "step")`` or ``(2, "episode")``.
     :param gradient_steps: How many gradient steps to do after each rollout (see ``train_freq``);
         ``-1`` means as many gradient steps as steps done in the environment during the rollout.
+    :param train_time: physical time in seconds between updates, or ``None`` to use ``train_freq``; overrides
+        ``train_freq`` with ``round(train_time / h)`` steps (at least 1), so that the gradient steps per second of
+        experience stay the same as ``h`` changes (``sb3_ct/LQ-v0``'s entry in ``zoo_configs/`` uses 0.01: one
+        update per step at ``h = 1e-2``, one per 10 steps at ``h = 1e-3``, docs/results.md)
     :param action_noise: exploration noise added to the scaled action: ``"default"`` for the paper's
         i.i.d. Gaussian noise (standard deviation 0.1), ``"ou"`` for an Ornstein-Uhlenbeck process in
         physical time (``theta = 7.5`` per second, ``sigma = 1.5``, stepped with ``dt = h``: DAU's original),
@@ -153,6 +157,7 @@ class CTDDPG(ContinuousTimeAlgorithm):
         action_noise: ActionNoise | str | None = "default",
         replay_buffer_class: type[ReplayBuffer] | None = None,
         replay_buffer_kwargs: dict[str, Any] | None = None,
+        train_time: float | None = None,
         window_length: WindowLength = (2, 10),
         window_time: float | tuple[float, float] | None = None,
         discount_rate: float = 0.8,
@@ -201,6 +206,7 @@ class CTDDPG(ContinuousTimeAlgorithm):
             critic_warmup_steps=critic_warmup_steps,
             policy_delay=policy_delay,
             horizon_bootstrap=horizon_bootstrap,
+            train_time=train_time,
         )
         if not (isinstance(pre_tanh_penalty, (int, float)) and pre_tanh_penalty >= 0):
             raise ValueError(f"pre_tanh_penalty (lambda) must be a number >= 0, 0 for none, got {pre_tanh_penalty!r}.")

@@ -87,6 +87,7 @@ class CTSPG(ContinuousTimeAlgorithm):
         gradient_steps: int = 1,
         replay_buffer_class: type[ReplayBuffer] | None = None,
         replay_buffer_kwargs: dict[str, Any] | None = None,
+        train_time: float | None = None,
         window_length: WindowLength = 1,
         window_time: float | tuple[float, float] | None = None,
         discount_rate: float = 0.8,
@@ -149,6 +150,7 @@ class CTSPG(ContinuousTimeAlgorithm):
             critic_warmup_steps=critic_warmup_steps,
             policy_delay=policy_delay,
             horizon_bootstrap=horizon_bootstrap,
+            train_time=train_time,
         )
         self.temperature = float(temperature)
         self.n_action_samples = int(n_action_samples)

@@ -9,6 +9,8 @@ puts it in rl_zoo3's train module). Over rl_zoo3's it
   package's envs, so that baselines are scored the same way;
 - retrains exactly the trial ``--trial-id N`` names (trial 0 included, its action noise included), says so,
   and names the best trial; bad trial ids and study names get clear errors;
+- reads a budget in physical seconds (an entry's ``n_seconds``, over all its envs) as ``n_seconds / h`` env steps
+  at the chosen ``h``, where rl_zoo3 knows only ``n_timesteps``;
 - turns an entry's ``gamma`` for SB3's algorithms, which is per step at the task's own ``h``, into the per-step
   ``gamma`` of the ``h`` chosen with ``--env-kwargs h:...``;
 - refuses, before anything is built, entries with keys the algorithm does not take, config files without an
@@ -37,7 +39,14 @@ from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_ct.common.evaluation import IntegralReturnEvalCallback
 from sb3_ct.envs import NAMESPACE
-from sb3_ct.zoo.registration import ALGORITHMS, ZOO_CONFIGS, check_hyperparameters, parse_policy_kwargs, per_step_gamma
+from sb3_ct.zoo.registration import (
+    ALGORITHMS,
+    ZOO_CONFIGS,
+    budget_in_steps,
+    check_hyperparameters,
+    parse_policy_kwargs,
+    per_step_gamma,
+)
 from sb3_ct.zoo.storage import WORKER, fail_dead_trials, open_storage
 
 
@@ -185,11 +194,29 @@ class ContinuousTimeExperimentManager(ExperimentManager):
                 f"--storage and --study-name without --trial-id: training with the hyperparameters of {self.config}, "
                 f"not a trial's. {best_trial_hint(load_study(self.storage, self.study_name))}"
             )
+        if "n_seconds" in hyperparams:
+            h, n_seconds = self._step_size(hyperparams), hyperparams["n_seconds"]
+            hyperparams = budget_in_steps(hyperparams, h, str(self.config))
+            if self.n_timesteps <= 0:
+                print(f"n_seconds={n_seconds}: training for {hyperparams['n_timesteps']} env steps of h={h} s")
         self._convert_gamma(hyperparams)
         if self.algo in ALGORITHMS or Path(str(self.config)).resolve().parent == ZOO_CONFIGS.resolve():
             check_hyperparameters(self.algo, hyperparams, str(self.config))
         saved_hyperparams = OrderedDict([(key, hyperparams[key]) for key in sorted(hyperparams.keys())])
         return hyperparams, saved_hyperparams
+
+    def _step_size(self, hyperparams: dict[str, Any]) -> float:
+        """The training env's ``h``: ``env_kwargs``'s, or the env's own."""
+        env_kwargs = hyperparams.get("env_kwargs") or self.env_kwargs or {}
+        if "h" in env_kwargs:
+            return float(env_kwargs["h"])
+        import gymnasium as gym
+
+        env = gym.make(self.env_name.gym_id, **env_kwargs)
+        try:
+            return float(env.unwrapped.dt)  # type: ignore[attr-defined]
+        finally:
+            env.close()
 
     def _trial_hyperparameters(self, trial_id: int, hyperparams: dict[str, Any]) -> dict[str, Any]:
         if not (self.storage and self.study_name):

@@ -54,6 +54,7 @@ def convert_ct_params(params: dict[str, Any]) -> dict[str, Any]:
     if "train_freq" in params:
         # one gradient step per collected step of each env, as rl_zoo3's converters do
         hyperparams["train_freq"] = hyperparams["gradient_steps"] = params.pop("train_freq")
+        hyperparams["train_time"] = None  # the sampled frequency, in steps, replaces an entry's in seconds
     if "net_width" in params:
         width = params.pop("net_width")
         hyperparams["policy_kwargs"] = dict(net_arch=[width, width])

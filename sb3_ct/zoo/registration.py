@@ -42,6 +42,7 @@ ZOO_KEYS = frozenset(
         "monitor_kwargs",
         "n_eval_envs",
         "n_timesteps",
+        "n_seconds",
         "policy",
         "n_envs",
         "noise_type",
@@ -61,6 +62,26 @@ def per_step_gamma(env_id: str, gamma: float, h: float) -> float:
     """
     beta = -math.log(gamma) / native_step_size(env_id)
     return math.exp(-beta * h)
+
+
+def budget_in_steps(hyperparams: dict[str, Any], h: float, source: str) -> dict[str, Any]:
+    """
+    An entry's training budget in env steps: its ``n_timesteps``, or ``round(n_seconds / h)`` where it gives the
+    budget as ``n_seconds``, seconds of physical experience over all its envs (the same experience at any ``h``).
+    The entry is returned with ``n_timesteps`` in place of ``n_seconds``.
+    """
+    if "n_seconds" not in hyperparams:
+        return hyperparams
+    if "n_timesteps" in hyperparams:
+        raise ValueError(
+            f"{source} gives both n_timesteps (env steps) and n_seconds (physical seconds): keep the one the budget is in."
+        )
+    n_seconds = hyperparams["n_seconds"]
+    if not (isinstance(n_seconds, (int, float)) and n_seconds > 0):
+        raise ValueError(f"{source}: n_seconds is the budget in physical seconds and must be > 0, got {n_seconds!r}.")
+    converted = {key: value for key, value in hyperparams.items() if key != "n_seconds"}
+    converted["n_timesteps"] = max(1, round(float(n_seconds) / h))
+    return converted
 
 
 def default_config(algo: str) -> Path:

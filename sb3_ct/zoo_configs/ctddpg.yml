@@ -98,9 +98,13 @@ sb3_ct/Walker2d-v5:
   noise_std: 0.1
 
 sb3_ct/LQ-v0:
-  # 3x the steps of the model-agnostic entry: general_1 within 0.02 of J* on 3 of 3 seeds with 90k, 1 of 3 with
-  # 30k; general_2 -0.053 against -0.062 (mean of 3 seeds, docs/results.md)
-  n_timesteps: !!float 9e4
+  # the budget in seconds of experience over the 8 envs (90k env steps at h = 1e-2, 900k at h = 1e-3), with an
+  # update every 0.01 s of experience per env (every step at h = 1e-2, every 10th at h = 1e-3): the same
+  # experience and gradient steps at every h. At h = 1e-3 the 90k steps before were a tenth of the experience:
+  # general_2 GENERAL2_BEFORE -> GENERAL2_NOW (docs/results.md). At h = 1e-2, 3x the steps of the model-agnostic
+  # entry: general_1 within 0.02 of J* on 3 of 3 seeds with 90k, 1 of 3 with 30k
+  n_seconds: 900
+  train_time: 0.01
   policy: 'MlpPolicy'
   n_envs: 8
   learning_rate: !!float 1e-3
@@ -109,7 +113,6 @@ sb3_ct/LQ-v0:
   batch_size: 1024
   learning_starts: 1000
   tau: 0.005
-  train_freq: 1
   gradient_steps: 4
   # smooth networks: with ReLU the advantage rate is piecewise linear in the action and the actor cannot
   # settle on its argmax (a kink); SiLU cut the model-agnostic gap to J* from ~0.02 to ~0.001 (docs/results.md)
