@@ -100,6 +100,12 @@ VARIANTS: dict[str, tuple[type, str, dict[str, Any]]] = {
     # sb3_ct/LQ-v0's budget before 2026-12-17: 90k env steps at every h (a tenth of the experience at h = 1e-3), an
     # update every step
     "ctddpg_step_budget": (CTDDPG, "ctddpg", dict(n_timesteps=90_000, train_time=None)),
+    # a 4x faster target value network: a window of 2-10 steps bootstraps over 0.002-0.01 s at h = 1e-3, so the
+    # terminal payoff reaches t = 0 through ~170 bootstraps, each slowed by the target's lag of ~1/tau gradient steps
+    "ctddpg_tau_0.02": (CTDDPG, "ctddpg", dict(tau=0.02)),
+    # the entry's learning rate decayed linearly to 0 over training (rl_zoo3's "lin_1e-3"): against a critic that
+    # drifts late in a long run (general_1 at h = 1e-3)
+    "ctddpg_lin_lr": (CTDDPG, "ctddpg", dict(learning_rate=linear_decay)),
     "dau": (DAU, "dau", {}),
     "dau_relu": (DAU, "dau", dict(RELU_ENTRY)),
     "dau_batch_1024": (DAU, "dau", dict(batch_size=1024)),

@@ -6,6 +6,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import gymnasium as gym
 import numpy as np
 import optuna
 import pytest
@@ -108,6 +109,11 @@ def test_budget_in_physical_seconds(tmp_path):
     result = run("sb3_ct.zoo.train", *args, "--env-kwargs", "h:0.1", "-n", "120", cwd=tmp_path)
     assert result.returncode == 0, result.stderr[-3000:]
     assert CTDDPG.load(tmp_path / "logs" / "ctddpg" / f"{name}_3" / f"{name}.zip").num_timesteps == 120
+    # -params n_seconds:... replaces an entry's budget in env steps
+    result = run("sb3_ct.zoo.train", "--algo", "ctddpg", "--env", ENV, *FAST[:-2], "n_seconds:5", "--eval-freq", "-1", "-f", "logs", cwd=tmp_path)
+    assert result.returncode == 0, result.stderr[-3000:]
+    h = gym.make(ENV).unwrapped.dt
+    assert CTDDPG.load(tmp_path / "logs" / "ctddpg" / f"{name}_4" / f"{name}.zip").num_timesteps == round(5 / h)
     with pytest.raises(ValueError, match=r"both n_timesteps .* and n_seconds"):
         budget_in_steps({"n_seconds": 30, "n_timesteps": 100}, 0.1, "seconds.yml")
     with pytest.raises(ValueError, match="must be > 0"):

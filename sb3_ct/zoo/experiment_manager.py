@@ -195,6 +195,8 @@ class ContinuousTimeExperimentManager(ExperimentManager):
                 f"not a trial's. {best_trial_hint(load_study(self.storage, self.study_name))}"
             )
         if "n_seconds" in hyperparams:
+            if "n_seconds" in (self.custom_hyperparams or {}):  # -params n_seconds:... replaces the entry's budget
+                hyperparams.pop("n_timesteps", None)
             h, n_seconds = self._step_size(hyperparams), hyperparams["n_seconds"]
             hyperparams = budget_in_steps(hyperparams, h, str(self.config))
             if self.n_timesteps <= 0:

@@ -101,8 +101,9 @@ sb3_ct/LQ-v0:
   # the budget in seconds of experience over the 8 envs (90k env steps at h = 1e-2, 900k at h = 1e-3), with an
   # update every 0.01 s of experience per env (every step at h = 1e-2, every 10th at h = 1e-3): the same
   # experience and gradient steps at every h. At h = 1e-3 the 90k steps before were a tenth of the experience:
-  # general_2 GENERAL2_BEFORE -> GENERAL2_NOW (docs/results.md). At h = 1e-2, 3x the steps of the model-agnostic
-  # entry: general_1 within 0.02 of J* on 3 of 3 seeds with 90k, 1 of 3 with 30k
+  # general_2's gap to J* -0.023 / -0.468 / -0.173 -> -0.002 / -0.043 / -0.077, general_1's -0.010 / -0.002 / -0.009
+  # -> -0.007 / -0.048 / -0.016 (seeds 0 / 1 / 2; longer runs drift, docs/results.md). At h = 1e-2, 3x the steps
+  # of the model-agnostic entry: general_1 within 0.02 of J* on 3 of 3 seeds with 90k, 1 of 3 with 30k
   n_seconds: 900
   train_time: 0.01
   policy: 'MlpPolicy'
