@@ -110,7 +110,8 @@ def test_budget_in_physical_seconds(tmp_path):
     assert result.returncode == 0, result.stderr[-3000:]
     assert CTDDPG.load(tmp_path / "logs" / "ctddpg" / f"{name}_3" / f"{name}.zip").num_timesteps == 120
     # -params n_seconds:... replaces an entry's budget in env steps
-    result = run("sb3_ct.zoo.train", "--algo", "ctddpg", "--env", ENV, *FAST[:-2], "n_seconds:5", "--eval-freq", "-1", "-f", "logs", cwd=tmp_path)
+    seconds_args = ["--algo", "ctddpg", "--env", ENV, *FAST[:-2], "n_seconds:5", "--eval-freq", "-1", "-f", "logs"]
+    result = run("sb3_ct.zoo.train", *seconds_args, cwd=tmp_path)
     assert result.returncode == 0, result.stderr[-3000:]
     h = gym.make(ENV).unwrapped.dt
     assert CTDDPG.load(tmp_path / "logs" / "ctddpg" / f"{name}_4" / f"{name}.zip").num_timesteps == round(5 / h)

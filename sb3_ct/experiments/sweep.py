@@ -294,7 +294,8 @@ def cell_hyperparameters(cell: Cell, spec: SweepSpec) -> tuple[str, dict[str, An
     entries = zoo_entries(config_name, cell.algorithm)
     hyperparams = copy.deepcopy(entries.get(cell.task, entries["default"]))
     hyperparams.update(overrides)
-    hyperparams.pop("n_timesteps", None)  # the sweep's budget decides
+    for budget in ("n_timesteps", "n_seconds"):  # the sweep's budget decides
+        hyperparams.pop(budget, None)
     n_envs = int(hyperparams.pop("n_envs", 1))
     if "policy_kwargs" in hyperparams and isinstance(hyperparams["policy_kwargs"], str):
         from sb3_ct.zoo.registration import parse_policy_kwargs
