@@ -368,11 +368,10 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
 
     def _resolve_train_freq(self) -> None:
         """With ``train_time``, update every ``round(train_time / h)`` steps (at least one): the same time at any ``h``."""
-        train_time = getattr(self, "train_time", None)  # models saved before train_time existed have none
-        if train_time is None:
+        if self.train_time is None:
             return
         assert self.dt is not None
-        self.train_freq = TrainFreq(max(1, round(train_time / self.dt)), TrainFrequencyUnit.STEP)  # type: ignore[assignment]
+        self.train_freq = TrainFreq(max(1, round(self.train_time / self.dt)), TrainFrequencyUnit.STEP)  # type: ignore[assignment]
 
     def draw_window_length(self) -> int:
         """Window length ``L`` for one gradient step, uniform on the configured range."""

@@ -39,6 +39,7 @@ from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_ct.common.evaluation import IntegralReturnEvalCallback
 from sb3_ct.envs import NAMESPACE
+from sb3_ct.envs.robotics import native_step_size
 from sb3_ct.zoo.registration import (
     ALGORITHMS,
     ZOO_CONFIGS,
@@ -210,15 +211,7 @@ class ContinuousTimeExperimentManager(ExperimentManager):
     def _step_size(self, hyperparams: dict[str, Any]) -> float:
         """The training env's ``h``: ``env_kwargs``'s, or the env's own."""
         env_kwargs = hyperparams.get("env_kwargs") or self.env_kwargs or {}
-        if "h" in env_kwargs:
-            return float(env_kwargs["h"])
-        import gymnasium as gym
-
-        env = gym.make(self.env_name.gym_id, **env_kwargs)
-        try:
-            return float(env.unwrapped.dt)  # type: ignore[attr-defined]
-        finally:
-            env.close()
+        return float(env_kwargs["h"]) if "h" in env_kwargs else native_step_size(self.env_name.gym_id)
 
     def _trial_hyperparameters(self, trial_id: int, hyperparams: dict[str, Any]) -> dict[str, Any]:
         if not (self.storage and self.study_name):
