@@ -26,7 +26,7 @@ lint: $(STAMP)
 	$(BIN)/mypy sb3_ct
 
 pytest: $(STAMP)
-	$(BIN)/python -m pytest -n 2 --dist loadfile -q tests
+	$(BIN)/python -m pytest -n 2 --dist loadfile --durations=15 -q tests
 
 # a fresh venv with the built wheel (not -e): the console scripts run from outside the checkout
 check-wheel: $(STAMP)

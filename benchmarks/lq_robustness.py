@@ -106,6 +106,10 @@ VARIANTS: dict[str, tuple[type, str, dict[str, Any]]] = {
     # the entry's learning rate decayed linearly to 0 over training (rl_zoo3's "lin_1e-3"): against a critic that
     # drifts late in a long run (general_1 at h = 1e-3)
     "ctddpg_lin_lr": (CTDDPG, "ctddpg", dict(learning_rate=linear_decay)),
+    # 4x the windows per gradient step and a quarter of the gradient steps (about the same compute): against a
+    # critic that wanders late in the long runs at h = 1e-3, where a window of 2-10 steps carries a tenth of the
+    # information on the advantage that it carries at h = 1e-2
+    "ctddpg_batch_4096_gs_1": (CTDDPG, "ctddpg", dict(batch_size=4096, gradient_steps=1)),
     "dau": (DAU, "dau", {}),
     "dau_relu": (DAU, "dau", dict(RELU_ENTRY)),
     "dau_batch_1024": (DAU, "dau", dict(batch_size=1024)),
