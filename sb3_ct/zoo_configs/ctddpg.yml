@@ -114,7 +114,7 @@ sb3_ct/LQ-v0:
   batch_size: 1024
   learning_starts: 1000
   # a 4x faster target (0.02) ends general_1's late drift at h = 1e-3 (-0.048 -> -0.012 on seed 1) but leaves
-  # general_2's seed 0 at -0.219 (-0.002 with 0.005) (docs/results.md)
+  # general_2's seed 0 at -0.219 (-0.002 with 0.005), and is worse at h = 1e-2 (docs/results.md)
   tau: 0.005
   gradient_steps: 4
   # smooth networks: with ReLU the advantage rate is piecewise linear in the action and the actor cannot
