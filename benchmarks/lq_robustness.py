@@ -110,7 +110,8 @@ VARIANTS: dict[str, tuple[type, str, dict[str, Any]]] = {
     # critic that wanders late in the long runs at h = 1e-3, where a window of 2-10 steps carries a tenth of the
     # information on the advantage that it carries at h = 1e-2
     "ctddpg_batch_4096_gs_1": (CTDDPG, "ctddpg", dict(batch_size=4096, gradient_steps=1)),
-    # 4x the windows per gradient step with the entry's gradient steps (4x their cost): more information per step
+    # 4x the windows per gradient step with the entry's gradient steps: more information per step (a 90k-step run at
+    # h = 1e-2 takes over an hour two at a time on the 2-core machine, against 13-16 min for the entry)
     "ctddpg_batch_4096": (CTDDPG, "ctddpg", dict(batch_size=4096)),
     "dau": (DAU, "dau", {}),
     "dau_relu": (DAU, "dau", dict(RELU_ENTRY)),
