@@ -208,9 +208,13 @@ class ContinuousTimeExperimentManager(ExperimentManager):
         saved_hyperparams = OrderedDict([(key, hyperparams[key]) for key in sorted(hyperparams.keys())])
         return hyperparams, saved_hyperparams
 
+    def _training_env_kwargs(self, hyperparams: dict[str, Any]) -> dict[str, Any]:
+        """The training env's kwargs: the entry's merged with ``--env-kwargs``, or ``--env-kwargs`` alone."""
+        return hyperparams.get("env_kwargs") or self.env_kwargs or {}
+
     def _step_size(self, hyperparams: dict[str, Any]) -> float:
         """The training env's ``h``: ``env_kwargs``'s, or the env's own."""
-        env_kwargs = hyperparams.get("env_kwargs") or self.env_kwargs or {}
+        env_kwargs = self._training_env_kwargs(hyperparams)
         return float(env_kwargs["h"]) if "h" in env_kwargs else native_step_size(self.env_name.gym_id)
 
     def _trial_hyperparameters(self, trial_id: int, hyperparams: dict[str, Any]) -> dict[str, Any]:
@@ -231,7 +235,7 @@ class ContinuousTimeExperimentManager(ExperimentManager):
         """An entry's per-step ``gamma`` (at the task's own ``h``) -> the per-step ``gamma`` at the chosen ``h``."""
         if self.algo in ALGORITHMS or not self.env_name.gym_id.startswith(f"{NAMESPACE}/"):
             return
-        env_kwargs = hyperparams.get("env_kwargs") or self.env_kwargs or {}
+        env_kwargs = self._training_env_kwargs(hyperparams)
         if "h" not in env_kwargs:
             return
         if "gamma" in (self.custom_hyperparams or {}):
