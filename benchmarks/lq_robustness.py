@@ -22,6 +22,8 @@ closing in when its budget ends, or settled, or went wrong at some point.
 from __future__ import annotations
 
 import argparse
+import contextlib
+import copy
 import os
 import time
 from pathlib import Path
@@ -148,23 +150,87 @@ def optimality_gap(model: Any, problem: LQProblem, h: float, time_features: str,
     return learned - optimal, learned, optimal
 
 
-class GapAlongTraining(BaseCallback):
-    """Score the policy against ``a*`` every ``eval_every`` env steps; the rows hold the gap and the policy's errors."""
+class ActorAverages:
+    """
+    Exponential moving averages of the actor's weights, one per rate (per gradient step), kept beside training
+    without changing it: whether the policy averaged over its recent iterates ends closer to ``a*`` than the last.
+    """
 
-    def __init__(self, problem: LQProblem, h: float, time_features: str, eval_every: int, n_paths: int):
+    def __init__(self, model: Any, rates: list[float]):
+        self.model, self.rates = model, rates
+        self.averages = {rate: copy.deepcopy(model.actor.state_dict()) for rate in rates}
+        self._n_updates = model._n_updates
+
+    def update(self) -> None:
+        """Fold in the updates since the last call (``k`` steps at rate ``r`` weigh the current weights ``1 - (1 - r)^k``)."""
+        steps = self.model._n_updates - self._n_updates
+        if steps == 0:
+            return
+        self._n_updates = self.model._n_updates
+        current = self.model.actor.state_dict()
+        with th.no_grad():
+            for rate, average in self.averages.items():
+                weight = 1.0 - (1.0 - rate) ** steps
+                for key, value in average.items():
+                    value.lerp_(current[key], weight) if value.is_floating_point() else value.copy_(current[key])
+
+    @contextlib.contextmanager
+    def loaded(self, rate: float):
+        """The actor holds the average of ``rate`` inside the block, its own weights again after it."""
+        own = copy.deepcopy(self.model.actor.state_dict())
+        self.model.actor.load_state_dict(self.averages[rate])
+        try:
+            yield
+        finally:
+            self.model.actor.load_state_dict(own)
+
+
+class GapAlongTraining(BaseCallback):
+    """
+    Score the policy against ``a*`` every ``eval_every`` env steps; the rows hold the gap and the policy's errors,
+    and with ``average_rates`` the gap of each moving average of the actor's weights (``gap_average_<rate>``).
+    """
+
+    def __init__(
+        self,
+        problem: LQProblem,
+        h: float,
+        time_features: str,
+        eval_every: int,
+        n_paths: int,
+        average_rates: list[float] | None = None,
+    ):
         super().__init__()
         self.problem, self.h, self.time_features = problem, h, time_features
         self.eval_every, self.n_paths = eval_every, n_paths
+        self.average_rates = average_rates or []
+        self.averages: ActorAverages | None = None
         self.rows: list[dict[str, float]] = []
         self._next = eval_every
 
+    def _on_training_start(self) -> None:
+        self.averages = ActorAverages(self.model, self.average_rates)
+
     def _on_step(self) -> bool:
+        assert self.averages is not None
+        self.averages.update()
         if self.num_timesteps >= self._next:
             self._next += self.eval_every
             gap, _, _ = optimality_gap(self.model, self.problem, self.h, self.time_features, self.n_paths)
             errors = policy_errors(self.model, self.problem, self.h, self.time_features)
-            self.rows.append(dict(timesteps=self.num_timesteps, gap=gap, **errors))
-            print(f"  {self.num_timesteps} steps: gap {gap:.4f}, wrong signs {errors['wrong_sign']:.3f}", flush=True)
+            row = dict(timesteps=self.num_timesteps, gap=gap, **errors)
+            for rate in self.average_rates:
+                with self.averages.loaded(rate):
+                    row[f"gap_average_{rate:g}"] = optimality_gap(
+                        self.model, self.problem, self.h, self.time_features, self.n_paths
+                    )[0]
+            self.rows.append(row)
+            averaged = ", ".join(f"{key[12:]} {value:.4f}" for key, value in row.items() if key.startswith("gap_average"))
+            print(
+                f"  {self.num_timesteps} steps: gap {gap:.4f}, wrong signs {errors['wrong_sign']:.3f}"
+                + (f"; averaged {averaged}" if averaged else ""),
+                flush=True,
+            )
         return True
 
 
@@ -214,6 +280,7 @@ def run(
     save_dir: Path | None = None,
     eval_every: int | None = None,
     n_trajectory_paths: int = 1024,
+    average_rates: list[float] | None = None,
 ) -> tuple[dict[str, Any], list[dict[str, Any]]]:
     env_id, coefficients = PROBLEMS[problem_name]
     algorithm, config, settings = VARIANTS[variant]
@@ -229,13 +296,23 @@ def run(
     model = algorithm(policy, env, seed=seed, **hyperparams)
     problem = env.get_attr("problem")[0]
     time_features = env.get_attr("time_feature_kind")[0]
-    trajectory = None if eval_every is None else GapAlongTraining(problem, h, time_features, eval_every, n_trajectory_paths)
+    trajectory = (
+        None
+        if eval_every is None
+        else GapAlongTraining(problem, h, time_features, eval_every, n_trajectory_paths, average_rates)
+    )
     start = time.time()
     model.learn(total, callback=trajectory)
     seconds = time.time() - start
     if save_dir is not None:  # for benchmarks/lq_diagnostics.py
         model.save(save_dir / f"{problem_name}_h{h:g}_{variant}_s{seed}.zip")
     gap, learned, optimal = optimality_gap(model, problem, h, time_features, n_eval_paths)
+    averaged_gaps = {}
+    if trajectory is not None and trajectory.averages is not None:
+        trajectory.averages.update()
+        for rate in trajectory.average_rates:
+            with trajectory.averages.loaded(rate):
+                averaged_gaps[f"gap_average_{rate:g}"] = optimality_gap(model, problem, h, time_features, n_eval_paths)[0]
     run_key = dict(problem=problem_name, h=h, variant=variant, seed=seed, n_timesteps=total)
     trajectory_rows = [] if trajectory is None else [{**run_key, **row} for row in trajectory.rows]
     return dict(
@@ -250,6 +327,7 @@ def run(
         j_star=problem.optimal_value(),
         seconds=seconds,
         **policy_errors(model, problem, h, time_features),
+        **averaged_gaps,
     ), trajectory_rows
 
 
@@ -278,6 +356,13 @@ def main() -> None:
     parser.add_argument(
         "--trajectory-output", type=Path, default=None, help="a CSV table of the gap along training (with --eval-every)"
     )
+    parser.add_argument(
+        "--average-rates",
+        nargs="+",
+        type=float,
+        default=None,
+        help="with --eval-every, also score moving averages of the actor's weights at these rates per gradient step",
+    )
     args = parser.parse_args()
     if args.eval_every is not None and args.trajectory_output is None:
         parser.error("--eval-every needs --trajectory-output, the table the gap along training goes to")
@@ -302,6 +387,7 @@ def main() -> None:
                         save_dir=args.save_dir,
                         eval_every=args.eval_every,
                         n_trajectory_paths=args.eval_paths,
+                        average_rates=args.average_rates,
                     )
                     rows.append(row)
                     print({k: round(v, 4) if isinstance(v, float) else v for k, v in row.items()}, flush=True)
