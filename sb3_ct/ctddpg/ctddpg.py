@@ -16,7 +16,6 @@ from stable_baselines3.common.noise import (
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.preprocessing import get_action_dim
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
-from stable_baselines3.common.utils import get_parameters_by_name, polyak_update
 from stable_baselines3.td3.policies import Actor
 
 from sb3_ct.common.buffers import WindowSamples
@@ -119,12 +118,6 @@ class CTDDPG(ContinuousTimeAlgorithm):
         critic's gradient vanish, so an actor at the bound drifts to ``|u|`` of 50 or more and cannot come
         back when the critic's slope turns; the penalty holds ``|u|`` where the two gradients balance
         (about 3-4 for ``lambda = 1e-3``). 0 turns it off
-    :param actor_averaging_rate: rate ``r`` per gradient step of an exponential moving average of the actor's
-        weights, ``phi_avg <- (1 - r) phi_avg + r phi`` (Polyak-Ruppert averaging of the iterates), kept as
-        ``policy.actor_average`` and used by ``predict(..., deterministic=True)``: evaluation and deployment act
-        with the average, exploration (``deterministic=False``) with the actor itself, so training does not
-        change. With a constant learning rate the last iterate keeps moving by the noise of its gradient; the
-        average over the last ``~1/r`` steps moves less. 0 (default) keeps no average
     :param horizon_bootstrap: what a window cut by a time limit bootstraps with: ``"value"`` (the
         target value network at ``x_T``, the paper's) or ``"payoff"`` (the terminal payoff ``g(x_T)``,
         exact where the time limit is the problem's horizon ``T`` and the observation carries time,
@@ -147,7 +140,6 @@ class CTDDPG(ContinuousTimeAlgorithm):
     }
     policy: CTDDPGPolicy
     actor: Actor
-    actor_average: Actor | None
     critic: AdvantageValueCritic
     value_target: ValueNetwork
 
@@ -175,7 +167,6 @@ class CTDDPG(ContinuousTimeAlgorithm):
         critic_warmup_steps: int = DEFAULT_CRITIC_WARMUP_STEPS,
         policy_delay: int = 1,
         pre_tanh_penalty: float = DEFAULT_PRE_TANH_PENALTY,
-        actor_averaging_rate: float = 0.0,
         horizon_bootstrap: str = "value",
         exploration_std: float | None = None,
         dt: float | None = None,
@@ -220,14 +211,6 @@ class CTDDPG(ContinuousTimeAlgorithm):
         if not (isinstance(pre_tanh_penalty, (int, float)) and pre_tanh_penalty >= 0):
             raise ValueError(f"pre_tanh_penalty (lambda) must be a number >= 0, 0 for none, got {pre_tanh_penalty!r}.")
         self.pre_tanh_penalty = float(pre_tanh_penalty)
-        if isinstance(actor_averaging_rate, bool) or not (
-            isinstance(actor_averaging_rate, (int, float)) and 0 <= actor_averaging_rate <= 1
-        ):
-            raise ValueError(
-                f"actor_averaging_rate is a weight per gradient step in [0, 1] (e.g. 3e-4 averages over about the last "
-                f"3,000 steps), 0 for no average, got {actor_averaging_rate!r}."
-            )
-        self.actor_averaging_rate = float(actor_averaging_rate)
         if not (exploration_std is None or (isinstance(exploration_std, (int, float)) and exploration_std > 0)):
             raise ValueError(f"exploration_std must be a number > 0, or None for the default, got {exploration_std!r}.")
         self.exploration_std = exploration_std
@@ -266,34 +249,6 @@ class CTDDPG(ContinuousTimeAlgorithm):
         assert self.dt is not None
         sigma = OU_SIGMA if self.exploration_std is None else self.exploration_std * np.sqrt(2 * OU_THETA)
         return OrnsteinUhlenbeckActionNoise(mean=0 * ones, sigma=sigma * ones, theta=OU_THETA, dt=self.dt)
-
-    def _setup_model(self) -> None:
-        self.policy_kwargs = dict(self.policy_kwargs)
-        if self.actor_averaging_rate > 0:
-            self.policy_kwargs["average_actor"] = True
-        elif self.policy_kwargs.get("average_actor"):
-            raise ValueError(
-                "policy_kwargs average_actor=True keeps an average that nothing updates: pass actor_averaging_rate "
-                "(e.g. 3e-4) to the algorithm instead, which sets it."
-            )
-        super()._setup_model()
-        self.actor_average = self.policy.actor_average
-        # the actor's non-trained state (batch norm statistics) is copied, not averaged, as in TD3's target update
-        self._actor_buffers = get_parameters_by_name(self.actor, ["running_"])
-        self._actor_average_buffers = (
-            [] if self.actor_average is None else get_parameters_by_name(self.actor_average, ["running_"])
-        )
-
-    def _excluded_save_params(self) -> list[str]:
-        # the average is saved with the policy's weights
-        return [*super()._excluded_save_params(), "actor_average", "_actor_buffers", "_actor_average_buffers"]
-
-    def _update_actor_average(self) -> None:
-        """``phi_avg <- (1 - r) phi_avg + r phi`` after a gradient step (``r = actor_averaging_rate``)."""
-        if self.actor_average is None:
-            return
-        polyak_update(self.actor.parameters(), self.actor_average.parameters(), self.actor_averaging_rate)
-        polyak_update(self._actor_buffers, self._actor_average_buffers, 1.0)
 
     def _follow_env_step_size(self) -> None:
         super()._follow_env_step_size()
@@ -466,7 +421,6 @@ class CTDDPG(ContinuousTimeAlgorithm):
                     logs["inward_slope_at_bound"].append(inward.float().mean().item())
 
             self._update_value_target(self.critic.value, self.value_target)
-            self._update_actor_average()
 
             logs["martingale_loss"].append(martingale_loss.item())
             logs["terminal_loss"].append(terminal_loss.item())

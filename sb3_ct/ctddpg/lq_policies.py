@@ -122,8 +122,6 @@ class LinearQuadraticPolicy(CTDDPGPolicy):
     :param gain_init: initial gain of the actor
     :param optimizer_class: The optimizer to use
     :param optimizer_kwargs: Additional keyword arguments, excluding the learning rate
-    :param average_actor: keep a moving average of the gain for ``predict(..., deterministic=True)``
-        (see :class:`CTDDPGPolicy`; set by the algorithm's ``actor_averaging_rate``)
     """
 
     actor: LinearFeedbackActor  # type: ignore[assignment]
@@ -137,7 +135,6 @@ class LinearQuadraticPolicy(CTDDPGPolicy):
         gain_init: float = 0.0,
         optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
         optimizer_kwargs: dict[str, Any] | None = None,
-        average_actor: bool = False,
     ):
         if action_space.shape != (1,):
             raise ValueError(f"LinearQuadraticPolicy is for 1-D LQ problems, got the action space {action_space}.")
@@ -155,7 +152,6 @@ class LinearQuadraticPolicy(CTDDPGPolicy):
             net_arch=[],
             optimizer_class=optimizer_class,
             optimizer_kwargs=optimizer_kwargs,
-            average_actor=average_actor,
         )
 
     def make_actor(self) -> LinearFeedbackActor:  # type: ignore[override]

@@ -60,13 +60,9 @@ class CTDDPGPolicy(BasePolicy):
     :param optimizer_class: The optimizer to use, ``th.optim.Adam`` by default
     :param optimizer_kwargs: Additional keyword arguments, excluding the learning rate,
         to pass to the optimizer
-    :param average_actor: keep ``actor_average``, a moving average of the actor's weights that
-        ``predict(..., deterministic=True)`` uses (exploration, ``deterministic=False``, keeps the actor itself).
-        The algorithm sets it from its ``actor_averaging_rate`` and updates the average
     """
 
     actor: Actor
-    actor_average: Actor | None
     critic: AdvantageValueCritic
     value_target: ValueNetwork
 
@@ -82,7 +78,6 @@ class CTDDPGPolicy(BasePolicy):
         normalize_images: bool = True,
         optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
         optimizer_kwargs: dict[str, Any] | None = None,
-        average_actor: bool = False,
     ):
         super().__init__(
             observation_space,
@@ -98,7 +93,6 @@ class CTDDPGPolicy(BasePolicy):
             net_arch = [400, 400]
         self.net_arch = net_arch
         self.activation_fn = activation_fn
-        self.average_actor = average_actor
         actor_arch, advantage_arch, value_arch = split_net_arch(net_arch)
         base_kwargs = {
             "observation_space": self.observation_space,
@@ -115,13 +109,6 @@ class CTDDPGPolicy(BasePolicy):
         self.actor = self.make_actor()
         lr = lr_schedule(1)
         self.actor.optimizer = make_optimizer(self.optimizer_class, self.actor.parameters(), lr, self.optimizer_kwargs)
-        self.actor_average = None
-        if self.average_actor:
-            # starts as the actor; never trained directly, only moved towards the actor's weights
-            self.actor_average = self.make_actor()
-            self.actor_average.load_state_dict(self.actor.state_dict())
-            self.actor_average.set_training_mode(False)
-            self.actor_average.requires_grad_(False)
         self.critic = AdvantageValueCritic(self.make_advantage(), self.make_value())
         self.critic.optimizer = make_optimizer(self.optimizer_class, self.critic.parameters(), lr, self.optimizer_kwargs)
         self.value_target = self.make_value()
@@ -141,7 +128,6 @@ class CTDDPGPolicy(BasePolicy):
                 optimizer_kwargs=self.optimizer_kwargs,
                 features_extractor_class=self.features_extractor_class,
                 features_extractor_kwargs=self.features_extractor_kwargs,
-                average_actor=self.average_actor,
             )
         )
         return data
@@ -162,10 +148,7 @@ class CTDDPGPolicy(BasePolicy):
         return self._predict(observation, deterministic=deterministic)
 
     def _predict(self, observation: PyTorchObs, deterministic: bool = False) -> th.Tensor:
-        # The policy is deterministic: exploration noise is added by the algorithm. The rollouts ask for
-        # deterministic=False and act with the actor itself; evaluation and deployment get the average if kept
-        if deterministic and self.actor_average is not None:
-            return self.actor_average(observation)
+        # The policy is deterministic: exploration noise is added by the algorithm.
         return self.actor(observation)
 
     def set_training_mode(self, mode: bool) -> None:
