@@ -13,6 +13,11 @@ Runs the deterministic policy on 4,096 paths and prints, per tenth of ``[0, T]``
 - ``|ac-a*|`` and ``ac-a*``: the error of the critic's own greedy action ``ac = argmax_a qbar(x, a)``
   (a grid over the action box): the critic's share of the policy's error;
 - ``|mu-ac|``: how far the actor is from the critic's argmax (the actor's share);
+- ``|aV-a*|`` and ``|ac-aV|``: ``aV`` is the greedy action that the value network's own shape implies,
+  ``argmax_a [r(x, a) + (A x + B a) V_x + (C x + D a)^2 V_xx / 2] = (B V_x + C D x V_xx - 2 S x) / (2 R - D^2 V_xx)``
+  (derivatives of ``V_theta`` in ``x``, clipped to the action box): every estimator that bootstraps from ``V``
+  learns the advantage's action slope through ``V``'s slope, so ``|aV-a*|`` is the error that ``V``'s shape alone
+  would give, and ``|ac-aV|`` how far the advantage network is from what ``V`` implies;
 - ``q curv`` against ``true``: the advantage network's curvature in the action, ``d^2 qbar / da^2 / 2``
   (finite differences in env units), against ``-(R + D^2 k2)``;
 - ``V-Vmu`` and ``V-V*``: the value network against the policy's own return to go on these paths and
@@ -52,6 +57,17 @@ def critic_probes(model: CTDDPG, obs: np.ndarray, actions: np.ndarray, bound: fl
     return dict(greedy=greedy, curvature=curvature)
 
 
+def value_greedy_action(model: CTDDPG, obs: np.ndarray, problem, bound: float) -> np.ndarray:
+    """``aV``: the maximizer of the Hamiltonian with the value network's ``V_x`` and ``V_xx`` (module docstring)."""
+    states = th.as_tensor(obs).clone().requires_grad_(True)
+    (grad,) = th.autograd.grad(model.critic.value(states).sum(), states, create_graph=True)
+    (hessian,) = th.autograd.grad(grad[:, 0].sum(), states)
+    v_x, v_xx = grad[:, 0].detach().double().numpy(), hessian[:, 0].double().numpy()
+    x = obs[:, 0].astype(np.float64)
+    action = (problem.B * v_x + problem.C * problem.D * x * v_xx - 2 * problem.S * x) / (2 * problem.R - problem.D**2 * v_xx)
+    return np.clip(action, -bound, bound)
+
+
 def diagnose(model: CTDDPG, problem_name: str, h: float, n_paths: int = 4096) -> dict[str, np.ndarray]:
     """Per time bin, the quantities of the module docstring (averaged over the bin's steps and the paths)."""
     _, coefficients = PROBLEMS[problem_name]
@@ -60,7 +76,18 @@ def diagnose(model: CTDDPG, problem_name: str, h: float, n_paths: int = 4096) ->
     time_features = next(kind for kind in ("sinusoid+fraction", "fraction") if time_feature_size(kind) == n_features)
     env = LQVecEnv(num_envs=n_paths, h=h, seed=777, time_features=time_features, **coefficients)
     problem, bound = env.problem, env.action_bound
-    keys = ("gap", "abs_error", "error", "abs_critic_error", "critic_error", "tracking", "curvature", "true_curvature")
+    keys = (
+        "gap",
+        "abs_error",
+        "error",
+        "abs_critic_error",
+        "critic_error",
+        "tracking",
+        "abs_value_error",
+        "critic_vs_value",
+        "curvature",
+        "true_curvature",
+    )
     sums = {key: np.zeros(N_BINS) for key in (*keys, "value_vs_optimal")}
     steps_per_bin = np.zeros(N_BINS)
     mean_values, rewards, bins = [], [], []
@@ -82,6 +109,9 @@ def diagnose(model: CTDDPG, problem_name: str, h: float, n_paths: int = 4096) ->
         sums["abs_critic_error"][b] += np.mean(np.abs(critic_error))
         sums["critic_error"][b] += np.mean(critic_error)
         sums["tracking"][b] += np.mean(np.abs(actions[:N_PROBED] - probes["greedy"]))
+        value_greedy = value_greedy_action(model, obs[:N_PROBED], problem, bound)
+        sums["abs_value_error"][b] += np.mean(np.abs(value_greedy - optimal[:N_PROBED]))
+        sums["critic_vs_value"][b] += np.mean(np.abs(probes["greedy"] - value_greedy))
         sums["curvature"][b] += np.mean(probes["curvature"])
         sums["true_curvature"][b] += -weight
         with th.no_grad():
@@ -120,6 +150,8 @@ def main() -> None:
         ("abs_critic_error", "|ac-a*|", 9, 3),
         ("critic_error", "ac-a*", 8, 3),
         ("tracking", "|mu-ac|", 9, 3),
+        ("abs_value_error", "|aV-a*|", 9, 3),
+        ("critic_vs_value", "|ac-aV|", 9, 3),
         ("curvature", "q curv", 8, 3),
         ("true_curvature", "true", 7, 3),
         ("value_vs_policy", "V-Vmu", 8, 3),

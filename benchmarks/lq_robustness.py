@@ -90,6 +90,9 @@ VARIANTS: dict[str, tuple[type, str, dict[str, Any]]] = {
     "ctddpg_exploration_0.2": (CTDDPG, "ctddpg", dict(exploration_std=0.2)),
     "ctddpg_gradient_steps_8": (CTDDPG, "ctddpg", dict(gradient_steps=8)),
     "ctddpg_batch_1024": (CTDDPG, "ctddpg", dict(batch_size=1024)),
+    # twice the entry's width: is what is left of general_2's gap the fit's capacity (a bias that a lower learning
+    # rate and more steps left where it was) rather than its noise?
+    "ctddpg_64": (CTDDPG, "ctddpg", dict(policy_kwargs=dict(net_arch=[64, 64], activation_fn=nn.SiLU))),
     # Ornstein-Uhlenbeck exploration in physical time (correlation time 0.13 s): a window's later actions keep
     # the start's perturbation, so the window carries more information on the advantage's action slope
     "ctddpg_ou": (CTDDPG, "ctddpg", dict(action_noise="ou")),
