@@ -90,6 +90,11 @@ VARIANTS: dict[str, tuple[type, str, dict[str, Any]]] = {
     "ctddpg_exploration_0.2": (CTDDPG, "ctddpg", dict(exploration_std=0.2)),
     "ctddpg_gradient_steps_8": (CTDDPG, "ctddpg", dict(gradient_steps=8)),
     "ctddpg_batch_1024": (CTDDPG, "ctddpg", dict(batch_size=1024)),
+    # twice the windows per gradient step at about the entry's cost: the target's later steps evaluated on a weighted
+    # draw of 2 per window (unbiased) halves a window's cost. On general_2 the value network's shape implies a policy
+    # 2-5x closer to a* than the advantage network's argmax (lq_diagnostics.py), so the advantage's test functions,
+    # one per window, are what is short
+    "ctddpg_batch_2048_later_2": (CTDDPG, "ctddpg", dict(batch_size=2048, later_step_samples=2)),
     # twice the entry's width: is what is left of general_2's gap the fit's capacity (a bias that a lower learning
     # rate and more steps left where it was) rather than its noise?
     "ctddpg_64": (CTDDPG, "ctddpg", dict(policy_kwargs=dict(net_arch=[64, 64], activation_fn=nn.SiLU))),
