@@ -92,8 +92,8 @@ VARIANTS: dict[str, tuple[type, str, dict[str, Any]]] = {
     "ctddpg_batch_1024": (CTDDPG, "ctddpg", dict(batch_size=1024)),
     # twice the windows per gradient step at about the entry's cost: the target's later steps evaluated on a weighted
     # draw of 2 per window (unbiased) halves a window's cost. On general_2 the value network's shape implies a policy
-    # 2-5x closer to a* than the advantage network's argmax (lq_diagnostics.py), so the advantage's test functions,
-    # one per window, are what is short
+    # closer to a* than the advantage network's argmax at every t (lq_diagnostics.py), so the advantage's test
+    # functions, one per window, are what is short
     "ctddpg_batch_2048_later_2": (CTDDPG, "ctddpg", dict(batch_size=2048, later_step_samples=2)),
     # twice the entry's width: is what is left of general_2's gap the fit's capacity (a bias that a lower learning
     # rate and more steps left where it was) rather than its noise?
@@ -374,6 +374,8 @@ def main() -> None:
     args = parser.parse_args()
     if args.eval_every is not None and args.trajectory_output is None:
         parser.error("--eval-every needs --trajectory-output, the table the gap along training goes to")
+    if args.average_rates and args.eval_every is None:
+        parser.error("--average-rates needs --eval-every (and --trajectory-output): the averages are kept by that callback")
     th.set_num_threads(1)
     rows = read_table(args.output).to_dict("records")
     for problem_name in args.problems:
