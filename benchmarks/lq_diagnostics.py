@@ -35,6 +35,7 @@ from lq_robustness import PROBLEMS
 
 from sb3_ct import CTDDPG, DAU
 from sb3_ct.envs import LQVecEnv
+from sb3_ct.envs.lq import LQProblem
 from sb3_ct.envs.wrappers import time_feature_size
 
 N_BINS = 10
@@ -57,7 +58,7 @@ def critic_probes(model: CTDDPG, obs: np.ndarray, actions: np.ndarray, bound: fl
     return dict(greedy=greedy, curvature=curvature)
 
 
-def value_greedy_action(model: CTDDPG, obs: np.ndarray, problem, bound: float) -> np.ndarray:
+def value_greedy_action(model: CTDDPG, obs: np.ndarray, problem: LQProblem, bound: float) -> np.ndarray:
     """``aV``: the maximizer of the Hamiltonian with the value network's ``V_x`` and ``V_xx`` (module docstring)."""
     states = th.as_tensor(obs).clone().requires_grad_(True)
     (grad,) = th.autograd.grad(model.critic.value(states).sum(), states, create_graph=True)

@@ -165,7 +165,7 @@ class ActorAverages:
     """
 
     def __init__(self, model: Any, rates: list[float]):
-        self.model, self.rates = model, rates
+        self.model = model
         self.averages = {rate: copy.deepcopy(model.actor.state_dict()) for rate in rates}
         self._n_updates = model._n_updates
 
@@ -217,23 +217,31 @@ class GapAlongTraining(BaseCallback):
         self._next = eval_every
 
     def _on_training_start(self) -> None:
-        self.averages = ActorAverages(self.model, self.average_rates)
+        # no averages, no per-step work: the actor's weights are read only when there is an average to fold them into
+        self.averages = ActorAverages(self.model, self.average_rates) if self.average_rates else None
+
+    def average_gaps(self, n_paths: int) -> dict[str, float]:
+        """``gap_average_<rate>``: the gap of each moving average of the actor's weights, on ``n_paths`` paths."""
+        if self.averages is None:
+            return {}
+        self.averages.update()
+        gaps = {}
+        for rate in self.average_rates:
+            with self.averages.loaded(rate):
+                gap, _, _ = optimality_gap(self.model, self.problem, self.h, self.time_features, n_paths)
+            gaps[f"gap_average_{rate:g}"] = gap
+        return gaps
 
     def _on_step(self) -> bool:
-        assert self.averages is not None
-        self.averages.update()
+        if self.averages is not None:
+            self.averages.update()
         if self.num_timesteps >= self._next:
             self._next += self.eval_every
             gap, _, _ = optimality_gap(self.model, self.problem, self.h, self.time_features, self.n_paths)
             errors = policy_errors(self.model, self.problem, self.h, self.time_features)
-            row = dict(timesteps=self.num_timesteps, gap=gap, **errors)
-            for rate in self.average_rates:
-                with self.averages.loaded(rate):
-                    row[f"gap_average_{rate:g}"] = optimality_gap(
-                        self.model, self.problem, self.h, self.time_features, self.n_paths
-                    )[0]
-            self.rows.append(row)
-            averaged = ", ".join(f"{key[12:]} {value:.4f}" for key, value in row.items() if key.startswith("gap_average"))
+            average_gaps = self.average_gaps(self.n_paths)
+            self.rows.append(dict(timesteps=self.num_timesteps, gap=gap, **errors, **average_gaps))
+            averaged = ", ".join(f"{rate:g} {average_gaps[f'gap_average_{rate:g}']:.4f}" for rate in self.average_rates)
             print(
                 f"  {self.num_timesteps} steps: gap {gap:.4f}, wrong signs {errors['wrong_sign']:.3f}"
                 + (f"; averaged {averaged}" if averaged else ""),
@@ -315,12 +323,7 @@ def run(
     if save_dir is not None:  # for benchmarks/lq_diagnostics.py
         model.save(save_dir / f"{problem_name}_h{h:g}_{variant}_s{seed}.zip")
     gap, learned, optimal = optimality_gap(model, problem, h, time_features, n_eval_paths)
-    averaged_gaps = {}
-    if trajectory is not None and trajectory.averages is not None:
-        trajectory.averages.update()
-        for rate in trajectory.average_rates:
-            with trajectory.averages.loaded(rate):
-                averaged_gaps[f"gap_average_{rate:g}"] = optimality_gap(model, problem, h, time_features, n_eval_paths)[0]
+    averaged_gaps = {} if trajectory is None else trajectory.average_gaps(n_eval_paths)
     run_key = dict(problem=problem_name, h=h, variant=variant, seed=seed, n_timesteps=total)
     trajectory_rows = [] if trajectory is None else [{**run_key, **row} for row in trajectory.rows]
     return dict(
