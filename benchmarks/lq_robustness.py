@@ -67,6 +67,10 @@ VARIANTS: dict[str, tuple[type, str, dict[str, Any]]] = {
     # entry; the LQ entries evaluate every step)
     "ctddpg_later_2": (CTDDPG, "ctddpg", dict(later_step_samples=2)),
     "ctddpg_tail": (CTDDPG, "ctddpg", dict(advantage_gradient="tail")),
+    # the advantage's test function centred on the exploration noise at each state (a state-only error in the
+    # residual then leaves q's curvature in the action alone), with the tail estimator and alone
+    "ctddpg_tail_centred": (CTDDPG, "ctddpg", dict(advantage_gradient="tail", centred_test_function=True)),
+    "ctddpg_centred": (CTDDPG, "ctddpg", dict(centred_test_function=True)),
     # the paper's full gradient: every step's test function, biased where the diffusion depends on the action
     "ctddpg_window": (CTDDPG, "ctddpg", dict(advantage_gradient="window")),
     "ctddpg_payoff": (CTDDPG, "ctddpg", dict(horizon_bootstrap="payoff")),

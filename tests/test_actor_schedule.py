@@ -142,7 +142,7 @@ def test_tail_terms_give_the_later_steps_test_functions_a_gradient(tiny_kwargs):
     def advantage_gradient(mode: str) -> tuple[th.Tensor, th.Tensor]:
         model.advantage_gradient = mode
         targets = model.martingale_target(windows, model.actor(windows.observations[:, 0]))
-        target, tail_loss = model._split_tail_targets(model.critic.value, windows, targets)
+        target, tail_loss = model._split_tail_targets(windows, targets)
         loss = ((model.critic.value(windows.observations[:, 0]) - target) ** 2).mean() + tail_loss
         grads = th.autograd.grad(loss, list(model.critic.advantage.parameters()))
         return th.cat([grad.flatten() for grad in grads]), tail_loss
@@ -163,3 +163,56 @@ def test_frozen_gives_back_each_parameters_own_requires_grad():
     with frozen(module):
         assert not any(parameter.requires_grad for parameter in module.parameters())
     assert [parameter.requires_grad for parameter in module.parameters()] == [False, False, True, True]
+
+
+def test_tail_terms_compare_their_targets_with_the_target_value_network(tiny_kwargs):
+    # with the online V as the later states' baseline, the later q fit V(x_{k+1}) - ... and the window's target
+    # bootstraps from the online network: the tail estimator diverged that way on general LQ problems
+    model = CTDDPG("MlpPolicy", lq_env(), advantage_gradient="tail", window_length=4, critic_warmup_steps=0, **tiny_kwargs)
+    model.learn(200)
+    with th.no_grad():
+        for parameter in model.value_target.parameters():
+            parameter.add_(0.5 * th.randn_like(parameter))
+    windows = model.replay_buffer.sample_windows(64, 4)
+    with th.no_grad():
+        targets = model.martingale_target(windows, model.actor(windows.observations[:, 0]))
+        _, tail_loss = model._split_tail_targets(windows, targets)
+        later = windows.observations[:, 1:].reshape(64 * 3, -1)
+
+        def tail_loss_with(value_net: th.nn.Module) -> th.Tensor:
+            residuals = (value_net(later).reshape(64, 3) - targets[:, 1:]) * windows.mask[:, 1:]
+            return (residuals**2).sum(dim=1).mean()
+
+        assert th.isclose(tail_loss, tail_loss_with(model.value_target))
+        assert not th.isclose(tail_loss, tail_loss_with(model.critic.value))
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_centred_test_function_keeps_the_rates_and_takes_the_noise_mean_out_of_their_gradient(tiny_kwargs, seed):
+    model = CTDDPG(
+        "MlpPolicy", lq_env(), centred_test_function=True, exploration_std=0.5, critic_warmup_steps=0, **tiny_kwargs
+    )
+    model.learn(200)
+    th.manual_seed(seed)
+    obs = model.replay_buffer.sample_windows(8192, 1).observations[:, 0]
+    with th.no_grad():
+        mu = model.actor(obs)
+    actions = th.clamp(mu + 0.5 * th.randn_like(mu), -1.0, 1.0)  # the behaviour law of the current policy
+
+    def rates_and_mean_gradient(centred: bool) -> tuple[th.Tensor, th.Tensor]:
+        model.centred_test_function = centred
+        rates = model._recentred_advantage_rates(obs, actions, mu)
+        grads = th.autograd.grad(rates.mean(), list(model.critic.advantage.parameters()))
+        return rates.detach(), th.cat([grad.flatten() for grad in grads])
+
+    centred_rates, centred_gradient = rates_and_mean_gradient(True)
+    rates, gradient = rates_and_mean_gradient(False)
+    th.testing.assert_close(centred_rates, rates)
+    # the gradient of mean(q) is the mean effect on psi of a residual that is the same at every action (here 1):
+    # re-centred at mu it is the test function's curvature term; centred on the noise it is only sampling noise
+    assert centred_gradient.norm() < 0.3 * gradient.norm()
+
+
+def test_centred_test_function_needs_a_noise_law(tiny_kwargs):
+    with pytest.raises(ValueError, match="centred_test_function"):
+        CTDDPG("MlpPolicy", lq_env(), centred_test_function=True, action_noise=None, **tiny_kwargs)

@@ -103,6 +103,7 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
     """
 
     replay_buffer: SequenceReplayBuffer  # type: ignore[assignment]
+    value_target: th.nn.Module
 
     def __new__(cls, *args: Any, **kwargs: Any):
         # before Python's bare "unexpected keyword argument 'gamma'": say what the discount is here
@@ -406,17 +407,21 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
         steps_after_warmup = self._n_updates - self.critic_warmup_steps
         return steps_after_warmup > 0 and steps_after_warmup % self.policy_delay == 0
 
-    def _split_tail_targets(
-        self, value_net: th.nn.Module, windows: WindowSamples, targets: th.Tensor
-    ) -> tuple[th.Tensor, th.Tensor]:
+    def _split_tail_targets(self, windows: WindowSamples, targets: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
         """
         The window-start target of ``L_M`` and, for ``advantage_gradient="tail"``, the later tail
-        sub-windows' part of the estimator, ``mean_batch sum_{1 <= l < n} (sg V(x_{k+l}) - G_l)^2`` with
-        ``G_l`` of :func:`~sb3_ct.common.martingale.tail_martingale_targets`.
+        sub-windows' part of the estimator, ``mean_batch sum_{1 <= l < n} (V'(x_{k+l}) - G_l)^2`` with
+        ``G_l`` of :func:`~sb3_ct.common.martingale.tail_martingale_targets` and ``V'`` the target value
+        network (no gradient).
 
-        ``V`` at the later states is a baseline without gradient: a short tail has the variance of a
-        one-step target, so ``theta`` learns from the full window (``l = 0``, in ``L_M``) alone.
+        The baseline at the later states is the target network, the same network as the bootstrap: with the
+        online ``V``, a window whose later advantage rates fit their own tails has ``G_1 = V(x_{k+1})``, so
+        ``V(x_k)`` bootstraps from the online network, and the advantage network fits the value network's
+        moving error through its curvature in the action. That loop diverged on general LQ problems
+        (docs/results.md, "the tail estimator"). ``theta`` learns from the full window (``l = 0``, in ``L_M``)
+        alone: a short tail has the variance of a one-step target.
 
+        :param windows: the sampled windows
         :param targets: ``(B,)`` window targets, or ``(B, L)`` tail targets in ``"tail"`` mode
         :return: ``(B,)`` targets of ``V(x_k)`` and the tail loss (0 outside ``"tail"`` mode and for one-step windows)
         """
@@ -427,7 +432,7 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
             return targets[:, 0], th.zeros((), device=self.device)
         later_states = windows.observations[:, 1:].reshape(batch * (length - 1), *windows.observations.shape[2:])
         with th.no_grad():
-            later_values = value_net(later_states).reshape(batch, length - 1)
+            later_values = self.value_target(later_states).reshape(batch, length - 1)
         residuals = (later_values - targets[:, 1:]) * windows.mask[:, 1:]
         return targets[:, 0], (residuals**2).sum(dim=1).mean()
 

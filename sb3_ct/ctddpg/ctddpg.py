@@ -109,6 +109,14 @@ class CTDDPG(ContinuousTimeAlgorithm):
         each), so a draw makes the step cheaper at the cost of some variance in the target: Pendulum's entry in
         ``zoo_configs/`` uses 2 (it learns as with every step), the LQ entries evaluate every step (with 2 the
         model-agnostic problem's gap to the optimum grew from 0.0002-0.003 to 0.003-0.017, docs/results.md)
+    :param centred_test_function: subtract from the advantage rate's test function ``d qbar(x, a) / d psi`` its
+        mean over the exploration noise at the same state (estimated with an antithetic pair
+        ``mu(x) +- e``, ``e`` a draw of the noise) in place of its value at ``mu(x)``. The rates' values do
+        not change, and any function of a step's state and an independent draw is a valid test function, so the
+        fixed point does not either; what changes is that a residual that depends on the state alone (the
+        value network's error, the target's lag) no longer moves ``q``'s curvature in the action, which it
+        does through ``|a - mu|^2`` (about the noise's variance at every exploratory action). Needs Gaussian
+        or Ornstein-Uhlenbeck exploration (the pair is drawn from its stationary law); see docs/ctddpg.md
     :param critic_warmup_steps: gradient steps that train the critic alone before the actor's first
         step. Until the advantage network's action slope is fitted it is noise, and an actor that
         follows it can drive its tanh into saturation, where it stays (see docs/results.md)
@@ -164,6 +172,7 @@ class CTDDPG(ContinuousTimeAlgorithm):
         terminal_weight: float = 0.002,
         advantage_gradient: str = "window_start",
         later_step_samples: int | None = None,
+        centred_test_function: bool = False,
         critic_warmup_steps: int = DEFAULT_CRITIC_WARMUP_STEPS,
         policy_delay: int = 1,
         pre_tanh_penalty: float = DEFAULT_PRE_TANH_PENALTY,
@@ -216,6 +225,9 @@ class CTDDPG(ContinuousTimeAlgorithm):
         self.exploration_std = exploration_std
         self.later_step_samples = self._check_later_step_samples(later_step_samples, advantage_gradient)
         self.action_noise = self._make_action_noise(action_noise)
+        self.centred_test_function = bool(centred_test_function)
+        if self.centred_test_function and getattr(self, "action_space", None) is not None:
+            self._exploration_std()  # a clear error now rather than at the first gradient step
         if _init_setup_model:
             self._setup_model()
 
@@ -314,10 +326,40 @@ class CTDDPG(ContinuousTimeAlgorithm):
         return rates
 
     def _recentred_advantage_rates(self, obs: th.Tensor, actions: th.Tensor, policy_actions: th.Tensor) -> th.Tensor:
-        """``qbar(x, a) - qbar(x, mu(x))`` for ``(N, ...)`` rows, both evaluations in one batched pass."""
-        qbar = self.critic.advantage_rate(th.cat([obs, obs]), th.cat([actions, policy_actions]))
-        qbar_taken, qbar_policy = qbar.split(len(obs))
-        return (qbar_taken - qbar_policy).reshape(len(obs))
+        """
+        ``qbar(x, a) - qbar(x, mu(x))`` for ``(N, ...)`` rows, every evaluation in one batched pass.
+
+        With ``centred_test_function`` (and gradients on) the value is the same and its gradient in ``psi`` is
+        ``d qbar(x, a) - (d qbar(x, mu + e) + d qbar(x, mu - e)) / 2``, ``e`` a draw of the exploration noise.
+        """
+        centred = self.centred_test_function and th.is_grad_enabled()
+        rows = [actions, policy_actions]
+        if centred:
+            noise = self._exploration_std() * th.randn_like(policy_actions)
+            rows += [th.clamp(policy_actions + noise, -1.0, 1.0), th.clamp(policy_actions - noise, -1.0, 1.0)]
+        qbar = self.critic.advantage_rate(th.cat([obs] * len(rows)), th.cat(rows)).split(len(obs))
+        if not centred:
+            return (qbar[0] - qbar[1]).reshape(len(obs))
+        # the test function's mean over the exploration at x taken out: a state-only error in the residual
+        # then has no mean effect on psi (eq. 4.1's re-centring at mu(x) keeps the value)
+        noise_mean = 0.5 * (qbar[2] + qbar[3])
+        return (qbar[0] - qbar[1].detach() - noise_mean + noise_mean.detach()).reshape(len(obs))
+
+    def _exploration_std(self) -> th.Tensor:
+        """Per action dimension, the stationary standard deviation of the exploration noise (scaled actions)."""
+        noise = self.action_noise
+        process = noise.noises[0] if isinstance(noise, VectorizedActionNoise) else noise
+        if isinstance(process, NormalActionNoise):
+            std = process._sigma
+        elif isinstance(process, OrnsteinUhlenbeckActionNoise):
+            std = process._sigma / np.sqrt(2 * process._theta)
+        else:
+            raise ValueError(
+                "centred_test_function=True draws the test function's reference actions from the exploration noise's "
+                f"law and needs action_noise 'default', 'ou' or a NormalActionNoise, got {noise!r}: pass one of these, "
+                "or centred_test_function=False."
+            )
+        return th.as_tensor(std, dtype=th.float32, device=self.device)
 
     def martingale_target(self, windows: WindowSamples, start_policy_actions: th.Tensor) -> th.Tensor:
         """
@@ -382,9 +424,7 @@ class CTDDPG(ContinuousTimeAlgorithm):
             policy_actions, pre_tanh = self._policy_actions(states)
 
             # Critic: L_M + alpha L_C on (psi, theta)                        (Algorithm 1)
-            target, tail_loss = self._split_tail_targets(
-                self.critic.value, windows, self.martingale_target(windows, policy_actions)
-            )
+            target, tail_loss = self._split_tail_targets(windows, self.martingale_target(windows, policy_actions))
             martingale_loss, terminal_loss = self._value_losses(self.critic.value, states, target, terminal)
             critic_loss = martingale_loss + tail_loss + self.terminal_weight * terminal_loss
             if "tail_loss" in logs:
