@@ -9,10 +9,10 @@ import pytest
 import torch as th
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
-from lq_diagnostics import value_greedy_action  # noqa: E402
-from lq_robustness import PROBLEMS  # noqa: E402
+from lq_diagnostics import value_greedy_action
+from lq_robustness import PROBLEMS
 
-from sb3_ct.envs.lq import LQProblem  # noqa: E402
+from sb3_ct.envs.lq import LQProblem
 
 
 class ExactValue(th.nn.Module):
