@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 import torch as th
-from lq_robustness import PROBLEMS
+from lq_robustness import PROBLEMS, advantage_curvature
 
 from sb3_ct import CTDDPG, DAU
 from sb3_ct.envs import LQVecEnv
@@ -41,7 +41,6 @@ from sb3_ct.envs.wrappers import time_feature_size
 N_BINS = 10
 N_PROBED = 256  # paths whose critic is probed at every step
 ACTION_GRID = th.linspace(-1.0, 1.0, 201)  # SB3's scaled action box
-CURVATURE_STEP = 0.1  # scaled action units
 
 
 def critic_probes(model: CTDDPG, obs: np.ndarray, actions: np.ndarray, bound: float) -> dict[str, np.ndarray]:
@@ -53,9 +52,7 @@ def critic_probes(model: CTDDPG, obs: np.ndarray, actions: np.ndarray, bound: fl
         grid_actions = ACTION_GRID.repeat(len(states))[:, None]
         rates = model.critic.advantage_rate(grid_states, grid_actions).reshape(len(states), len(ACTION_GRID))
         greedy = ACTION_GRID[rates.argmax(dim=1)].numpy() * bound
-        up, down, mid = (model.critic.advantage_rate(states, scaled + step) for step in (CURVATURE_STEP, -CURVATURE_STEP, 0.0))
-        curvature = ((up + down - 2 * mid) / CURVATURE_STEP**2 / 2).numpy() / bound**2
-    return dict(greedy=greedy, curvature=curvature)
+    return dict(greedy=greedy, curvature=advantage_curvature(model, states, scaled, bound))
 
 
 def value_greedy_action(model: CTDDPG, obs: np.ndarray, problem: LQProblem, bound: float) -> np.ndarray:

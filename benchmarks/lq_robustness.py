@@ -71,6 +71,9 @@ VARIANTS: dict[str, tuple[type, str, dict[str, Any]]] = {
     # residual then leaves q's curvature in the action alone), with the tail estimator and alone
     "ctddpg_tail_centred": (CTDDPG, "ctddpg", dict(advantage_gradient="tail", centred_test_function=True)),
     "ctddpg_centred": (CTDDPG, "ctddpg", dict(centred_test_function=True)),
+    # a replay buffer of the last third of the run at h = 1e-2 (30k transitions over the 8 envs, 300 s of experience; SB3's
+    # 1M keeps every transition of the 90k): the critic fits the data near the current policy, not every policy since the start
+    "ctddpg_buffer_30k": (CTDDPG, "ctddpg", dict(buffer_size=30_000)),
     # the paper's full gradient: every step's test function, biased where the diffusion depends on the action
     "ctddpg_window": (CTDDPG, "ctddpg", dict(advantage_gradient="window")),
     "ctddpg_payoff": (CTDDPG, "ctddpg", dict(horizon_bootstrap="payoff")),
@@ -247,7 +250,8 @@ class GapAlongTraining(BaseCallback):
             self.rows.append(dict(timesteps=self.num_timesteps, gap=gap, **errors, **average_gaps))
             averaged = ", ".join(f"{rate:g} {average_gaps[f'gap_average_{rate:g}']:.4f}" for rate in self.average_rates)
             print(
-                f"  {self.num_timesteps} steps: gap {gap:.4f}, wrong signs {errors['wrong_sign']:.3f}"
+                f"  {self.num_timesteps} steps: gap {gap:.4f}, wrong signs {errors['wrong_sign']:.3f}, at the bound "
+                f"{errors['at_bound']:.2f}, q curvature {errors['q_curvature']:+.3f} (true {errors['true_curvature']:+.3f})"
                 + (f"; averaged {averaged}" if averaged else ""),
                 flush=True,
             )
@@ -266,15 +270,28 @@ def zoo_entry(config: str, env_id: str, h: float) -> dict[str, Any]:
     return hyperparams
 
 
+def advantage_curvature(model: Any, obs: th.Tensor, scaled_actions: th.Tensor, bound: float) -> np.ndarray:
+    """
+    The advantage network's curvature in the action at ``scaled_actions``, ``d^2 qbar / da^2 / 2`` by central
+    differences of 0.1 in the scaled box, in env units (``-(R + D^2 k2)`` for the true ``q``).
+    """
+    step = 0.1
+    with th.no_grad():
+        up, down, mid = (model.critic.advantage_rate(obs, scaled_actions + shift) for shift in (step, -step, 0.0))
+    return ((up + down - 2 * mid) / step**2 / 2).reshape(-1).numpy() / bound**2
+
+
 def policy_errors(model: Any, problem: LQProblem, h: float, time_features: str) -> dict[str, float]:
     """
-    Mean absolute action error and share of wrong signs (where ``|a*| > 0.1``) on a grid of ``t`` in
-    ``[0, T)`` and ``x`` in ``[-0.5, 1.5]``.
+    On a grid of ``t`` in ``[0, T)`` and ``x`` in ``[-0.5, 1.5]``: the mean absolute action error, the share of
+    wrong signs (where ``|a*| > 0.1``), the share of actions at the bound, and the advantage network's mean
+    curvature in the action at the policy's action against the true one (a convex ``q``, curvature > 0, sends
+    the actor to the bound; one far too concave keeps the critic's argmax next to the actor).
     """
     times = np.linspace(0.0, problem.T - h, 6)
     states = np.linspace(-0.5, 1.5, 9)
     env = LQVecEnv(num_envs=1, h=h, time_features=time_features, **{key: getattr(problem, key) for key in PROBLEM_KEYS})
-    errors, wrong_sign = [], []
+    errors, wrong_sign, at_bound, curvature, true_curvature = [], [], [], [], []
     for t in times:
         env._k = round(t / h)
         features = env._obs()[0, 1:]
@@ -284,7 +301,18 @@ def policy_errors(model: Any, problem: LQProblem, h: float, time_features: str) 
         errors.append(np.abs(action[:, 0] - optimal))
         # where a* is about 0 its sign says nothing (the model-agnostic problem's x = 0)
         wrong_sign.append((np.sign(action[:, 0]) != np.sign(optimal))[np.abs(optimal) > 0.1])
-    return dict(action_error=float(np.mean(errors)), wrong_sign=float(np.mean(np.concatenate(wrong_sign))))
+        at_bound.append(np.abs(action[:, 0]) > 0.99 * env.action_bound)
+        if hasattr(model, "critic") and hasattr(model.critic, "advantage_rate"):
+            scaled = th.as_tensor(action / env.action_bound, dtype=th.float32)
+            curvature.append(advantage_curvature(model, th.as_tensor(obs), scaled, env.action_bound))
+        true_curvature.append(-(problem.R + problem.D**2 * problem.riccati(t)[0]))
+    return dict(
+        action_error=float(np.mean(errors)),
+        wrong_sign=float(np.mean(np.concatenate(wrong_sign))),
+        at_bound=float(np.mean(at_bound)),
+        q_curvature=float(np.mean(curvature)) if curvature else float("nan"),
+        true_curvature=float(np.mean(true_curvature)),
+    )
 
 
 PROBLEM_KEYS = ("A", "B", "C", "D", "Q", "R", "S", "G", "w", "beta", "T", "x_low", "x_high")
