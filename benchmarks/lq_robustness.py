@@ -54,6 +54,21 @@ PROBLEMS: dict[str, tuple[str, dict[str, float]]] = {
 RELU_ENTRY: dict[str, Any] = dict(policy_kwargs=dict(net_arch=[32, 32]), batch_size=256)
 
 
+class OnlineTailBaseline(CTDDPG):
+    """
+    The tail estimator as it was before 2026-12-17, for its rows: the online value network, not the target one,
+    as the later states' baseline (it diverged: docs/results.md, "the tail estimator").
+    """
+
+    def _split_tail_targets(self, windows: Any, targets: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
+        target_network = self.value_target
+        self.value_target = self.critic.value
+        try:
+            return super()._split_tail_targets(windows, targets)
+        finally:
+            self.value_target = target_network
+
+
 def linear_decay(progress_remaining: float) -> float:
     """The entries' learning rate 1e-3 decayed linearly to 0 over training (SB3's schedule convention)."""
     return 1e-3 * progress_remaining
@@ -67,6 +82,7 @@ VARIANTS: dict[str, tuple[type, str, dict[str, Any]]] = {
     # entry; the LQ entries evaluate every step)
     "ctddpg_later_2": (CTDDPG, "ctddpg", dict(later_step_samples=2)),
     "ctddpg_tail": (CTDDPG, "ctddpg", dict(advantage_gradient="tail")),
+    "ctddpg_tail_online_baseline": (OnlineTailBaseline, "ctddpg", dict(advantage_gradient="tail")),
     # the advantage's test function centred on the exploration noise at each state (a state-only error in the
     # residual then leaves q's curvature in the action alone), with the tail estimator and alone
     "ctddpg_tail_centred": (CTDDPG, "ctddpg", dict(advantage_gradient="tail", centred_test_function=True)),
@@ -85,7 +101,7 @@ VARIANTS: dict[str, tuple[type, str, dict[str, Any]]] = {
     "ctddpg_window_range": (CTDDPG, "ctddpg", dict(window_time=(0.02, 0.1))),
     # the entries before SiLU networks (ReLU, the paper's activation) and batches of 1024, and ablations of them
     "ctddpg_relu": (CTDDPG, "ctddpg", dict(RELU_ENTRY)),
-    "ctddpg_relu_tail": (CTDDPG, "ctddpg", dict(RELU_ENTRY, advantage_gradient="tail")),
+    "ctddpg_relu_tail_online_baseline": (OnlineTailBaseline, "ctddpg", dict(RELU_ENTRY, advantage_gradient="tail")),
     "ctddpg_relu_64": (CTDDPG, "ctddpg", dict(RELU_ENTRY, policy_kwargs=dict(net_arch=[64, 64]))),
     "ctddpg_relu_payoff": (CTDDPG, "ctddpg", dict(RELU_ENTRY, horizon_bootstrap="payoff")),
     "ctddpg_relu_payoff_alpha": (CTDDPG, "ctddpg", dict(RELU_ENTRY, horizon_bootstrap="payoff", terminal_weight=0.002)),
