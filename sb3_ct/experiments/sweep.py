@@ -23,7 +23,8 @@ A sweep file::
 ``ctspg_split`` has the unbiased split-sample consistency penalty); ``ctddpg_paper`` is CT-DDPG
 with the paper's actor (``critic_warmup_steps=0, pre_tanh_penalty=0``), ``ctddpg_no_penalty`` with
 the critic warm-up alone, ``ctddpg_no_warmup`` with the pre-tanh penalty alone, and ``ctddpg_tail``
-with ``advantage_gradient="tail"``, ``ctddpg_step_window`` with the paper's windows of 2-10 steps at every ``h``
+with ``advantage_gradient="tail"`` (``ctddpg_tail_centred`` also with ``centred_test_function=True``),
+``ctddpg_step_window`` with the paper's windows of 2-10 steps at every ``h``
 (where the entry has a window in seconds, as Pendulum's ``window_time=(0.02, 0.1)``), ``ctddpg_later_1`` and
 ``ctddpg_later_2`` with ``later_step_samples`` of 1 and 2 (2 is Pendulum's entry), ``ctddpg_all_later_steps`` with
 every later step of the window evaluated (``None``, CT-DDPG's default).
@@ -76,6 +77,7 @@ PACKAGE_ALGORITHMS = (
     "ctddpg_no_penalty",
     "ctddpg_no_warmup",
     "ctddpg_tail",
+    "ctddpg_tail_centred",
     "ctddpg_step_window",
     "ctddpg_later_1",
     "ctddpg_later_2",
@@ -102,6 +104,11 @@ VARIANTS: dict[str, tuple[str, Callable[[SweepSpec], dict[str, Any]]]] = {
     "ctddpg_no_warmup": ("ctddpg", lambda spec: {"critic_warmup_steps": 0}),  # the pre-tanh penalty alone
     # tail sub-window estimator: every later step carries a gradient, so every one is evaluated
     "ctddpg_tail": ("ctddpg", lambda spec: {"advantage_gradient": "tail", "later_step_samples": None}),
+    # the same with the advantage's test function centred on the exploration noise (centred_test_function)
+    "ctddpg_tail_centred": (
+        "ctddpg",
+        lambda spec: {"advantage_gradient": "tail", "later_step_samples": None, "centred_test_function": True},
+    ),
     # the paper's windows of 2-10 steps at every h, in place of an entry's window in seconds
     "ctddpg_step_window": ("ctddpg", lambda spec: {"window_time": None, "window_length": (2, 10)}),
     # the target's later steps evaluated on a uniform draw of 1 or 2 per window (2: Pendulum's entry), or all of them
