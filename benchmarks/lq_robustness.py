@@ -90,6 +90,7 @@ VARIANTS: dict[str, tuple[type, str, dict[str, Any]]] = {
     # a replay buffer of the last third of the run at h = 1e-2 (30k transitions over the 8 envs, 300 s of experience; SB3's
     # 1M keeps every transition of the 90k): the critic fits the data near the current policy, not every policy since the start
     "ctddpg_buffer_30k": (CTDDPG, "ctddpg", dict(buffer_size=30_000)),
+    "ctddpg_buffer_300k": (CTDDPG, "ctddpg", dict(buffer_size=300_000)),  # the same 300 s at h = 1e-3
     # the paper's full gradient: every step's test function, biased where the diffusion depends on the action
     "ctddpg_window": (CTDDPG, "ctddpg", dict(advantage_gradient="window")),
     "ctddpg_payoff": (CTDDPG, "ctddpg", dict(horizon_bootstrap="payoff")),
