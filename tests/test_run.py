@@ -121,6 +121,28 @@ def test_train_time_keeps_the_updates_per_second_of_experience(algorithm, tiny_k
             algorithm("MlpPolicy", env, train_time=bad, **tiny_kwargs)
 
 
+@pytest.mark.parametrize("algorithm", ALGORITHMS)
+def test_buffer_time_holds_the_same_experience_at_any_h(algorithm, tiny_kwargs, tmp_path):
+    def pendulum(h: float):
+        return make_vec_env("sb3_ct/Pendulum-v1", n_envs=2, env_kwargs=dict(h=h))
+
+    for h in (0.01, 0.002):
+        model = algorithm("MlpPolicy", pendulum(h), buffer_time=3.0, **tiny_kwargs)
+        # 3 s of experience over the 2 envs: round(3 / h) transitions in all, half of them per env
+        assert model.replay_buffer.buffer_size == round(3.0 / h) // 2
+    model.learn(2 * round(3.0 / 0.002))  # past the capacity: the oldest transitions go
+    assert model.replay_buffer.full and model.replay_buffer.size() == 750
+    # an empty buffer follows a new h, on set_env and on load
+    model.replay_buffer.reset()
+    model.set_env(pendulum(0.01))
+    assert model.replay_buffer.buffer_size == 150
+    model.save(tmp_path / "model")
+    assert algorithm.load(tmp_path / "model", env=pendulum(0.005)).replay_buffer.buffer_size == 300
+    for bad in (0, -1.0, float("inf")):
+        with pytest.raises(ValueError, match="buffer_time is the replay buffer's capacity"):
+            algorithm("MlpPolicy", pendulum(0.01), buffer_time=bad, **tiny_kwargs)
+
+
 def test_integral_return_matches_the_env():
     # 4 steps of h=0.25 with constant reward rate -1 and terminal payoff -G (x_T - w)^2
     env = make_vec_env(

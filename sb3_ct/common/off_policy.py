@@ -142,6 +142,7 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
         policy_delay: int = 1,
         horizon_bootstrap: str = "value",
         train_time: float | None = None,
+        buffer_time: float | None = None,
     ):
         name = type(self).__name__
         if not isinstance(env, str) and env is not None:
@@ -169,6 +170,13 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
             raise ValueError(
                 f"train_time is the physical time in seconds between updates and must be > 0 (or None to use "
                 f"train_freq in steps), got {train_time!r}."
+            )
+        if buffer_time is not None and not (
+            isinstance(buffer_time, (int, float)) and math.isfinite(buffer_time) and buffer_time > 0
+        ):
+            raise ValueError(
+                f"buffer_time is the replay buffer's capacity in seconds of experience (over all envs) and must be > 0 "
+                f"(or None to use buffer_size in transitions), got {buffer_time!r}."
             )
         if horizon_bootstrap not in HORIZON_BOOTSTRAPS:
             raise ValueError(
@@ -214,6 +222,7 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
         self.window_length = window_length
         self.window_time = window_time
         self.train_time = train_time
+        self.buffer_time = buffer_time
         self._window_range: tuple[int, int] | None = None
         if self.dt is not None:
             self._window_range = self._resolve_window_range()
@@ -296,6 +305,7 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
                 f"{name} samples windows of transitions and needs replay_buffer_class=SequenceReplayBuffer "
                 f"(or a subclass), got {self.replay_buffer_class.__name__}."
             )
+        self._resolve_buffer_size()
         super()._setup_model()
         self._resolve_train_freq()
         # every policy of the package has an actor, a critic (advantage or q, and value) and a target value
@@ -363,9 +373,27 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
             if self.verbose >= 1:
                 print(f"{name}: the env's step size is h={env_dt} s (was {self.dt} s)")
             self.dt = env_dt
+            if self._resolve_buffer_size() and buffer is not None:
+                # empty (checked above): the same seconds of experience at the new h
+                self.replay_buffer = type(buffer)(
+                    self.buffer_size,
+                    self.observation_space,
+                    self.action_space,
+                    device=self.device,
+                    n_envs=self.n_envs,
+                    **self.replay_buffer_kwargs,
+                )
         self.gamma = math.exp(-self.discount_rate * self.dt)
         self._window_range = self._resolve_window_range()
         self._resolve_train_freq()
+
+    def _resolve_buffer_size(self) -> bool:
+        """With ``buffer_time``, hold ``round(buffer_time / h)`` transitions (over all envs); whether it applies."""
+        if getattr(self, "buffer_time", None) is None:
+            return False
+        assert self.dt is not None and self.buffer_time is not None
+        self.buffer_size = max(1, round(self.buffer_time / self.dt))
+        return True
 
     def _resolve_train_freq(self) -> None:
         """With ``train_time``, update every ``round(train_time / h)`` steps (at least one): the same time at any ``h``."""

@@ -76,6 +76,9 @@ class CTDDPG(ContinuousTimeAlgorithm):
         ``train_freq`` with ``round(train_time / h)`` steps (at least 1), so that the gradient steps per second of
         experience stay the same as ``h`` changes (``sb3_ct/LQ-v0``'s entry in ``zoo_configs/`` uses 0.01: one
         update per step at ``h = 1e-2``, one per 10 steps at ``h = 1e-3``, docs/results.md)
+    :param buffer_time: the replay buffer's capacity in seconds of experience over all envs, or ``None`` to use
+        ``buffer_size``; overrides ``buffer_size`` with ``round(buffer_time / h)`` transitions, so that the buffer
+        spans the same experience at any ``h`` (an empty buffer is rebuilt when the env's ``h`` changes)
     :param action_noise: exploration noise added to the scaled action: ``"default"`` for the paper's
         i.i.d. Gaussian noise (standard deviation 0.1), ``"ou"`` for an Ornstein-Uhlenbeck process in
         physical time (``theta = 7.5`` per second, ``sigma = 1.5``, stepped with ``dt = h``: DAU's original),
@@ -166,6 +169,7 @@ class CTDDPG(ContinuousTimeAlgorithm):
         replay_buffer_class: type[ReplayBuffer] | None = None,
         replay_buffer_kwargs: dict[str, Any] | None = None,
         train_time: float | None = None,
+        buffer_time: float | None = None,
         window_length: WindowLength = (2, 10),
         window_time: float | tuple[float, float] | None = None,
         discount_rate: float = 0.8,
@@ -216,6 +220,7 @@ class CTDDPG(ContinuousTimeAlgorithm):
             policy_delay=policy_delay,
             horizon_bootstrap=horizon_bootstrap,
             train_time=train_time,
+            buffer_time=buffer_time,
         )
         if not (isinstance(pre_tanh_penalty, (int, float)) and pre_tanh_penalty >= 0):
             raise ValueError(f"pre_tanh_penalty (lambda) must be a number >= 0, 0 for none, got {pre_tanh_penalty!r}.")

@@ -88,6 +88,7 @@ class CTSPG(ContinuousTimeAlgorithm):
         replay_buffer_class: type[ReplayBuffer] | None = None,
         replay_buffer_kwargs: dict[str, Any] | None = None,
         train_time: float | None = None,
+        buffer_time: float | None = None,
         window_length: WindowLength = 1,
         window_time: float | tuple[float, float] | None = None,
         discount_rate: float = 0.8,
@@ -151,6 +152,7 @@ class CTSPG(ContinuousTimeAlgorithm):
             policy_delay=policy_delay,
             horizon_bootstrap=horizon_bootstrap,
             train_time=train_time,
+            buffer_time=buffer_time,
         )
         self.temperature = float(temperature)
         self.n_action_samples = int(n_action_samples)
