@@ -88,9 +88,12 @@ VARIANTS: dict[str, tuple[type, str, dict[str, Any]]] = {
     "ctddpg_tail_centred": (CTDDPG, "ctddpg", dict(advantage_gradient="tail", centred_test_function=True)),
     "ctddpg_centred": (CTDDPG, "ctddpg", dict(centred_test_function=True)),
     # a replay buffer of the last third of the run at h = 1e-2 (30k transitions over the 8 envs, 300 s of experience; SB3's
-    # 1M keeps every transition of the 90k): the critic fits the data near the current policy, not every policy since the start
-    "ctddpg_buffer_30k": (CTDDPG, "ctddpg", dict(buffer_size=30_000)),
-    "ctddpg_buffer_300k": (CTDDPG, "ctddpg", dict(buffer_size=300_000)),  # the same 300 s at h = 1e-3
+    # 1M keeps every transition of the 90k): the critic fits the data near the current policy, not every policy since the
+    # start. With sb3_ct/LQ-v0's buffer_time: 300 (since 2026-12-17) the entry runs exactly these at h = 1e-2 and 1e-3
+    "ctddpg_buffer_30k": (CTDDPG, "ctddpg", dict(buffer_time=None, buffer_size=30_000)),
+    "ctddpg_buffer_300k": (CTDDPG, "ctddpg", dict(buffer_time=None, buffer_size=300_000)),  # the same 300 s at h = 1e-3
+    # sb3_ct/LQ-v0's entry before 2026-12-17: SB3's buffer of 1M transitions, which kept every one of the run
+    "ctddpg_full_buffer": (CTDDPG, "ctddpg", dict(buffer_time=None)),
     # the paper's full gradient: every step's test function, biased where the diffusion depends on the action
     "ctddpg_window": (CTDDPG, "ctddpg", dict(advantage_gradient="window")),
     "ctddpg_payoff": (CTDDPG, "ctddpg", dict(horizon_bootstrap="payoff")),

@@ -106,6 +106,12 @@ sb3_ct/LQ-v0:
   # of the model-agnostic entry: general_1 within 0.02 of J* on 3 of 3 seeds with 90k, 1 of 3 with 30k
   n_seconds: 900
   train_time: 0.01
+  # a replay buffer of the last 300 s of experience (a third of the run; 30k transitions at h = 1e-2, 300k at
+  # 1e-3) in place of SB3's 1M, which kept every transition: the critic fits the data of recent policies.
+  # Seeds 0 / 1 / 2, gap to J*: general_2 h = 1e-2 -0.027 / -0.023 / -0.016 -> -0.018 / -0.015 / -0.030,
+  # h = 1e-3 -0.002 / -0.043 / -0.077 -> -0.036 / -0.015 / -0.007; general_1 h = 1e-2 -0.012 / -0.006 / -0.006
+  # -> -0.002 / -0.004 / -0.006, h = 1e-3 -0.007 / -0.048 / -0.016 -> -0.004 / -0.006 / -0.003 (docs/results.md)
+  buffer_time: 300
   policy: 'MlpPolicy'
   n_envs: 8
   learning_rate: !!float 1e-3
