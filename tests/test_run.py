@@ -138,6 +138,8 @@ def test_buffer_time_holds_the_same_experience_at_any_h(algorithm, tiny_kwargs, 
     assert model.replay_buffer.buffer_size == 150
     model.save(tmp_path / "model")
     assert algorithm.load(tmp_path / "model", env=pendulum(0.005)).replay_buffer.buffer_size == 300
+    # buffer_size=1 to predict only (sb3-ct-enjoy) wins over the saved buffer_time
+    assert algorithm.load(tmp_path / "model", env=pendulum(0.005), buffer_size=1).replay_buffer.buffer_size == 1
     for bad in (0, -1.0, float("inf")):
         with pytest.raises(ValueError, match="buffer_time is the replay buffer's capacity"):
             algorithm("MlpPolicy", pendulum(0.01), buffer_time=bad, **tiny_kwargs)

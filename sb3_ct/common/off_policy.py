@@ -339,11 +339,14 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
     ) -> SelfContinuousTimeAlgorithm:
         """
         Load a model, as SB3's ``load``. With ``env``, the step size follows that env's (see :meth:`set_env`);
-        keyword arguments override saved attributes and take effect (``window_length=3`` draws ``L = 3``).
+        keyword arguments override saved attributes and take effect (``window_length=3`` draws ``L = 3``; an
+        explicit ``buffer_size``, as ``buffer_size=1`` to predict only, wins over a saved ``buffer_time``).
 
         :raises ValueError: if ``path`` holds a model saved by another algorithm (or by SB3)
         """
         check_saved_algorithm(path, cls, custom_objects)
+        if "buffer_size" in kwargs:
+            kwargs.setdefault("buffer_time", None)
         model = super().load(path, env, device, custom_objects, print_system_info, force_reset, **kwargs)
         if "dt" in kwargs:
             model.dt_is_explicit = True
