@@ -108,9 +108,10 @@ sb3_ct/LQ-v0:
   train_time: 0.01
   # a replay buffer of the last 300 s of experience (a third of the run; 30k transitions at h = 1e-2, 300k at
   # 1e-3) in place of SB3's 1M, which kept every transition: the critic fits the data of recent policies.
-  # Seeds 0 / 1 / 2, gap to J*: general_2 h = 1e-2 -0.027 / -0.023 / -0.016 -> -0.018 / -0.015 / -0.030,
-  # h = 1e-3 -0.002 / -0.043 / -0.077 -> -0.036 / -0.015 / -0.007; general_1 h = 1e-2 -0.012 / -0.006 / -0.006
-  # -> -0.002 / -0.004 / -0.006, h = 1e-3 -0.007 / -0.048 / -0.016 -> -0.004 / -0.006 / -0.003 (docs/results.md)
+  # Gap to J*, seeds 0 / 1 / 2: general_1 h = 1e-2 -0.012 / -0.006 / -0.006 -> -0.002 / -0.004 / -0.006,
+  # h = 1e-3 -0.007 / -0.048 / -0.016 -> -0.004 / -0.006 / -0.003; general_2 h = 1e-3 -0.002 / -0.043 / -0.077
+  # -> -0.036 / -0.015 / -0.007; but general_2 h = 1e-2 (seeds 0-4) -0.027 / -0.023 / -0.016 / -0.011 / -0.010
+  # -> -0.018 / -0.015 / -0.030 / -0.033 / -0.031, worse (docs/results.md)
   buffer_time: 300
   policy: 'MlpPolicy'
   n_envs: 8
