@@ -60,13 +60,8 @@ class OnlineTailBaseline(CTDDPG):
     as the later states' baseline (it diverged: docs/results.md, "the tail estimator").
     """
 
-    def _split_tail_targets(self, windows: Any, targets: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
-        target_network = self.value_target
-        self.value_target = self.critic.value
-        try:
-            return super()._split_tail_targets(windows, targets)
-        finally:
-            self.value_target = target_network
+    def _tail_baseline(self, states: th.Tensor) -> th.Tensor:
+        return self.critic.value(states)
 
 
 def linear_decay(progress_remaining: float) -> float:

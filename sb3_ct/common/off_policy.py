@@ -384,6 +384,7 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
                     self.action_space,
                     device=self.device,
                     n_envs=self.n_envs,
+                    optimize_memory_usage=self.optimize_memory_usage,
                     **self.replay_buffer_kwargs,
                 )
         self.gamma = math.exp(-self.discount_rate * self.dt)
@@ -463,9 +464,13 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
             return targets[:, 0], th.zeros((), device=self.device)
         later_states = windows.observations[:, 1:].reshape(batch * (length - 1), *windows.observations.shape[2:])
         with th.no_grad():
-            later_values = self.value_target(later_states).reshape(batch, length - 1)
+            later_values = self._tail_baseline(later_states).reshape(batch, length - 1)
         residuals = (later_values - targets[:, 1:]) * windows.mask[:, 1:]
         return targets[:, 0], (residuals**2).sum(dim=1).mean()
+
+    def _tail_baseline(self, states: th.Tensor) -> th.Tensor:
+        """The value the later tails' targets are compared with: the target value network (see ``_split_tail_targets``)."""
+        return self.value_target(states)
 
     def _value_losses(
         self, value_net: th.nn.Module, start_states: th.Tensor, target: th.Tensor, terminal: TerminalSamples | None
