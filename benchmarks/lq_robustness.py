@@ -64,6 +64,10 @@ class OnlineTailBaseline(CTDDPG):
         return self.critic.value(states)
 
 
+# the LQ entries' networks with the advantage_form="quadratic" head
+QUADRATIC_ADVANTAGE: dict[str, Any] = dict(net_arch=[32, 32], activation_fn=nn.SiLU, advantage_form="quadratic")
+
+
 def linear_decay(progress_remaining: float) -> float:
     """The entries' learning rate 1e-3 decayed linearly to 0 over training (SB3's schedule convention)."""
     return 1e-3 * progress_remaining
@@ -145,7 +149,12 @@ VARIANTS: dict[str, tuple[type, str, dict[str, Any]]] = {
     # 4x the windows per gradient step with the entry's gradient steps: more information per step (a 90k-step run at
     # h = 1e-2 takes over an hour two at a time on the 2-core machine, against 13-16 min for the entry)
     "ctddpg_batch_4096": (CTDDPG, "ctddpg", dict(batch_size=4096)),
+    # the advantage rate a concave quadratic in the action, its slope and curvature MLPs of the state: the true q of an
+    # LQ problem has this form, and the MLP's curvature at the policy's action turned convex mid-run on general_2
+    # (q_curvature +1.72 / +0.43 at 60k steps, seeds 3 / 4, true -0.25) just before the gap's excursions
+    "ctddpg_quadratic": (CTDDPG, "ctddpg", dict(policy_kwargs=dict(QUADRATIC_ADVANTAGE))),
     "dau": (DAU, "dau", {}),
+    "dau_quadratic": (DAU, "dau", dict(policy_kwargs=dict(QUADRATIC_ADVANTAGE))),
     "dau_relu": (DAU, "dau", dict(RELU_ENTRY)),
     "dau_batch_1024": (DAU, "dau", dict(batch_size=1024)),
     "ctspg": (CTSPG, "ctspg", {}),

@@ -2,17 +2,105 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Literal
 
 import torch as th
 from gymnasium import spaces
-from stable_baselines3.common.policies import BasePolicy, ContinuousCritic
-from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, FlattenExtractor
+from stable_baselines3.common.policies import BaseModel, BasePolicy, ContinuousCritic
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, FlattenExtractor, create_mlp
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from stable_baselines3.td3.policies import Actor
 from torch import nn
 
 from sb3_ct.common.policies import ValueNetwork, make_optimizer, split_net_arch
+
+ADVANTAGE_FORMS = ("mlp", "quadratic")
+
+
+class QuadraticActionAdvantage(BaseModel):
+    """
+    Advantage-rate network that is a concave quadratic in the action (as in NAF, Gu et al. 2016):
+    ``qbar_psi(x~, a) = g(x~)^T a - 1/2 |L(x~)^T a|^2``, where an MLP of the state gives the slope ``g`` and
+    the lower-triangular factor ``L`` (its diagonal through a softplus, so the curvature ``L L^T`` is
+    positive definite).
+
+    Where the drift and the diffusion are affine in the action and the reward rate is quadratic in it (the LQ
+    problems; Pendulum, whose torque enters the drift linearly), the true advantage rate
+    ``b . dV/dx + 1/2 tr(sigma sigma^T d2V/dx2) + r`` has exactly this form, so the network spends its capacity on
+    how the slope and curvature vary with the state, and its argmax ``(L L^T)^{-1} g`` is unique: an MLP's
+    curvature in the action is unconstrained and can turn convex away from the data, where the actor's
+    gradient then pushes to the bound. A state-only term is left out: the re-centring on the policy removes it.
+
+    :param observation_space: Observation space
+    :param action_space: Action space
+    :param net_arch: Hidden layer sizes of the MLP of the state
+    :param features_extractor: Network to extract features
+    :param features_dim: Number of features
+    :param activation_fn: Activation function
+    :param normalize_images: Whether to divide image observations by 255
+    :param n_critics: number of heads; only 1 (the keyword of SB3's ``ContinuousCritic``)
+    """
+
+    factor_rows: th.Tensor
+    factor_cols: th.Tensor
+    on_diagonal: th.Tensor
+
+    def __init__(
+        self,
+        observation_space: spaces.Space,
+        action_space: spaces.Box,
+        net_arch: list[int],
+        features_extractor: BaseFeaturesExtractor,
+        features_dim: int,
+        activation_fn: type[nn.Module] = nn.ReLU,
+        normalize_images: bool = True,
+        n_critics: int = 1,
+    ):
+        super().__init__(
+            observation_space,
+            action_space,
+            features_extractor=features_extractor,
+            normalize_images=normalize_images,
+        )
+        if n_critics != 1:
+            raise ValueError(f"QuadraticActionAdvantage has one head, got n_critics={n_critics}.")
+        self.net_arch = net_arch
+        self.features_dim = features_dim
+        self.activation_fn = activation_fn
+        self.action_dim = int(action_space.shape[0])
+        rows, cols = th.tril_indices(self.action_dim, self.action_dim)
+        self.register_buffer("factor_rows", rows, persistent=False)
+        self.register_buffer("factor_cols", cols, persistent=False)
+        self.register_buffer("on_diagonal", rows == cols, persistent=False)
+        n_outputs = self.action_dim + len(rows)  # the slope and the factor's lower triangle
+        self.coefficients = nn.Sequential(*create_mlp(features_dim, n_outputs, net_arch, activation_fn))
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        data = super()._get_constructor_parameters()
+        data.update(
+            dict(
+                net_arch=self.net_arch,
+                features_dim=self.features_dim,
+                activation_fn=self.activation_fn,
+                features_extractor=self.features_extractor,
+            )
+        )
+        return data
+
+    def q1_forward(self, obs: th.Tensor, actions: th.Tensor) -> th.Tensor:
+        """:return: ``(B, 1)`` advantage rates at the (scaled) actions"""
+        assert self.features_extractor is not None
+        features = self.extract_features(obs, self.features_extractor)
+        coefficients = self.coefficients(features)
+        slope, entries = coefficients[:, : self.action_dim], coefficients[:, self.action_dim :]
+        entries = th.where(self.on_diagonal, nn.functional.softplus(entries), entries)
+        factor = entries.new_zeros(len(entries), self.action_dim, self.action_dim)
+        factor[:, self.factor_rows, self.factor_cols] = entries
+        spread = th.einsum("bij,bi->bj", factor, actions)  # L^T a
+        return ((slope * actions).sum(-1) - 0.5 * (spread**2).sum(-1)).unsqueeze(-1)
+
+    def forward(self, obs: th.Tensor, actions: th.Tensor) -> tuple[th.Tensor, ...]:
+        return (self.q1_forward(obs, actions),)
 
 
 class AdvantageValueCritic(nn.Module):
@@ -27,7 +115,7 @@ class AdvantageValueCritic(nn.Module):
 
     optimizer: th.optim.Optimizer
 
-    def __init__(self, advantage: ContinuousCritic, value: ValueNetwork):
+    def __init__(self, advantage: ContinuousCritic | QuadraticActionAdvantage, value: ValueNetwork):
         super().__init__()
         self.advantage = advantage
         self.value = value
@@ -60,6 +148,10 @@ class CTDDPGPolicy(BasePolicy):
     :param optimizer_class: The optimizer to use, ``th.optim.Adam`` by default
     :param optimizer_kwargs: Additional keyword arguments, excluding the learning rate,
         to pass to the optimizer
+    :param advantage_form: ``"mlp"`` (the paper's): the advantage rate is an MLP of the state and the action;
+        ``"quadratic"``: a concave quadratic in the action whose slope and curvature are MLPs of the state
+        (:class:`QuadraticActionAdvantage`; exact where the dynamics are affine and the reward quadratic in the
+        action)
     """
 
     actor: Actor
@@ -78,7 +170,11 @@ class CTDDPGPolicy(BasePolicy):
         normalize_images: bool = True,
         optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
         optimizer_kwargs: dict[str, Any] | None = None,
+        advantage_form: Literal["mlp", "quadratic"] = "mlp",
     ):
+        if advantage_form not in ADVANTAGE_FORMS:
+            raise ValueError(f"advantage_form must be one of {ADVANTAGE_FORMS}, got {advantage_form!r}.")
+        self.advantage_form = advantage_form
         super().__init__(
             observation_space,
             action_space,
@@ -128,6 +224,7 @@ class CTDDPGPolicy(BasePolicy):
                 optimizer_kwargs=self.optimizer_kwargs,
                 features_extractor_class=self.features_extractor_class,
                 features_extractor_kwargs=self.features_extractor_kwargs,
+                advantage_form=self.advantage_form,
             )
         )
         return data
@@ -136,8 +233,10 @@ class CTDDPGPolicy(BasePolicy):
         kwargs = self._update_features_extractor(self.actor_kwargs)
         return Actor(**kwargs).to(self.device)
 
-    def make_advantage(self) -> ContinuousCritic:
+    def make_advantage(self) -> ContinuousCritic | QuadraticActionAdvantage:
         kwargs = self._update_features_extractor(self.advantage_kwargs)
+        if self.advantage_form == "quadratic":
+            return QuadraticActionAdvantage(**kwargs).to(self.device)
         return ContinuousCritic(**kwargs).to(self.device)
 
     def make_value(self) -> ValueNetwork:
