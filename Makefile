@@ -23,7 +23,7 @@ demo: $(STAMP)
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
-	$(BIN)/mypy sb3_ct
+	$(BIN)/mypy sb3_ct benchmarks
 
 pytest: $(STAMP)
 	$(BIN)/python -m pytest -n 2 --dist loadfile --durations=15 -q tests

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 import torch as th
@@ -36,7 +37,7 @@ from lq_robustness import PROBLEMS, advantage_curvature
 from sb3_ct import CTDDPG, DAU
 from sb3_ct.envs import LQVecEnv
 from sb3_ct.envs.lq import LQProblem
-from sb3_ct.envs.wrappers import time_feature_size
+from sb3_ct.envs.wrappers import TimeFeatureKind, time_feature_size
 
 N_BINS = 10
 N_PROBED = 256  # paths whose critic is probed at every step
@@ -70,8 +71,10 @@ def diagnose(model: CTDDPG, problem_name: str, h: float, n_paths: int = 4096) ->
     """Per time bin, the quantities of the module docstring (averaged over the bin's steps and the paths)."""
     _, coefficients = PROBLEMS[problem_name]
     # the time features the model was trained with, told apart by their number: (x, cos, sin, 1 - t/T) or (x, 1 - t/T)
+    assert model.observation_space.shape is not None
     n_features = model.observation_space.shape[0] - 1
-    time_features = next(kind for kind in ("sinusoid+fraction", "fraction") if time_feature_size(kind) == n_features)
+    kinds: tuple[TimeFeatureKind, ...] = ("sinusoid+fraction", "fraction")
+    time_features = next(kind for kind in kinds if time_feature_size(kind) == n_features)
     env = LQVecEnv(num_envs=n_paths, h=h, seed=777, time_features=time_features, **coefficients)
     problem, bound = env.problem, env.action_bound
     keys = (
@@ -89,7 +92,7 @@ def diagnose(model: CTDDPG, problem_name: str, h: float, n_paths: int = 4096) ->
     sums = {key: np.zeros(N_BINS) for key in (*keys, "value_vs_optimal")}
     steps_per_bin = np.zeros(N_BINS)
     mean_values, rewards, bins = [], [], []
-    obs = env.reset()
+    obs = cast(np.ndarray, env.reset())  # LQVecEnv's observations are one array
     for k in range(env.horizon_steps):
         t = k * h
         x = obs[:, 0].astype(np.float64)
@@ -116,7 +119,8 @@ def diagnose(model: CTDDPG, problem_name: str, h: float, n_paths: int = 4096) ->
             values = model.critic.value(th.as_tensor(obs)).numpy()  # V once per step, every path
         sums["value_vs_optimal"][b] += np.mean(values[:N_PROBED] - problem.value(t, x[:N_PROBED]))
         mean_values.append(float(values.mean()))
-        obs, reward, _, infos = env.step(actions.reshape(-1, 1).astype(np.float32))
+        next_obs, reward, _, infos = env.step(actions.reshape(-1, 1).astype(np.float32))
+        obs = cast(np.ndarray, next_obs)
         rewards.append(reward.astype(np.float64))
     return_to_go = np.array([problem.terminal_payoff(info["terminal_observation"][0]) for info in infos])
     value_vs_policy = np.zeros(N_BINS)

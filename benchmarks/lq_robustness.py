@@ -41,6 +41,7 @@ from sb3_ct import CTDDPG, CTSPG, DAU
 from sb3_ct.common.evaluation import evaluate_integral_return
 from sb3_ct.envs import LQVecEnv
 from sb3_ct.envs.lq import MODEL_AGNOSTIC, LQProblem
+from sb3_ct.envs.wrappers import TimeFeatureKind
 from sb3_ct.zoo.registration import budget_in_steps, default_config, parse_policy_kwargs
 
 # (env ID of the zoo entry, problem coefficients); the optimal gain goes from -1.06 to -3.41 (general_1)
@@ -71,6 +72,11 @@ QUADRATIC_ADVANTAGE: dict[str, Any] = dict(net_arch=[32, 32], activation_fn=nn.S
 def linear_decay(progress_remaining: float) -> float:
     """The entries' learning rate 1e-3 decayed linearly to 0 over training (SB3's schedule convention)."""
     return 1e-3 * progress_remaining
+
+
+def anneal_last_third(progress_remaining: float) -> float:
+    """The entries' learning rate 1e-3 held for two thirds of training, then decayed linearly to 1e-4 at the end."""
+    return 1e-3 * min(1.0, 0.1 + 0.9 * 3 * progress_remaining)
 
 
 # algorithm, zoo file, settings over the zoo entry (n_timesteps: the budget, in place of the entry's)
@@ -142,6 +148,9 @@ VARIANTS: dict[str, tuple[type, str, dict[str, Any]]] = {
     # the entry's learning rate decayed linearly to 0 over training (rl_zoo3's "lin_1e-3"): against a critic that
     # drifts late in a long run (general_1 at h = 1e-3)
     "ctddpg_lin_lr": (CTDDPG, "ctddpg", dict(learning_rate=linear_decay)),
+    # the rate held for two thirds of the run, then decayed to a tenth: late in a run the gap moves by 0.03-0.07 between
+    # evaluations, while the decay from the start (ctddpg_lin_lr) slowed the early learning where excursions happen
+    "ctddpg_anneal_last_third": (CTDDPG, "ctddpg", dict(learning_rate=anneal_last_third)),
     # 4x the windows per gradient step and a quarter of the gradient steps (about the same compute): against a
     # critic that wanders late in the long runs at h = 1e-3, where a window of 2-10 steps carries a tenth of the
     # information on the advantage that it carries at h = 1e-2
@@ -174,7 +183,9 @@ class OptimalFeedback:
         return self.problem.optimal_action(t, obs[:, 0]).reshape(-1, 1), None
 
 
-def optimality_gap(model: Any, problem: LQProblem, h: float, time_features: str, n_paths: int) -> tuple[float, float, float]:
+def optimality_gap(
+    model: Any, problem: LQProblem, h: float, time_features: TimeFeatureKind, n_paths: int
+) -> tuple[float, float, float]:
     """The deterministic policy's integral return minus ``a*``'s on the same ``n_paths`` paths; both returns."""
     paths = {key: getattr(problem, key) for key in PROBLEM_KEYS}
     learned, optimal = (
@@ -234,7 +245,7 @@ class GapAlongTraining(BaseCallback):
         self,
         problem: LQProblem,
         h: float,
-        time_features: str,
+        time_features: TimeFeatureKind,
         eval_every: int,
         n_paths: int,
         average_rates: list[float] | None = None,
@@ -305,7 +316,7 @@ def advantage_curvature(model: Any, obs: th.Tensor, scaled_actions: th.Tensor, b
     return ((up + down - 2 * mid) / step**2 / 2).reshape(-1).numpy() / bound**2
 
 
-def policy_errors(model: Any, problem: LQProblem, h: float, time_features: str) -> dict[str, float]:
+def policy_errors(model: Any, problem: LQProblem, h: float, time_features: TimeFeatureKind) -> dict[str, float]:
     """
     On a grid of ``t`` in ``[0, T)`` and ``x`` in ``[-0.5, 1.5]``: the mean absolute action error, the share of
     wrong signs (where ``|a*| > 0.1``), the share of actions at the bound, and the advantage network's mean

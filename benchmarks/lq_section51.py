@@ -17,13 +17,14 @@ import argparse
 import math
 import time
 from pathlib import Path
+from typing import Any, cast
 
 import torch as th
 from stable_baselines3.common.env_util import make_vec_env
 
 from sb3_ct import CTDDPG, CTSPG, DAU
 from sb3_ct.common.evaluation import evaluate_integral_return
-from sb3_ct.ctddpg.lq_policies import LinearQuadraticPolicy
+from sb3_ct.ctddpg.lq_policies import LinearFeedbackActor, LinearQuadraticPolicy
 from sb3_ct.envs import LQVecEnv
 from sb3_ct.envs.lq import MODEL_AGNOSTIC, MODEL_AWARE, LQProblem
 from sb3_ct.qlearning import QLearningLQ
@@ -53,6 +54,10 @@ def gain_row(algorithm: str, h: float, episodes: float, gain: float, start: floa
     )
 
 
+def learned_gain(model: CTDDPG) -> float:
+    return cast(LinearFeedbackActor, model.actor).gain.item()
+
+
 def model_aware(h: float, quick: bool, seed: int) -> list[dict]:
     problem = LQProblem(**MODEL_AWARE)
     rows = []
@@ -79,7 +84,7 @@ def model_aware(h: float, quick: bool, seed: int) -> list[dict]:
     )
     start = time.time()
     model.learn(vector_steps * n_paths)
-    rows.append(gain_row("CT-DDPG (L=100)", h, vector_steps * n_paths / horizon_steps, model.actor.gain.item(), start))
+    rows.append(gain_row("CT-DDPG (L=100)", h, vector_steps * n_paths / horizon_steps, learned_gain(model), start))
     # q-learning: one update per episode of all paths
     n_episodes = (40 if quick else 200) if h >= 1e-3 else (3 if quick else 20)
     env = LQVecEnv(num_envs=256, h=h, seed=seed, **MODEL_AWARE)
@@ -93,7 +98,7 @@ def model_aware(h: float, quick: bool, seed: int) -> list[dict]:
 def model_agnostic(h: float, quick: bool, seed: int, n_eval_paths: int) -> list[dict]:
     updates = 2_000 if quick else 20_000
     n_envs = 8
-    common = dict(
+    common: dict[str, Any] = dict(
         learning_rate=1e-3,
         learning_starts=1000,
         batch_size=256,
@@ -101,7 +106,7 @@ def model_agnostic(h: float, quick: bool, seed: int, n_eval_paths: int) -> list[
         seed=seed,
         discount_rate=0.0,
     )
-    algorithms = {
+    algorithms: dict[str, tuple[type[CTDDPG] | type[CTSPG] | type[DAU], dict[str, Any]]] = {
         "CT-DDPG (L~U[2,10])": (CTDDPG, dict(window_length=(2, 10))),
         "CT-SPG (L=1)": (CTSPG, dict(window_length=1)),
         "CT-SPG (L~U[2,10])": (CTSPG, dict(window_length=(2, 10))),

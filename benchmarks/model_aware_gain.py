@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import math
 from pathlib import Path
+from typing import cast
 
 import pandas as pd
 import torch as th
@@ -42,7 +43,7 @@ class GainLog(BaseCallback):
 
     def _on_step(self) -> bool:
         if self.n_calls % self.every == 0:
-            gain = self.model.actor.gain.item()
+            gain = cast(LinearQuadraticPolicy, self.model.policy).actor.gain.item()
             episodes = self.n_calls * N_PATHS * self.h  # T = 1
             self.rows.append(dict(seed=self.seed, vector_steps=self.n_calls, episodes=episodes, gain=gain, **self.settings))
             print(f"seed {self.seed}: {episodes:6.0f} episodes, gain {gain:7.3f}", flush=True)

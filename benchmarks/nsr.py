@@ -28,6 +28,7 @@ import argparse
 import copy
 import time
 from pathlib import Path
+from typing import Any
 
 import pandas as pd
 import torch as th
@@ -81,7 +82,7 @@ def snapshot_nsr(seed: int, args: argparse.Namespace) -> list[dict]:
     """Train at ``--train-h``, then measure every estimator at every ``h`` on each frozen snapshot."""
     # every later step of a window evaluated, pinned (CT-DDPG's default, the paper's estimator, and how
     # docs/results.md's figures were made): a draw, as Pendulum's zoo entry has, adds its own variance to the ratio
-    kwargs = dict(
+    kwargs: dict[str, Any] = dict(
         learning_rate=3e-3, batch_size=256, policy_kwargs=dict(net_arch=[64, 64]), later_step_samples=None, seed=seed
     )
     train_h = args.train_h

@@ -51,6 +51,7 @@ def returns_from_angles(model: CTDDPG, env_kwargs: dict, angles: np.ndarray, rep
                 action, _ = model.predict(obs, deterministic=True)
                 at_bound.append(abs(action[0]) > 0.99 * pendulum.max_torque)  # type: ignore[attr-defined]
                 obs, reward, terminated, truncated, _ = env.step(action)
+                assert model.dt is not None  # set from the env at construction
                 total += np.exp(-model.discount_rate * step * model.dt) * reward * model.dt
                 step += 1
                 done = terminated or truncated

@@ -18,12 +18,14 @@ from __future__ import annotations
 import argparse
 import statistics
 import time
+from typing import Any
 
 import numpy as np
 import torch as th
 from gymnasium import spaces
 from stable_baselines3 import DDPG
 from stable_baselines3.common.noise import NormalActionNoise
+from stable_baselines3.common.preprocessing import get_action_dim
 
 import sb3_ct  # noqa: F401
 from sb3_ct import CTDDPG, SequenceReplayBuffer
@@ -46,13 +48,13 @@ def make_models(env_id: str, hidden: int, fill_steps: int):
     SB3's DDPG and CT-DDPG with each of its advantage estimators (``advantage_gradient``), same networks; the
     default ``"window_start"`` also with 2 of a window's later steps drawn for its target (Pendulum's entry).
     """
-    common = dict(batch_size=256, learning_starts=fill_steps + 1, seed=0, buffer_size=100_000)
+    common: dict[str, Any] = dict(batch_size=256, learning_starts=fill_steps + 1, seed=0, buffer_size=100_000)
     # no critic warm-up: every timed step has its actor step, as after the first 500 of a run (with the
     # warm-up the few hundred steps timed here were all critic-only, about four fifths of a full step's cost)
     ct_common = dict(common, critic_warmup_steps=0)
-    settings = {estimator: dict(advantage_gradient=estimator) for estimator in ADVANTAGE_GRADIENTS}
+    settings: dict[str, dict[str, Any]] = {estimator: dict(advantage_gradient=estimator) for estimator in ADVANTAGE_GRADIENTS}
     settings["window_start, 2 later steps"] = dict(advantage_gradient="window_start", later_step_samples=2)
-    models = {}
+    models: dict[str, CTDDPG | DDPG] = {}
     for name, estimator_settings in settings.items():
         models[f"CTDDPG {name}"] = CTDDPG(
             "MlpPolicy",
@@ -62,7 +64,7 @@ def make_models(env_id: str, hidden: int, fill_steps: int):
             **estimator_settings,
             **ct_common,
         )
-    n_actions = models["CTDDPG window_start"].get_env().action_space.shape[0]
+    n_actions = get_action_dim(models["CTDDPG window_start"].action_space)
     models["DDPG"] = DDPG(
         "MlpPolicy",
         env_id,
@@ -80,7 +82,7 @@ def benchmark_algorithms(env_id: str, hidden: int, fill_steps: int, gradient_ste
         # learning_starts > fill_steps: pure collection, no gradient step
         seconds = median_time(lambda m=model: m.learn(fill_steps, reset_num_timesteps=False), 1)
         collect_rate[name] = fill_steps / seconds
-    step_time = {name: [] for name in models}
+    step_time: dict[str, list[float]] = {name: [] for name in models}
     for repeat in range(repeats):  # interleaved, so both see the same machine load
         for name, model in models.items():
             model.train(gradient_steps=2, batch_size=256)  # warm-up
