@@ -216,3 +216,50 @@ def test_centred_test_function_keeps_the_rates_and_takes_the_noise_mean_out_of_t
 def test_centred_test_function_needs_a_noise_law(tiny_kwargs):
     with pytest.raises(ValueError, match="centred_test_function"):
         CTDDPG("MlpPolicy", lq_env(), centred_test_function=True, action_noise=None, **tiny_kwargs)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_behaviour_centring_takes_the_noise_mean_out_for_data_of_an_older_policy(tiny_kwargs, seed):
+    model = CTDDPG(
+        "MlpPolicy", lq_env(), centred_test_function="behaviour", exploration_std=0.5, critic_warmup_steps=0, **tiny_kwargs
+    )
+    model.learn(200)
+    th.manual_seed(seed)
+    obs = model.replay_buffer.sample_windows(8192, 1).observations[:, 0]
+    with th.no_grad():
+        mu = model.actor(obs)
+    behaviour = th.clamp(mu - 0.6, -1.0, 1.0)  # an older policy's actions, far from the current one
+    actions = th.clamp(behaviour + 0.5 * th.randn_like(mu), -1.0, 1.0)
+
+    def mean_gradient(centred: bool | str) -> th.Tensor:
+        model.centred_test_function = centred
+        rates = model._recentred_advantage_rates(obs, actions, mu, behaviour)
+        grads = th.autograd.grad(rates.mean(), list(model.critic.advantage.parameters()))
+        return th.cat([grad.flatten() for grad in grads])
+
+    # centred on the current mu, the test function keeps a mean over this data; on the behaviour's action it does not
+    assert mean_gradient("behaviour").norm() < 0.3 * mean_gradient(True).norm()
+
+
+def test_the_buffer_stores_the_behaviour_policys_actions_before_the_noise(tiny_kwargs):
+    env = lq_env()
+    model = CTDDPG("MlpPolicy", env, centred_test_function="behaviour", **dict(tiny_kwargs, learning_starts=60))
+    # 100 vector steps of 2 envs; the critic's warm-up (500 gradient steps) outlasts them, so the actor that chose every
+    # stored action is the actor now
+    model.learn(200)
+    buffer = model.replay_buffer
+    stored = buffer.behaviour_actions[: buffer.pos]
+    warmup = 60 // env.num_envs
+    assert np.isnan(stored[:warmup]).all()  # the uniform warm-up has no behaviour action
+    observations = buffer.observations[warmup : buffer.pos].reshape(-1, buffer.obs_shape[0])
+    expected = model.policy.scale_action(model.predict(observations, deterministic=True)[0])
+    np.testing.assert_allclose(stored[warmup:].reshape(-1, 1), expected, atol=1e-6)
+    taken = buffer.actions[warmup : buffer.pos].reshape(-1, 1)
+    assert np.abs(taken - expected).mean() > 0.03  # the taken actions carry the noise (std 0.1), the stored ones not
+    windows = buffer.sample_windows(16, 3)
+    assert windows.behaviour_actions is not None and windows.behaviour_actions.shape == windows.actions.shape
+
+
+def test_centred_test_function_rejects_other_values(tiny_kwargs):
+    with pytest.raises(ValueError, match="'behaviour'"):
+        CTDDPG("MlpPolicy", lq_env(), centred_test_function="noise", **tiny_kwargs)
