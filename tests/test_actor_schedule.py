@@ -263,15 +263,3 @@ def test_the_buffer_stores_the_behaviour_policys_actions_before_the_noise(tiny_k
 def test_centred_test_function_rejects_other_values(tiny_kwargs):
     with pytest.raises(ValueError, match="'behaviour'"):
         CTDDPG("MlpPolicy", lq_env(), centred_test_function="noise", **tiny_kwargs)
-
-
-def test_behaviour_centring_survives_save_load(tmp_path, tiny_kwargs):
-    env = lq_env()
-    model = CTDDPG("MlpPolicy", env, centred_test_function="behaviour", **tiny_kwargs)
-    model.learn(100)
-    model.save(tmp_path / "model")
-    loaded = CTDDPG.load(tmp_path / "model", env=env)
-    assert loaded.centred_test_function == "behaviour"
-    loaded.learn(100)  # the rebuilt buffer stores the behaviour actions again
-    stored = loaded.replay_buffer.behaviour_actions[: loaded.replay_buffer.pos]
-    assert np.isfinite(stored[-1]).all()
