@@ -92,9 +92,6 @@ VARIANTS: dict[str, tuple[type, str, dict[str, Any]]] = {
     # residual then leaves q's curvature in the action alone), with the tail estimator and alone
     "ctddpg_tail_centred": (CTDDPG, "ctddpg", dict(advantage_gradient="tail", centred_test_function=True)),
     "ctddpg_centred": (CTDDPG, "ctddpg", dict(centred_test_function=True)),
-    # centred on each step's behaviour action before the noise (stored in the buffer), exact for old policies' data
-    # too: on general_2 the curvature at the policy's action erodes before each excursion (docs/results.md)
-    "ctddpg_centred_behaviour": (CTDDPG, "ctddpg", dict(centred_test_function="behaviour")),
     # a replay buffer of the last third of the run at h = 1e-2 (30k transitions over the 8 envs, 300 s of experience; SB3's
     # 1M keeps every transition of the 90k): the critic fits the data near the current policy, not every policy since the
     # start. With sb3_ct/LQ-v0's buffer_time: 300 (since 2026-12-17) the entry runs exactly these at h = 1e-2 and 1e-3

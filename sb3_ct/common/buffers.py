@@ -31,9 +31,6 @@ class WindowSamples(NamedTuple):
     :param truncated: ``(B,)`` 1.0 when the last valid step ended the episode by truncation
         (time limit): the bootstrap value is the value network at ``next_observations``
     :param terminal_rewards: ``(B,)`` terminal payoff ``g`` paid at the last valid step (0 if none)
-    :param behaviour_actions: ``(B, L, action_dim)`` the behaviour policy's actions before exploration noise
-        (scaled; NaN where the action was not drawn around one, as in a uniform warm-up), or ``None`` when the
-        buffer does not store them (``store_behaviour_actions``)
     """
 
     observations: th.Tensor
@@ -44,7 +41,6 @@ class WindowSamples(NamedTuple):
     terminated: th.Tensor
     truncated: th.Tensor
     terminal_rewards: th.Tensor
-    behaviour_actions: th.Tensor | None = None
 
 
 class TerminalSamples(NamedTuple):
@@ -80,13 +76,9 @@ class SequenceReplayBuffer(ReplayBuffer):
     :param optimize_memory_usage: Not supported (windows need the stored next observations)
     :param handle_timeout_termination: Treat time-limit truncations as truncations (bootstrap with
         the value network) rather than terminations
-    :param store_behaviour_actions: also store, per transition, the behaviour policy's action before its
-        exploration noise (given by :meth:`record_behaviour_actions` before each ``add``), returned in
-        :attr:`WindowSamples.behaviour_actions`
     """
 
     terminal_rewards: np.ndarray
-    behaviour_actions: np.ndarray | None
 
     def __init__(
         self,
@@ -97,7 +89,6 @@ class SequenceReplayBuffer(ReplayBuffer):
         n_envs: int = 1,
         optimize_memory_usage: bool = False,
         handle_timeout_termination: bool = True,
-        store_behaviour_actions: bool = False,
     ):
         if isinstance(observation_space, spaces.Dict):
             raise ValueError(
@@ -119,11 +110,6 @@ class SequenceReplayBuffer(ReplayBuffer):
             handle_timeout_termination=handle_timeout_termination,
         )
         self.terminal_rewards = np.zeros((self.buffer_size, self.n_envs), dtype=np.float32)
-        self.behaviour_actions = (
-            np.full((self.buffer_size, self.n_envs, self.action_dim), np.nan, dtype=np.float32)
-            if store_behaviour_actions
-            else None
-        )
         # Flat indices (pos * n_envs + env) of episode ends, oldest first, in a ring.
         # The buffer overwrites transitions oldest first too, so the entries of an overwritten
         # position are always at the front of the ring.
@@ -155,20 +141,6 @@ class SequenceReplayBuffer(ReplayBuffer):
             slots = (self._episode_ends_start + self._n_episode_ends + np.arange(len(ended))) % capacity
             self._episode_ends[slots] = pos * self.n_envs + ended
             self._n_episode_ends += len(ended)
-
-    def record_behaviour_actions(self, actions: np.ndarray | None) -> None:
-        """
-        The behaviour policy's actions before exploration noise for the transitions that the next :meth:`add`
-        stores, ``(n_envs, action_dim)`` in the scaled action space, or ``None`` where they were not drawn around
-        one (a uniform warm-up). Ignored unless the buffer was built with ``store_behaviour_actions=True``.
-        """
-        if getattr(self, "behaviour_actions", None) is None:  # also a buffer pickled before the option
-            return
-        assert self.behaviour_actions is not None
-        if actions is None:
-            self.behaviour_actions[self.pos] = np.nan
-        else:
-            self.behaviour_actions[self.pos] = np.asarray(actions, dtype=np.float32).reshape(self.n_envs, self.action_dim)
 
     def _forget_episode_ends_at(self, pos: int) -> None:
         """Drop the indexed episode ends stored at ``pos``, which is about to be overwritten."""
@@ -260,9 +232,7 @@ class SequenceReplayBuffer(ReplayBuffer):
             truncated.astype(np.float32),
             terminal_rewards.astype(np.float32),
         )
-        stored_behaviour = getattr(self, "behaviour_actions", None)  # None also in a buffer pickled before the option
-        behaviour = None if stored_behaviour is None else self.to_torch(stored_behaviour[positions, envs])
-        return WindowSamples._make([*(self.to_torch(array) for array in data), behaviour])
+        return WindowSamples(*(self.to_torch(array) for array in data))
 
     def sample_terminal(self, batch_size: int, env: VecNormalize | None = None) -> TerminalSamples | None:
         """

@@ -119,11 +119,7 @@ class CTDDPG(ContinuousTimeAlgorithm):
         fixed point does not either; what changes is that a residual that depends on the state alone (the
         value network's error, the target's lag) no longer moves ``q``'s curvature in the action, which it
         does through ``|a - mu|^2`` (about the noise's variance at every exploratory action). Needs Gaussian
-        or Ornstein-Uhlenbeck exploration (the pair is drawn from its stationary law); see docs/ctddpg.md.
-        ``True`` centres on the current policy's ``mu(x)``, exact only for data drawn around it;
-        ``"behaviour"`` centres each step on the action its behaviour policy took before the noise (stored in
-        the replay buffer), exact for every step of the buffer (steps of the uniform warm-up are centred on
-        ``mu(x)``)
+        or Ornstein-Uhlenbeck exploration (the pair is drawn from its stationary law); see docs/ctddpg.md
     :param critic_warmup_steps: gradient steps that train the critic alone before the actor's first
         step. Until the advantage network's action slope is fitted it is noise, and an actor that
         follows it can drive its tanh into saturation, where it stays (see docs/results.md)
@@ -180,7 +176,7 @@ class CTDDPG(ContinuousTimeAlgorithm):
         terminal_weight: float = 0.002,
         advantage_gradient: str = "window_start",
         later_step_samples: int | None = None,
-        centred_test_function: bool | str = False,
+        centred_test_function: bool = False,
         critic_warmup_steps: int = DEFAULT_CRITIC_WARMUP_STEPS,
         policy_delay: int = 1,
         pre_tanh_penalty: float = DEFAULT_PRE_TANH_PENALTY,
@@ -234,16 +230,9 @@ class CTDDPG(ContinuousTimeAlgorithm):
         self.exploration_std = exploration_std
         self.later_step_samples = self._check_later_step_samples(later_step_samples, advantage_gradient)
         self.action_noise = self._make_action_noise(action_noise)
-        if centred_test_function not in (False, True, "behaviour"):
-            raise ValueError(
-                f"centred_test_function must be False, True (centred on the current policy) or 'behaviour' (on the "
-                f"behaviour policy of each stored step), got {centred_test_function!r}."
-            )
-        self.centred_test_function = centred_test_function
+        self.centred_test_function = bool(centred_test_function)
         if self.centred_test_function and getattr(self, "action_space", None) is not None:
             self._exploration_std()  # a clear error now rather than at the first gradient step
-        if self.centred_test_function == "behaviour":
-            self.replay_buffer_kwargs = {**self.replay_buffer_kwargs, "store_behaviour_actions": True}
         if _init_setup_model:
             self._setup_model()
 
@@ -301,9 +290,8 @@ class CTDDPG(ContinuousTimeAlgorithm):
         """
         batch, length = windows.mask.shape
         if self.advantage_gradient == "window_start" and length > 1:
-            start_behaviour = None if windows.behaviour_actions is None else windows.behaviour_actions[:, 0]
             start_rates = self._recentred_advantage_rates(
-                windows.observations[:, 0], windows.actions[:, 0], start_policy_actions.detach(), start_behaviour
+                windows.observations[:, 0], windows.actions[:, 0], start_policy_actions.detach()
             )
             with th.no_grad():
                 later_rates = self._later_advantage_rates(windows)
@@ -316,10 +304,9 @@ class CTDDPG(ContinuousTimeAlgorithm):
             policy_actions = th.cat(
                 [policy_actions[:, None], later_policy_actions.reshape(batch, length - 1, -1)], dim=1
             ).reshape(batch * length, -1)
-        behaviour = None if windows.behaviour_actions is None else windows.behaviour_actions.reshape(batch * length, -1)
-        return self._recentred_advantage_rates(
-            obs, windows.actions.reshape(batch * length, -1), policy_actions, behaviour
-        ).reshape(batch, length)
+        return self._recentred_advantage_rates(obs, windows.actions.reshape(batch * length, -1), policy_actions).reshape(
+            batch, length
+        )
 
     def _later_advantage_rates(self, windows: WindowSamples) -> th.Tensor:
         """
@@ -343,25 +330,18 @@ class CTDDPG(ContinuousTimeAlgorithm):
         rates.scatter_(1, steps - 1, drawn_rates.reshape(batch, samples) * weights)
         return rates
 
-    def _recentred_advantage_rates(
-        self, obs: th.Tensor, actions: th.Tensor, policy_actions: th.Tensor, behaviour_actions: th.Tensor | None = None
-    ) -> th.Tensor:
+    def _recentred_advantage_rates(self, obs: th.Tensor, actions: th.Tensor, policy_actions: th.Tensor) -> th.Tensor:
         """
         ``qbar(x, a) - qbar(x, mu(x))`` for ``(N, ...)`` rows, every evaluation in one batched pass.
 
         With ``centred_test_function`` (and gradients on) the value is the same and its gradient in ``psi`` is
-        ``d qbar(x, a) - (d qbar(x, c + e) + d qbar(x, c - e)) / 2``, ``e`` a draw of the exploration noise and
-        ``c`` the centre: ``mu(x)``, or with ``"behaviour"`` the stored ``behaviour_actions`` (``mu(x)`` where
-        they are NaN).
+        ``d qbar(x, a) - (d qbar(x, mu + e) + d qbar(x, mu - e)) / 2``, ``e`` a draw of the exploration noise.
         """
         centred = self.centred_test_function and th.is_grad_enabled()
         rows = [actions, policy_actions]
         if centred:
-            centre = policy_actions
-            if self.centred_test_function == "behaviour" and behaviour_actions is not None:
-                centre = th.where(th.isnan(behaviour_actions), policy_actions, behaviour_actions)
             noise = self._exploration_std() * th.randn_like(policy_actions)
-            rows += [th.clamp(centre + noise, -1.0, 1.0), th.clamp(centre - noise, -1.0, 1.0)]
+            rows += [th.clamp(policy_actions + noise, -1.0, 1.0), th.clamp(policy_actions - noise, -1.0, 1.0)]
         qbar = self.critic.advantage_rate(th.cat([obs] * len(rows)), th.cat(rows)).split(len(obs))
         if not centred:
             return (qbar[0] - qbar[1]).reshape(len(obs))
@@ -369,19 +349,6 @@ class CTDDPG(ContinuousTimeAlgorithm):
         # then has no mean effect on psi (eq. 4.1's re-centring at mu(x) keeps the value)
         noise_mean = 0.5 * (qbar[2] + qbar[3])
         return (qbar[0] - qbar[1].detach() - noise_mean + noise_mean.detach()).reshape(len(obs))
-
-    def _sample_action(
-        self, learning_starts: int, action_noise: ActionNoise | None = None, n_envs: int = 1
-    ) -> tuple[np.ndarray, np.ndarray]:
-        action, buffer_action = super()._sample_action(learning_starts, action_noise, n_envs)
-        if self.centred_test_function == "behaviour":
-            # the policy's action before the noise, for the centred test function; none in the uniform warm-up
-            behaviour = None
-            if self.num_timesteps >= learning_starts:
-                assert self._last_obs is not None
-                behaviour = self.policy.scale_action(self.predict(self._last_obs, deterministic=True)[0])
-            self.replay_buffer.record_behaviour_actions(behaviour)  # type: ignore[union-attr]
-        return action, buffer_action
 
     def _exploration_std(self) -> th.Tensor:
         """Per action dimension, the stationary standard deviation of the exploration noise (scaled actions)."""
