@@ -151,6 +151,9 @@ VARIANTS: dict[str, tuple[type, str, dict[str, Any]]] = {
     # the rate held for two thirds of the run, then decayed to a tenth: late in a run the gap moves by 0.03-0.07 between
     # evaluations, while the decay from the start (ctddpg_lin_lr) slowed the early learning where excursions happen
     "ctddpg_anneal_last_third": (CTDDPG, "ctddpg", dict(learning_rate=anneal_last_third)),
+    # one actor step per 4 critic steps (TD3's delay; one per vector step with the entry's 4 gradient steps): an
+    # excursion starts with the actor sliding off a local maximum of the advantage while its curvature erodes
+    "ctddpg_policy_delay_4": (CTDDPG, "ctddpg", dict(policy_delay=4)),
     # 4x the windows per gradient step and a quarter of the gradient steps (about the same compute): against a
     # critic that wanders late in the long runs at h = 1e-3, where a window of 2-10 steps carries a tenth of the
     # information on the advantage that it carries at h = 1e-2
