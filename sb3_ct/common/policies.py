@@ -82,12 +82,13 @@ def split_net_arch(net_arch: list[int] | dict[str, list[int]]) -> tuple[list[int
     )
 
 
-class ValueNetwork(BaseModel):
+class FeaturesMlpModel(BaseModel):
     """
-    State-value network ``V_theta(x~)`` of the time-augmented state.
+    An SB3 model made of a features extractor and MLPs of its features: it keeps the MLPs' settings, which
+    ``_get_constructor_parameters`` saves with the model, and builds its networks in :meth:`_build_networks`.
 
     :param observation_space: Observation space
-    :param action_space: Action space (unused, kept for SB3's model signature)
+    :param action_space: Action space
     :param net_arch: Hidden layer sizes
     :param features_extractor: Network to extract features
     :param features_dim: Number of features
@@ -114,7 +115,15 @@ class ValueNetwork(BaseModel):
         self.net_arch = net_arch
         self.features_dim = features_dim
         self.activation_fn = activation_fn
-        self.value_net = nn.Sequential(*create_mlp(features_dim, 1, net_arch, activation_fn))
+        self._build_networks()
+
+    def _build_networks(self) -> None:
+        """Build the model's networks (called at the end of ``__init__``)."""
+        raise NotImplementedError
+
+    def make_mlp(self, n_outputs: int) -> nn.Sequential:
+        """:return: an MLP from the features to ``n_outputs``, with the model's hidden layers and activation"""
+        return nn.Sequential(*create_mlp(self.features_dim, n_outputs, self.net_arch, self.activation_fn))
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
@@ -127,6 +136,23 @@ class ValueNetwork(BaseModel):
             )
         )
         return data
+
+
+class ValueNetwork(FeaturesMlpModel):
+    """
+    State-value network ``V_theta(x~)`` of the time-augmented state.
+
+    :param observation_space: Observation space
+    :param action_space: Action space (unused, kept for SB3's model signature)
+    :param net_arch: Hidden layer sizes
+    :param features_extractor: Network to extract features
+    :param features_dim: Number of features
+    :param activation_fn: Activation function
+    :param normalize_images: Whether to divide image observations by 255
+    """
+
+    def _build_networks(self) -> None:
+        self.value_net = self.make_mlp(1)
 
     def forward(self, obs: th.Tensor) -> th.Tensor:
         """:return: ``(B,)`` values"""

@@ -6,18 +6,18 @@ from typing import Any, Literal
 
 import torch as th
 from gymnasium import spaces
-from stable_baselines3.common.policies import BaseModel, BasePolicy, ContinuousCritic
-from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, FlattenExtractor, create_mlp
+from stable_baselines3.common.policies import BasePolicy, ContinuousCritic
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, FlattenExtractor
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from stable_baselines3.td3.policies import Actor
 from torch import nn
 
-from sb3_ct.common.policies import ValueNetwork, make_optimizer, split_net_arch
+from sb3_ct.common.policies import FeaturesMlpModel, ValueNetwork, make_optimizer, split_net_arch
 
 ADVANTAGE_FORMS = ("mlp", "quadratic")
 
 
-class QuadraticActionAdvantage(BaseModel):
+class QuadraticActionAdvantage(FeaturesMlpModel):
     """
     Advantage-rate network that is a concave quadratic in the action (as in NAF, Gu et al. 2016):
     ``qbar_psi(x~, a) = g(x~)^T a - 1/2 |L(x~)^T a|^2``, where an MLP of the state gives the slope ``g`` and
@@ -56,36 +56,20 @@ class QuadraticActionAdvantage(BaseModel):
         normalize_images: bool = True,
         n_critics: int = 1,
     ):
-        super().__init__(
-            observation_space,
-            action_space,
-            features_extractor=features_extractor,
-            normalize_images=normalize_images,
-        )
         if n_critics != 1:
             raise ValueError(f"QuadraticActionAdvantage has one head, got n_critics={n_critics}.")
-        self.net_arch = net_arch
-        self.features_dim = features_dim
-        self.activation_fn = activation_fn
         self.action_dim = int(action_space.shape[0])
+        super().__init__(
+            observation_space, action_space, net_arch, features_extractor, features_dim, activation_fn, normalize_images
+        )
+
+    def _build_networks(self) -> None:
         rows, cols = th.tril_indices(self.action_dim, self.action_dim)
         self.register_buffer("factor_rows", rows, persistent=False)
         self.register_buffer("factor_cols", cols, persistent=False)
         self.register_buffer("on_diagonal", rows == cols, persistent=False)
         n_outputs = self.action_dim + len(rows)  # the slope and the factor's lower triangle
-        self.coefficients = nn.Sequential(*create_mlp(features_dim, n_outputs, net_arch, activation_fn))
-
-    def _get_constructor_parameters(self) -> dict[str, Any]:
-        data = super()._get_constructor_parameters()
-        data.update(
-            dict(
-                net_arch=self.net_arch,
-                features_dim=self.features_dim,
-                activation_fn=self.activation_fn,
-                features_extractor=self.features_extractor,
-            )
-        )
-        return data
+        self.coefficients = self.make_mlp(n_outputs)
 
     def q1_forward(self, obs: th.Tensor, actions: th.Tensor) -> th.Tensor:
         """:return: ``(B, 1)`` advantage rates at the (scaled) actions"""
