@@ -97,6 +97,14 @@ VARIANTS: dict[str, tuple[type, str, dict[str, Any]]] = {
     # start. With sb3_ct/LQ-v0's buffer_time: 300 (since 2026-12-17) the entry runs exactly these at h = 1e-2 and 1e-3
     "ctddpg_buffer_30k": (CTDDPG, "ctddpg", dict(buffer_time=None, buffer_size=30_000)),
     "ctddpg_buffer_300k": (CTDDPG, "ctddpg", dict(buffer_time=None, buffer_size=300_000)),  # the same 300 s at h = 1e-3
+    # every transition kept (SB3's 1M) with half of each batch's window starts from the newest 30k (the 300 s buffer's
+    # data, at h = 1e-2): with the 300 s buffer alone the advantage's curvature at the policy's action eroded once
+    # the old data were gone (general_2, from 60k steps), with the full buffer it did not but the fit lagged the policy
+    "ctddpg_recent_half": (
+        CTDDPG,
+        "ctddpg",
+        dict(buffer_time=None, replay_buffer_kwargs=dict(recent_size=30_000, recent_fraction=0.5)),
+    ),
     # sb3_ct/LQ-v0's entry before 2026-12-17: SB3's buffer of 1M transitions, which kept every one of the run
     "ctddpg_full_buffer": (CTDDPG, "ctddpg", dict(buffer_time=None)),
     # the paper's full gradient: every step's test function, biased where the diffusion depends on the action
