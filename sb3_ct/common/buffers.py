@@ -204,7 +204,7 @@ class SequenceReplayBuffer(ReplayBuffer):
             start_pos = np.random.randint(0, self.pos, size=batch_size)
         recent_size = getattr(self, "recent_size", None)  # None also in a buffer pickled before the option
         if recent_size is not None:
-            n_recent = int(round(self.recent_fraction * batch_size))
+            n_recent = round(self.recent_fraction * batch_size)
             stored_positions = self.buffer_size if self.full else self.pos
             recent_positions = min(max(recent_size // self.n_envs, 1), stored_positions)
             ages = np.random.randint(0, recent_positions, size=n_recent)  # 0: the newest position
