@@ -99,7 +99,7 @@ VARIANTS: dict[str, tuple[type, str, dict[str, Any]]] = {
     "ctddpg_buffer_300k": (CTDDPG, "ctddpg", dict(buffer_time=None, buffer_size=300_000)),  # the same 300 s at h = 1e-3
     # every transition kept (SB3's 1M) with half of each batch's window starts from the newest 30k (the 300 s buffer's
     # data, at h = 1e-2): with the 300 s buffer alone the advantage's curvature at the policy's action eroded once
-    # the old data were gone (general_2, from 60k steps), with the full buffer it did not but the fit lagged the policy
+    # the old data were gone (general_2, from 60k steps); with the full buffer it did not, but that did worse in other cells
     "ctddpg_recent_half": (
         CTDDPG,
         "ctddpg",
