@@ -76,6 +76,11 @@ def resolve_dt(env: VecEnv | None, dt: float | None, algorithm: str) -> float | 
     return dt
 
 
+def steps_of_duration(seconds: float, dt: float) -> int:
+    """The number of steps of ``dt`` seconds closest to ``seconds``, at least one."""
+    return max(1, round(seconds / dt))
+
+
 def gamma_hint(algorithm: str, gamma: Any, dt: float | None = None) -> str:
     """The message for a per-step ``gamma`` given to a continuous-time algorithm: the discount here is a rate."""
     message = (
@@ -288,7 +293,7 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
                 f"window_time={window_time} s is shorter than one step h={dt} s: "
                 f"use window_time >= h, or set window_length instead."
             )
-        low, high = (max(1, round(duration / dt)) for duration in durations)
+        low, high = (steps_of_duration(duration, dt) for duration in durations)
         return low, high
 
     def _setup_model(self) -> None:
@@ -396,7 +401,7 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
         if getattr(self, "buffer_time", None) is None:
             return False
         assert self.dt is not None and self.buffer_time is not None
-        self.buffer_size = max(1, round(self.buffer_time / self.dt))
+        self.buffer_size = steps_of_duration(self.buffer_time, self.dt)
         return True
 
     def _resolve_train_freq(self) -> None:
@@ -404,7 +409,7 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
         if self.train_time is None:
             return
         assert self.dt is not None
-        self.train_freq = TrainFreq(max(1, round(self.train_time / self.dt)), TrainFrequencyUnit.STEP)  # type: ignore[assignment]
+        self.train_freq = TrainFreq(steps_of_duration(self.train_time, self.dt), TrainFrequencyUnit.STEP)  # type: ignore[assignment]
 
     def draw_window_length(self) -> int:
         """Window length ``L`` for one gradient step, uniform on the configured range."""

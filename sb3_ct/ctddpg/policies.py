@@ -7,6 +7,7 @@ from typing import Any, Literal
 import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.policies import BasePolicy, ContinuousCritic
+from stable_baselines3.common.preprocessing import get_action_dim
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, FlattenExtractor
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from stable_baselines3.td3.policies import Actor
@@ -39,32 +40,14 @@ class QuadraticActionAdvantage(FeaturesMlpModel):
     :param features_dim: Number of features
     :param activation_fn: Activation function
     :param normalize_images: Whether to divide image observations by 255
-    :param n_critics: number of heads; only 1 (the keyword of SB3's ``ContinuousCritic``)
     """
 
     factor_rows: th.Tensor
     factor_cols: th.Tensor
     on_diagonal: th.Tensor
 
-    def __init__(
-        self,
-        observation_space: spaces.Space,
-        action_space: spaces.Box,
-        net_arch: list[int],
-        features_extractor: BaseFeaturesExtractor,
-        features_dim: int,
-        activation_fn: type[nn.Module] = nn.ReLU,
-        normalize_images: bool = True,
-        n_critics: int = 1,
-    ):
-        if n_critics != 1:
-            raise ValueError(f"QuadraticActionAdvantage has one head, got n_critics={n_critics}.")
-        self.action_dim = int(action_space.shape[0])
-        super().__init__(
-            observation_space, action_space, net_arch, features_extractor, features_dim, activation_fn, normalize_images
-        )
-
     def _build_networks(self) -> None:
+        self.action_dim = get_action_dim(self.action_space)
         rows, cols = th.tril_indices(self.action_dim, self.action_dim)
         self.register_buffer("factor_rows", rows, persistent=False)
         self.register_buffer("factor_cols", cols, persistent=False)
@@ -221,6 +204,7 @@ class CTDDPGPolicy(BasePolicy):
     def make_advantage(self) -> ContinuousCritic | QuadraticActionAdvantage:
         kwargs = self._update_features_extractor(self.advantage_kwargs)
         if self.advantage_form == "quadratic":
+            kwargs.pop("n_critics")  # one head by construction
             return QuadraticActionAdvantage(**kwargs).to(self.device)
         return ContinuousCritic(**kwargs).to(self.device)
 

@@ -18,7 +18,7 @@ from typing import Any
 from stable_baselines3.common.base_class import BaseAlgorithm
 
 import sb3_ct.envs  # noqa: F401  (registers the sb3_ct/... envs)
-from sb3_ct.common.off_policy import gamma_hint
+from sb3_ct.common.off_policy import gamma_hint, steps_of_duration
 from sb3_ct.ctddpg import CTDDPG
 from sb3_ct.ctspg import CTSPG
 from sb3_ct.dau import DAU
@@ -80,7 +80,7 @@ def budget_in_steps(hyperparams: dict[str, Any], h: float, source: str) -> dict[
     if not (isinstance(n_seconds, (int, float)) and n_seconds > 0):
         raise ValueError(f"{source}: n_seconds is the budget in physical seconds and must be > 0, got {n_seconds!r}.")
     converted = {key: value for key, value in hyperparams.items() if key != "n_seconds"}
-    converted["n_timesteps"] = max(1, round(float(n_seconds) / h))
+    converted["n_timesteps"] = steps_of_duration(float(n_seconds), h)
     return converted
 
 
