@@ -83,6 +83,8 @@ def anneal_last_third(progress_remaining: float) -> float:
 VARIANTS: dict[str, tuple[type, str, dict[str, Any]]] = {
     "ctddpg": (CTDDPG, "ctddpg", {}),
     "ctddpg_no_warmup": (CTDDPG, "ctddpg", dict(critic_warmup_steps=0)),
+    # a critic warm-up 4x the default (2000 gradient steps, 500 vector steps: 5 s of experience per env at h = 1e-2)
+    "ctddpg_warmup_2000": (CTDDPG, "ctddpg", dict(critic_warmup_steps=2000)),
     # the target's later steps evaluated on a uniform draw of 2 per window, weighted to stay unbiased (Pendulum's
     # entry; the LQ entries evaluate every step)
     "ctddpg_later_2": (CTDDPG, "ctddpg", dict(later_step_samples=2)),
