@@ -130,6 +130,8 @@ VARIANTS: dict[str, tuple[type, str, dict[str, Any]]] = {
     "ctddpg_lr_decay": (CTDDPG, "ctddpg", dict(batch_size=256, learning_rate=linear_decay)),
     "ctddpg_batch_256": (CTDDPG, "ctddpg", dict(batch_size=256)),
     "ctddpg_exploration_0.2": (CTDDPG, "ctddpg", dict(exploration_std=0.2)),
+    # four times the entry's noise: recent actions spread about as wide at a state (2 in env units) as the old policies'
+    "ctddpg_exploration_0.4": (CTDDPG, "ctddpg", dict(exploration_std=0.4)),
     "ctddpg_gradient_steps_8": (CTDDPG, "ctddpg", dict(gradient_steps=8)),
     "ctddpg_batch_1024": (CTDDPG, "ctddpg", dict(batch_size=1024)),
     # twice the windows per gradient step at about the entry's cost: the target's later steps evaluated on a weighted
