@@ -11,7 +11,8 @@ its stationary std, default 0.39 in the scaled action space) in place of i.i.d. 
 ``--final-learning-rate`` decays the learning rate linearly to it over the run; ``--later-step-samples`` has the
 ``"window_start"`` target evaluate that many of a window's later steps (default: every one, as CT-DDPG's default
 and the runs in ``docs/figures/model_aware_gain.csv``; Pendulum's zoo entry draws 2); ``--buffer-size`` sets the
-replay buffer's capacity (SB3's 1M transitions hold the last 62 episodes of the 16 paths at ``h = 1e-3``).
+replay buffer's capacity (SB3's 1M transitions hold the last 62 episodes of the 16 paths at ``h = 1e-3``),
+``--batch-size`` the windows per gradient step.
 """
 
 from __future__ import annotations
@@ -74,6 +75,7 @@ def run(seed: int, args: argparse.Namespace) -> list[dict]:
         exploration_std=args.exploration_std,
         policy_kwargs=dict(target=MODEL_AWARE["w"]),
         buffer_size=args.buffer_size,
+        batch_size=args.batch_size,
         seed=seed,
     )
     settings = dict(
@@ -85,6 +87,7 @@ def run(seed: int, args: argparse.Namespace) -> list[dict]:
         learning_rate=args.learning_rate,
         final_learning_rate=args.final_learning_rate,
         buffer_size=args.buffer_size,
+        batch_size=args.batch_size,
     )
     log = GainLog(args.log_every, seed, args.h, settings)
     model.learn(args.vector_steps * N_PATHS, callback=log)
@@ -115,6 +118,7 @@ def main() -> None:
         default=1_000_000,
         help="replay buffer capacity in transitions (default SB3's 1M: the last 62 episodes of 16 paths at h = 1e-3)",
     )
+    parser.add_argument("--batch-size", type=int, default=256, help="windows per gradient step (SB3's default 256)")
     parser.add_argument("--output", type=Path, default=None)
     args = parser.parse_args()
     if args.final_learning_rate is None:
