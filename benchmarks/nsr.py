@@ -42,6 +42,7 @@ from sb3_ct.common.callbacks import (
     noise_to_signal_ratio,
     value_gradient_samples,
 )
+from sb3_ct.common.off_policy import steps_of_duration
 from sb3_ct.experiments.plotting import plot_nsr, plot_nsr_by_step_size
 
 NATIVE_H = 0.05
@@ -75,7 +76,7 @@ class Snapshots(BaseCallback):
 
 
 def estimators(h: float) -> dict[str, int]:
-    return {"DAU (L = 1)": 1, "CT-DDPG, L = 6": 6, "CT-DDPG, L h = 0.1 s": max(1, round(0.1 / h))}
+    return {"DAU (L = 1)": 1, "CT-DDPG, L = 6": 6, "CT-DDPG, L h = 0.1 s": steps_of_duration(0.1, h)}
 
 
 def snapshot_nsr(seed: int, args: argparse.Namespace) -> list[dict]:
@@ -90,7 +91,7 @@ def snapshot_nsr(seed: int, args: argparse.Namespace) -> list[dict]:
         "MlpPolicy",
         pendulum(train_h, args.sigma, seed),
         learning_starts=round(12.5 / train_h) * N_ENVS,
-        train_freq=max(1, round(NATIVE_H / train_h)),
+        train_freq=steps_of_duration(NATIVE_H, train_h),
         **kwargs,
     )
     total = round(args.train_seconds / train_h) * N_ENVS
@@ -134,7 +135,7 @@ def train_one(name: str, h: float, args: argparse.Namespace) -> pd.DataFrame:
         learning_rate=3e-3,
         batch_size=256,
         learning_starts=1000,
-        train_freq=max(1, round(NATIVE_H / h)),
+        train_freq=steps_of_duration(NATIVE_H, h),
         policy_kwargs=dict(net_arch=[64, 64]),
         seed=args.seed,
     )
@@ -144,7 +145,7 @@ def train_one(name: str, h: float, args: argparse.Namespace) -> pd.DataFrame:
         model = CTDDPG("MlpPolicy", env, window_length=(2, 10), later_step_samples=None, **common)
     else:  # every later step evaluated, as in snapshot mode
         model = CTDDPG("MlpPolicy", env, window_time=args.window_time, later_step_samples=None, **common)
-    vector_steps_per_estimate = max(1, round(args.estimates_every / h))
+    vector_steps_per_estimate = steps_of_duration(args.estimates_every, h)
     callback = GradientNoiseRatioCallback(log_freq=vector_steps_per_estimate, n_batches=16)
     start = time.perf_counter()
     model.learn(round(args.seconds / h) * N_ENVS, callback=callback)
