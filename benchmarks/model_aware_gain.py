@@ -29,7 +29,7 @@ from stable_baselines3.common.utils import LinearSchedule
 
 from sb3_ct import CTDDPG
 from sb3_ct.ctddpg.ctddpg import DEFAULT_EXPLORATION_STD, OU_SIGMA, OU_THETA
-from sb3_ct.ctddpg.lq_policies import LinearQuadraticPolicy
+from sb3_ct.ctddpg.lq_policies import LinearQuadraticPolicy, QuadraticAdvantage, QuadraticValue
 from sb3_ct.envs import LQVecEnv
 from sb3_ct.envs.lq import MODEL_AWARE, LQProblem
 
@@ -44,10 +44,27 @@ class GainLog(BaseCallback):
 
     def _on_step(self) -> bool:
         if self.n_calls % self.every == 0:
-            gain = cast(LinearQuadraticPolicy, self.model.policy).actor.gain.item()
+            policy = cast(LinearQuadraticPolicy, self.model.policy)
+            gain = policy.actor.gain.item()
+            advantage, value = cast(QuadraticAdvantage, policy.critic.advantage), cast(QuadraticValue, policy.critic.value)
+            # the critic's own parameters show whether the actor waits on the advantage's scale (greedy gain near
+            # the actor's while the scale is too large) or follows a wrong slope (greedy gain away from 2.5)
+            critic = dict(
+                critic_gain=advantage.gain.item(),
+                critic_log_scale=advantage.log_scale[0].item(),
+                critic_time_slope=advantage.log_scale[1].item(),
+                value_log_scale=value.theta[0].item(),
+                value_time_slope=value.theta[1].item(),
+            )
             episodes = self.n_calls * N_PATHS * self.h  # T = 1
-            self.rows.append(dict(seed=self.seed, vector_steps=self.n_calls, episodes=episodes, gain=gain, **self.settings))
-            print(f"seed {self.seed}: {episodes:6.0f} episodes, gain {gain:7.3f}", flush=True)
+            self.rows.append(
+                dict(seed=self.seed, vector_steps=self.n_calls, episodes=episodes, gain=gain, **critic, **self.settings)
+            )
+            print(
+                f"seed {self.seed}: {episodes:6.0f} episodes, gain {gain:7.3f}, critic's gain {critic['critic_gain']:7.3f},"
+                f" log-scale {critic['critic_log_scale']:6.2f} (true log 0.04 = -3.22)",
+                flush=True,
+            )
         return True
 
 
