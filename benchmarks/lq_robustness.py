@@ -107,6 +107,9 @@ VARIANTS: dict[str, tuple[type, str, dict[str, Any]]] = {
         "ctddpg",
         dict(buffer_time=None, replay_buffer_kwargs=dict(recent_size=30_000, recent_fraction=0.5)),
     ),
+    # the last half of the run (450 s of the 900): the entry's 300 s buffer eroded general_2's curvature about 30k steps
+    # after it was full at h = 1e-2, every transition kept did worse at h = 1e-3
+    "ctddpg_buffer_half": (CTDDPG, "ctddpg", dict(buffer_time=450)),
     # sb3_ct/LQ-v0's entry before 2026-12-17: SB3's buffer of 1M transitions, which kept every one of the run
     "ctddpg_full_buffer": (CTDDPG, "ctddpg", dict(buffer_time=None)),
     # the paper's full gradient: every step's test function, biased where the diffusion depends on the action

@@ -21,7 +21,7 @@ from __future__ import annotations
 import argparse
 import math
 from pathlib import Path
-from typing import cast
+from typing import Any, cast
 
 import pandas as pd
 import torch as th
@@ -143,6 +143,28 @@ class OneStepAdvantageCTDDPG(CTDDPG):
         return targets, (self._step_residuals**2).sum(dim=1).mean()
 
 
+class FastValueCTDDPG(CTDDPG):
+    """
+    CT-DDPG whose value network learns ``value_lr_factor`` times as fast as the advantage network (two parameter groups
+    of the critic's optimizer): the value's time slope sets where the gain's fixed point is here, and it moves slowly.
+    """
+
+    def __init__(self, *args, value_lr_factor: float, **kwargs):
+        self.value_lr_factor = value_lr_factor
+        super().__init__(*args, **kwargs)
+
+    def _setup_model(self) -> None:
+        super()._setup_model()
+        optimizer = self.critic.optimizer
+        value_parameters = list(self.critic.value.parameters())
+        others = [p for p in self.critic.parameters() if all(p is not v for v in value_parameters)]
+        self.critic.optimizer = type(optimizer)([{"params": others}, {"params": value_parameters}], **optimizer.defaults)
+
+    def _update_learning_rate(self, optimizers) -> None:
+        super()._update_learning_rate(optimizers)
+        self.critic.optimizer.param_groups[1]["lr"] *= self.value_lr_factor
+
+
 def effective_exploration_std(args: argparse.Namespace) -> float:
     """The exploration noise's (stationary) std in the scaled action space."""
     if args.exploration_std is not None:
@@ -153,12 +175,16 @@ def effective_exploration_std(args: argparse.Namespace) -> float:
 def run(seed: int, args: argparse.Namespace) -> list[dict]:
     problem = LQProblem(**MODEL_AWARE)
     env = LQVecEnv(num_envs=N_PATHS, h=args.h, seed=seed, **MODEL_AWARE)
-    algorithm, extra = (
-        (CTDDPG, {}) if args.weight_floor is None else (DiffusionWeightedCTDDPG, dict(weight_floor=args.weight_floor))
-    )
+    # the prototypes, one at a time
+    algorithm: type[CTDDPG] = CTDDPG
+    extra: dict[str, Any] = {}
     advantage_gradient = args.advantage_gradient
-    if advantage_gradient == "one_step":
+    if args.weight_floor is not None:
+        algorithm, extra = DiffusionWeightedCTDDPG, dict(weight_floor=args.weight_floor)
+    elif advantage_gradient == "one_step":
         algorithm, advantage_gradient = OneStepAdvantageCTDDPG, "tail"
+    elif args.value_lr_factor != 1.0:
+        algorithm, extra = FastValueCTDDPG, dict(value_lr_factor=args.value_lr_factor)
     model = algorithm(
         LinearQuadraticPolicy,
         env,
@@ -188,6 +214,7 @@ def run(seed: int, args: argparse.Namespace) -> list[dict]:
         buffer_size=args.buffer_size,
         batch_size=args.batch_size,
         weight_floor=args.weight_floor,
+        value_lr_factor=args.value_lr_factor,
     )
     log = GainLog(args.log_every, seed, args.h, settings)
     model.learn(args.vector_steps * N_PATHS, callback=log)
@@ -224,6 +251,9 @@ def main() -> None:
         type=float,
         default=None,
         help="weigh each one-step window by 1 / ((x - w)^2 a^2 + floor) (default: unweighted)",
+    )
+    parser.add_argument(
+        "--value-lr-factor", type=float, default=1.0, help="the value network's learning rate over the advantage's"
     )
     parser.add_argument("--output", type=Path, default=None)
     args = parser.parse_args()
