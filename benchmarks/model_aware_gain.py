@@ -13,7 +13,7 @@ its stationary std, default 0.39 in the scaled action space) in place of i.i.d. 
 and the runs in ``docs/figures/model_aware_gain.csv``; Pendulum's zoo entry draws 2); ``--buffer-size`` sets the
 replay buffer's capacity (SB3's 1M transitions hold the last 62 episodes of each of the 16 paths at ``h = 1e-3``;
 the ``episodes`` column counts single paths' episodes, 16 per 1,000 vector steps),
-``--batch-size`` the windows per gradient step.
+``--batch-size`` the windows per gradient step, ``--action-bound`` the env's action box (the noise scales with it).
 """
 
 from __future__ import annotations
@@ -78,7 +78,7 @@ def effective_exploration_std(args: argparse.Namespace) -> float:
 
 def run(seed: int, args: argparse.Namespace) -> list[dict]:
     problem = LQProblem(**MODEL_AWARE)
-    env = LQVecEnv(num_envs=N_PATHS, h=args.h, seed=seed, **MODEL_AWARE)
+    env = LQVecEnv(num_envs=N_PATHS, h=args.h, seed=seed, action_bound=args.action_bound, **MODEL_AWARE)
     model = CTDDPG(
         LinearQuadraticPolicy,
         env,
@@ -106,6 +106,7 @@ def run(seed: int, args: argparse.Namespace) -> list[dict]:
         final_learning_rate=args.final_learning_rate,
         buffer_size=args.buffer_size,
         batch_size=args.batch_size,
+        action_bound=args.action_bound,
     )
     log = GainLog(args.log_every, seed, args.h, settings)
     model.learn(args.vector_steps * N_PATHS, callback=log)
@@ -137,6 +138,12 @@ def main() -> None:
         help="replay buffer capacity in transitions (default SB3's 1M: the last 62 episodes of each path at h = 1e-3)",
     )
     parser.add_argument("--batch-size", type=int, default=256, help="windows per gradient step (SB3's default 256)")
+    parser.add_argument(
+        "--action-bound",
+        type=float,
+        default=5.0,
+        help="the env's action box [-bound, bound] (the exploration std is in its scaled units: 0.4 of 5 is 2)",
+    )
     parser.add_argument("--output", type=Path, default=None)
     args = parser.parse_args()
     if args.final_learning_rate is None:
