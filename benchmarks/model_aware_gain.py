@@ -13,7 +13,8 @@ its stationary std, default 0.39 in the scaled action space) in place of i.i.d. 
 and the runs in ``docs/figures/model_aware_gain.csv``; Pendulum's zoo entry draws 2); ``--buffer-size`` sets the
 replay buffer's capacity (SB3's 1M transitions hold the last 62 episodes of each of the 16 paths at ``h = 1e-3``;
 the ``episodes`` column counts single paths' episodes, 16 per 1,000 vector steps),
-``--batch-size`` the windows per gradient step, ``--action-bound`` the env's action box (the noise scales with it).
+``--batch-size`` the windows per gradient step, ``--action-bound`` the env's action box (the noise scales with it),
+``--env-seed`` the paths' own seed (initial states and Brownian increments; default: the run's seed).
 """
 
 from __future__ import annotations
@@ -78,6 +79,7 @@ def effective_exploration_std(args: argparse.Namespace) -> float:
 
 def run(seed: int, args: argparse.Namespace) -> list[dict]:
     problem = LQProblem(**MODEL_AWARE)
+    env_seed = seed if args.env_seed is None else args.env_seed
     env = LQVecEnv(num_envs=N_PATHS, h=args.h, seed=seed, action_bound=args.action_bound, **MODEL_AWARE)
     model = CTDDPG(
         LinearQuadraticPolicy,
@@ -96,6 +98,8 @@ def run(seed: int, args: argparse.Namespace) -> list[dict]:
         batch_size=args.batch_size,
         seed=seed,
     )
+    # SB3 seeds the env with the model's seed on construction: the paths' own seed goes in after it
+    env.seed(env_seed)
     settings = dict(
         advantage_gradient=args.advantage_gradient,
         window_length=args.window_length,
@@ -107,6 +111,7 @@ def run(seed: int, args: argparse.Namespace) -> list[dict]:
         buffer_size=args.buffer_size,
         batch_size=args.batch_size,
         action_bound=args.action_bound,
+        env_seed=env_seed,
     )
     log = GainLog(args.log_every, seed, args.h, settings)
     model.learn(args.vector_steps * N_PATHS, callback=log)
@@ -143,6 +148,13 @@ def main() -> None:
         type=float,
         default=5.0,
         help="the env's action box [-bound, bound] (the exploration std is in its scaled units: 0.4 of 5 is 2)",
+    )
+    parser.add_argument(
+        "--env-seed",
+        type=int,
+        default=None,
+        help="seed of the paths' initial states and Brownian increments (default: the run's seed); the run's seed "
+        "still sets the networks' initialization, the exploration noise and the batches",
     )
     parser.add_argument("--output", type=Path, default=None)
     args = parser.parse_args()
