@@ -21,16 +21,19 @@ import argparse
 import numpy as np
 import pandas as pd
 
-B, D = 0.1, 0.2  # the model-aware problem's drift and diffusion coefficients of the action (true gain B / D^2)
+from sb3_ct.envs.lq import MODEL_AWARE, LQProblem
+
+PROBLEM = LQProblem(**MODEL_AWARE)
+B, D = PROBLEM.B, PROBLEM.D  # the action's drift and diffusion coefficients (true gain B / D^2); A = C = 0
 
 
 def behaviour_data(gains: list[float], n: int, exploration_std: float, action_bound: float, rng: np.random.Generator):
     """Remaining time ``tau``, deviation ``y = x - w`` and action of ``n`` states drawn from the behaviour policies' paths."""
     k_b = rng.choice(gains, n)
-    tau = rng.uniform(0.0, 1.0, n)
-    y0 = rng.uniform(-1.0, 0.0, n)  # X_0 ~ U[0, 1], w = 1
+    tau = rng.uniform(0.0, PROBLEM.T, n)
+    y0 = rng.uniform(PROBLEM.x_low, PROBLEM.x_high, n) - PROBLEM.w
     # y is a geometric Brownian motion under a linear policy: dy = -B k y dt - D k y dW
-    elapsed, vol = 1.0 - tau, D * k_b
+    elapsed, vol = PROBLEM.T - tau, D * k_b
     y = y0 * np.exp(-B * k_b * elapsed - 0.5 * vol**2 * elapsed + vol * np.sqrt(elapsed) * rng.standard_normal(n))
     actions = np.clip(-k_b * y + exploration_std * rng.standard_normal(n), -action_bound, action_bound)
     return tau, y, actions
