@@ -13,8 +13,9 @@ its stationary std, default 0.39 in the scaled action space) in place of i.i.d. 
 and the runs in ``docs/figures/model_aware_gain.csv``; Pendulum's zoo entry draws 2); ``--buffer-size`` sets the
 replay buffer's capacity (SB3's 1M transitions hold the last 62 episodes of each of the 16 paths at ``h = 1e-3``;
 the ``episodes`` column counts single paths' episodes, 16 per 1,000 vector steps),
-``--batch-size`` the windows per gradient step, ``--action-bound`` the env's action box (the noise scales with it),
-``--env-seed`` the paths' own seed (initial states and Brownian increments; default: the run's seed).
+``--batch-size`` the windows per gradient step, ``--gradient-steps`` the gradient steps per vector step,
+``--action-bound`` the env's action box (the noise scales with it), ``--env-seed`` the paths' own seed (initial
+states and Brownian increments; default: the run's seed).
 """
 
 from __future__ import annotations
@@ -96,6 +97,7 @@ def run(seed: int, args: argparse.Namespace) -> list[dict]:
         policy_kwargs=dict(target=MODEL_AWARE["w"]),
         buffer_size=args.buffer_size,
         batch_size=args.batch_size,
+        gradient_steps=args.gradient_steps,
         seed=seed,
     )
     # SB3 seeds the env with the model's seed on construction: the paths' own seed goes in after it
@@ -110,6 +112,7 @@ def run(seed: int, args: argparse.Namespace) -> list[dict]:
         final_learning_rate=args.final_learning_rate,
         buffer_size=args.buffer_size,
         batch_size=args.batch_size,
+        gradient_steps=args.gradient_steps,
         action_bound=args.action_bound,
         env_seed=env_seed,
     )
@@ -143,6 +146,9 @@ def main() -> None:
         help="replay buffer capacity in transitions (default SB3's 1M: the last 62 episodes of each path at h = 1e-3)",
     )
     parser.add_argument("--batch-size", type=int, default=256, help="windows per gradient step (SB3's default 256)")
+    parser.add_argument(
+        "--gradient-steps", type=int, default=1, help="gradient steps per vector step (10 at h = 1e-2 makes h = 1e-3's count)"
+    )
     parser.add_argument(
         "--action-bound",
         type=float,
