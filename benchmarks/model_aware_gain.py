@@ -103,6 +103,7 @@ def run(seed: int, args: argparse.Namespace) -> list[dict]:
     # SB3 seeds the env with the model's seed on construction: the paths' own seed goes in after it
     env.seed(env_seed)
     settings = dict(
+        h=args.h,
         advantage_gradient=args.advantage_gradient,
         window_length=args.window_length,
         later_step_samples=args.later_step_samples,

@@ -158,18 +158,22 @@ sb3_ct/ModelAgnosticLQ-v0:
   noise_std: 0.1
 
 sb3_ct/ModelAwareLQ-v0:
-  n_timesteps: !!float 2e5
+  n_timesteps: !!float 2e5  # 2,000 s of experience at the default h = 0.01 (125 episodes of each of 16 paths)
   policy: 'LinearQuadraticPolicy'
   policy_kwargs: "dict(target=1.0)"
   n_envs: 16
-  learning_rate: !!float 3e-3
+  # one-step windows, wide i.i.d. noise (0.4 of the box, 2 in env units), 10 updates a step and a learning rate
+  # decayed over the run: the learned gain (true 2.5) at this budget went from 0.82 / 2.02 / 1.63 (L = 10, "window",
+  # noise 0.1, one update a step; seeds 0-2) to 2.28-3.07 on seeds 0-4, mean 2.52, the rate decayed to 1 % of
+  # its start (lin_ decays it to 0), docs/results.md#model-aware-entry
+  learning_rate: lin_3e-3
   batch_size: 256
   learning_starts: 1600
   train_freq: 1
-  gradient_steps: 1
-  window_length: 10  # L h = 0.1 s at the default h = 0.01; the paper uses L = 100 at h = 1e-3
-  advantage_gradient: 'window'  # faster for a fixed window here, see docs/results.md
+  gradient_steps: 10
+  window_length: 1
+  advantage_gradient: 'window_start'
   discount_rate: 0.0
   terminal_weight: 1.0
   noise_type: 'normal'
-  noise_std: 0.1
+  noise_std: 0.4
