@@ -13,8 +13,9 @@ A Monte-Carlo check simulates ``--replicates`` data sets of that benchmark's beh
 ``2.5 (w - x)`` plus Gaussian noise of ``--exploration-std`` env units, clipped to the action bound) and estimates the
 gain on each by maximum likelihood (``B`` from ``dX / a``, ``D^2`` from the quadratic variation), at each budget of
 ``--episodes-per-path``; its sd is the bound's, and ``within_5pct`` is the share of data sets on which even this
-estimator lands within 5 % of 2.5. A critic that learns ``V`` and the advantage from the same data can do no better.
-(A fit given the exact ``V`` is no such floor: the exact ``V`` carries the answer, its time slope is ``-B^2 / D^2``.)
+estimator lands within 5 % of 2.5. A critic that learns ``V`` and the advantage from the same data can do no
+better, short of a bias. (A fit given the exact ``V`` is no such floor: the exact ``V`` carries the answer, its
+time slope is ``-B^2 / D^2``.)
 """
 
 from __future__ import annotations
@@ -30,7 +31,6 @@ from sb3_ct.envs.lq import MODEL_AWARE, LQProblem
 PROBLEM = LQProblem(**MODEL_AWARE)
 B, D, W = PROBLEM.B, PROBLEM.D, PROBLEM.w
 TRUE_GAIN = B / D**2
-VALUE_RATE = B**2 / D**2  # V(t, x) = -exp(-VALUE_RATE (T - t)) (x - w)^2
 PATHS = 16
 
 

@@ -165,7 +165,8 @@ sb3_ct/ModelAwareLQ-v0:
   # one-step windows, wide i.i.d. noise (0.4 of the box, 2 in env units), 10 updates a step and a learning rate
   # decayed over the run: the learned gain (true 2.5) at this budget went from 0.82 / 2.02 / 1.63 (L = 10, "window",
   # noise 0.1, one update a step; seeds 0-2) to 2.28-3.07 on seeds 0-4, mean 2.52, the rate decayed to 1 % of
-  # its start (lin_ decays it to 0), docs/results.md#model-aware-entry
+  # its start (lin_ decays it to 0), docs/results.md#model-aware-entry. The paper uses L = 100 (at h = 1e-3); here
+  # longer windows did not settle (docs/results.md#one-step-windows). Measured at h = 0.01 only.
   learning_rate: lin_3e-3
   batch_size: 256
   learning_starts: 1600
