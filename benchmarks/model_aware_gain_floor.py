@@ -46,20 +46,19 @@ def maximum_likelihood_gains(
     steps_per_episode = round(PROBLEM.T / h)
     ratio_sum = np.zeros(replicates)  # sum of dX / a = B h + D sqrt(h) xi
     ratio_sq_sum = np.zeros(replicates)
-    steps = 0
     gains = {}
     for episode in range(1, max(episodes) + 1):
         x = rng.uniform(PROBLEM.x_low, PROBLEM.x_high, (replicates, PATHS))
         for _ in range(steps_per_episode):
             noise = exploration_std * rng.standard_normal(x.shape)
             action = np.clip(TRUE_GAIN * (W - x) + noise, -action_bound, action_bound)
-            increment = B * action * h + D * action * math.sqrt(h) * rng.standard_normal(x.shape)
-            ratio = increment / action  # an action of exactly 0 has probability 0
+            next_x = PROBLEM.euler_step(x, action, h, rng.standard_normal(x.shape))
+            ratio = (next_x - x) / action  # an action of exactly 0 has probability 0
             ratio_sum += ratio.sum(axis=1)
             ratio_sq_sum += (ratio**2).sum(axis=1)
-            steps += PATHS
-            x = x + increment
+            x = next_x
         if episode in episodes:
+            steps = episode * steps_per_episode * PATHS
             b_hat = ratio_sum / (steps * h)
             d2_hat = ratio_sq_sum / (steps * h) - b_hat**2 * h
             gains[episode] = b_hat / d2_hat
