@@ -31,7 +31,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.utils import LinearSchedule
 
 from sb3_ct import CTDDPG
-from sb3_ct.ctddpg.ctddpg import DEFAULT_EXPLORATION_STD, OU_SIGMA, OU_THETA
+from sb3_ct.ctddpg.ctddpg import DEFAULT_EXPLORATION_STD, DEFAULT_MAX_RESIDUAL_WEIGHT, OU_SIGMA, OU_THETA
 from sb3_ct.ctddpg.lq_policies import LinearQuadraticPolicy, QuadraticAdvantage, QuadraticValue
 from sb3_ct.envs import LQVecEnv
 from sb3_ct.envs.lq import MODEL_AWARE, LQProblem
@@ -98,6 +98,9 @@ def run(seed: int, args: argparse.Namespace) -> list[dict]:
         buffer_size=args.buffer_size,
         batch_size=args.batch_size,
         gradient_steps=args.gradient_steps,
+        tau=args.tau,
+        residual_weighting=args.residual_weighting,
+        max_residual_weight=args.max_residual_weight,
         seed=seed,
     )
     # SB3 seeds the env with the model's seed on construction: the paths' own seed goes in after it
@@ -114,6 +117,9 @@ def run(seed: int, args: argparse.Namespace) -> list[dict]:
         buffer_size=args.buffer_size,
         batch_size=args.batch_size,
         gradient_steps=args.gradient_steps,
+        tau=args.tau,
+        residual_weighting=args.residual_weighting,
+        max_residual_weight=args.max_residual_weight,
         action_bound=args.action_bound,
         env_seed=env_seed,
     )
@@ -150,6 +156,18 @@ def main() -> None:
     parser.add_argument(
         "--gradient-steps", type=int, default=1, help="gradient steps per vector step (10 at h = 1e-2 makes h = 1e-3's count)"
     )
+    parser.add_argument(
+        "--tau",
+        type=float,
+        default=0.005,
+        help="soft update coefficient of the target value network (1: no target network, the value's own output)",
+    )
+    parser.add_argument(
+        "--residual-weighting",
+        action="store_true",
+        help="weight the residuals by their inverse variance, learned (CT-DDPG's residual_weighting)",
+    )
+    parser.add_argument("--max-residual-weight", type=float, default=DEFAULT_MAX_RESIDUAL_WEIGHT)
     parser.add_argument(
         "--action-bound",
         type=float,

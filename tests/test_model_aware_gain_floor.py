@@ -1,4 +1,4 @@
-"""benchmarks/model_aware_gain_floor.py: the Cramér-Rao floor of the model-aware gain, checked by simulation."""
+"""benchmarks/model_aware_gain_floor.py: the Cramér-Rao floor of the model-aware gain and the one-step fit's fixed point."""
 
 import sys
 from pathlib import Path
@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
-from model_aware_gain_floor import PATHS, TRUE_GAIN, cramer_rao_sd, maximum_likelihood_gains
+from model_aware_gain_floor import PATHS, TRUE_GAIN, cramer_rao_sd, simulated_gains
 
 
 def test_the_floor_at_the_benchmark_budget():
@@ -17,8 +17,22 @@ def test_the_floor_at_the_benchmark_budget():
 
 def test_the_maximum_likelihood_gain_is_unbiased_and_on_the_floor():
     replicates, episodes = 400, 4
-    gains = maximum_likelihood_gains(np.random.default_rng(0), replicates, [episodes], 1e-2, 2.0, 5.0)[episodes]
+    gains = simulated_gains(np.random.default_rng(0), replicates, [episodes], 1e-2, 2.0, 5.0, 0.05)[episodes]
     floor = cramer_rao_sd(episodes * PATHS * 1.0)
+    mle = gains["maximum_likelihood"]
     # the sd of 400 draws is within about 7 % (2 standard errors) of the truth
-    assert gains.std(ddof=1) == pytest.approx(floor, rel=0.15)
-    assert abs(gains.mean() - TRUE_GAIN) < 3 * floor / np.sqrt(replicates)
+    assert mle.std(ddof=1) == pytest.approx(floor, rel=0.15)
+    assert abs(mle.mean() - TRUE_GAIN) < 3 * floor / np.sqrt(replicates)
+
+
+def test_weighting_the_one_step_fit_by_its_residual_variance_brings_it_near_the_floor():
+    # 32 episodes of 16 paths (512 s): unweighted, the one-step fixed point's gain has about 2.5 times the
+    # floor's sd; weighted by the inverse of the residual's variance, about the floor's. Both are consistent.
+    replicates, episodes = 48, 32
+    gains = simulated_gains(np.random.default_rng(1), replicates, [episodes], 1e-2, 2.0, 5.0, 0.05)[episodes]
+    floor = cramer_rao_sd(episodes * PATHS * 1.0)
+    unweighted, weighted = gains["one_step"], gains["one_step_weighted"]
+    assert weighted.std(ddof=1) < 0.6 * unweighted.std(ddof=1)
+    assert weighted.std(ddof=1) < 1.4 * floor
+    assert abs(weighted.mean() - TRUE_GAIN) < 4 * weighted.std(ddof=1) / np.sqrt(replicates)
+    assert abs(unweighted.mean() - TRUE_GAIN) < 4 * unweighted.std(ddof=1) / np.sqrt(replicates)

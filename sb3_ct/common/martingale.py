@@ -142,3 +142,39 @@ def restrict_advantage_gradient(advantage_rates: th.Tensor, advantage_gradient: 
     if advantage_gradient in ("window", "tail"):
         return advantage_rates
     return th.cat([advantage_rates[:, :1], advantage_rates[:, 1:].detach()], dim=1)
+
+
+def inverse_variance_weights(log_variances: th.Tensor, max_weight: float) -> th.Tensor:
+    """
+    Weights ``1 / s^2(x~_k, a_k)`` of the windows' squared martingale residuals, normalized to mean 1 over the
+    batch and capped at ``max_weight``: a weighted least-squares fit of the martingale loss.
+
+    The residual of a window is a martingale increment plus the critic's error; its noise is the value's
+    diffusion over the window, ``dV/dx sigma(x, a) dW``, whose size changes with the state and the action (on the
+    LQ problems it is proportional to ``(x - w) a``). Weights that are functions of the window's start state and
+    action keep the fixed point (the residual has mean 0 given them, at the true ``V`` and ``q``), and the inverse
+    of the residual's conditional variance makes the fit efficient: on the model-aware LQ problem it cuts the
+    gain's standard deviation at the one-step fixed point by about half (docs/results.md). The cap bounds the
+    share of a batch a few low-variance windows can take while the variance is still being learned.
+
+    :param log_variances: ``(B,)`` log-variances ``log s^2`` of the windows' residuals, without gradient
+    :param max_weight: the largest normalized weight, >= 1
+    :return: ``(B,)`` weights
+    """
+    weights = th.exp(-(log_variances - log_variances.max()))  # stable for any scale of the variances
+    return th.clamp(weights / weights.mean(), max=max_weight)
+
+
+def residual_variance_loss(log_variances: th.Tensor, residuals: th.Tensor) -> th.Tensor:
+    """
+    Gaussian negative log-likelihood ``mean(e^2 / s^2 + log s^2)`` of the residuals ``e`` (without gradient),
+    measured in units of the batch's mean ``e^2``: minimized over ``s^2`` at the conditional mean of ``e^2``, the
+    residual's variance where its mean is 0, relative to the batch's. The weights need only the variance's shape,
+    and the relative scale starts near the network's initial output whatever ``h`` makes the residuals' size.
+
+    :param log_variances: ``(B,)`` predicted ``log s^2`` of each window's residual, relative to the batch
+    :param residuals: ``(B,)`` the windows' martingale residuals ``V(x_k) - target``
+    """
+    squared = residuals.detach() ** 2
+    relative = squared / squared.mean().clamp(min=th.finfo(squared.dtype).tiny)
+    return (relative * th.exp(-log_variances) + log_variances).mean()

@@ -478,21 +478,31 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
         return self.value_target(states)
 
     def _value_losses(
-        self, value_net: th.nn.Module, start_states: th.Tensor, target: th.Tensor, terminal: TerminalSamples | None
-    ) -> tuple[th.Tensor, th.Tensor]:
+        self,
+        value_net: th.nn.Module,
+        start_states: th.Tensor,
+        target: th.Tensor,
+        terminal: TerminalSamples | None,
+        weights: th.Tensor | None = None,
+    ) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
         """
         Martingale loss ``L_M = mean (V(x_k) - target)^2`` (eq. 4.3) and terminal value constraint
         ``L_C = mean (V(x_T) - g(x_T))^2``, with one pass of the value network over both batches.
 
-        :return: ``(L_M, L_C)``; ``L_C`` is 0 while no episode has ended
+        :param weights: ``(B,)`` weights of the windows' squared residuals in ``L_M`` (a weighted
+            least-squares fit), or ``None`` for the paper's equal weights
+        :return: ``(L_M, L_C, residuals)``; ``L_C`` is 0 while no episode has ended; the ``(B,)`` residuals
+            ``V(x_k) - target`` come without gradient
         """
         if terminal is None:
-            return ((value_net(start_states) - target) ** 2).mean(), th.zeros((), device=self.device)
-        values = value_net(th.cat([start_states, terminal.observations]))
-        start_values, terminal_values = values.split([len(start_states), len(terminal.observations)])
-        martingale_loss = ((start_values - target) ** 2).mean()
-        terminal_loss = ((terminal_values - terminal.terminal_rewards) ** 2).mean()
-        return martingale_loss, terminal_loss
+            start_values, terminal_loss = value_net(start_states), th.zeros((), device=self.device)
+        else:
+            values = value_net(th.cat([start_states, terminal.observations]))
+            start_values, terminal_values = values.split([len(start_states), len(terminal.observations)])
+            terminal_loss = ((terminal_values - terminal.terminal_rewards) ** 2).mean()
+        residuals = start_values - target
+        squared = residuals**2 if weights is None else weights * residuals**2
+        return squared.mean(), terminal_loss, residuals.detach()
 
     def _update_value_target(self, value_net: th.nn.Module, value_target: th.nn.Module) -> None:
         """

@@ -20,6 +20,8 @@ from stable_baselines3.td3.policies import Actor
 
 from sb3_ct.common.buffers import WindowSamples
 from sb3_ct.common.martingale import (
+    inverse_variance_weights,
+    residual_variance_loss,
     restrict_advantage_gradient,
     sample_later_steps,
     tail_martingale_targets,
@@ -39,6 +41,7 @@ OU_THETA = 7.5
 OU_SIGMA = 1.5
 DEFAULT_CRITIC_WARMUP_STEPS = 500
 DEFAULT_PRE_TANH_PENALTY = 1e-3
+DEFAULT_MAX_RESIDUAL_WEIGHT = 10.0
 # a scaled action beyond this is counted as at the bound (tanh' < 0.02)
 SATURATION_THRESHOLD = 0.99
 
@@ -87,6 +90,13 @@ class CTDDPG(ContinuousTimeAlgorithm):
     :param exploration_std: standard deviation of the ``"default"`` Gaussian noise, or the stationary standard
         deviation ``sigma / sqrt(2 theta)`` of the ``"ou"`` process (``sigma`` then follows from it); ``None``
         for 0.1 and 1.5 / sqrt(15) = 0.39 respectively
+    :param residual_weighting: weight each window's squared martingale residual by the inverse of its variance
+        given the window's start state and action, learned alongside by a residual-variance network
+        (``policy.residual_variance``, the Gaussian likelihood of the residuals): a weighted least-squares fit with
+        the same fixed point, whose estimate is less noisy where the value's diffusion varies with the state and
+        the action (on the model-aware LQ problem its one-step fixed point has about half the gain's standard
+        deviation, docs/results.md). Not with ``advantage_gradient="tail"``
+    :param max_residual_weight: the cap on a window's weight, relative to the batch's mean weight
     :param replay_buffer_class: :class:`SequenceReplayBuffer` (default) or a subclass
     :param replay_buffer_kwargs: Keyword arguments to pass to the replay buffer on creation
     :param window_length: number of transitions ``L`` per window: an int, or a ``(low, high)`` pair
@@ -182,6 +192,8 @@ class CTDDPG(ContinuousTimeAlgorithm):
         pre_tanh_penalty: float = DEFAULT_PRE_TANH_PENALTY,
         horizon_bootstrap: str = "value",
         exploration_std: float | None = None,
+        residual_weighting: bool = False,
+        max_residual_weight: float = DEFAULT_MAX_RESIDUAL_WEIGHT,
         dt: float | None = None,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
@@ -233,8 +245,25 @@ class CTDDPG(ContinuousTimeAlgorithm):
         self.centred_test_function = bool(centred_test_function)
         if self.centred_test_function and getattr(self, "action_space", None) is not None:
             self._exploration_std()  # a clear error now rather than at the first gradient step
+        self.residual_weighting = bool(residual_weighting)
+        self.max_residual_weight = self._check_residual_weighting(max_residual_weight, advantage_gradient)
+        if self.residual_weighting:
+            self.policy_kwargs = {**self.policy_kwargs, "residual_variance": True}
         if _init_setup_model:
             self._setup_model()
+
+    def _check_residual_weighting(self, max_residual_weight: float, advantage_gradient: str) -> float:
+        if not (isinstance(max_residual_weight, (int, float)) and max_residual_weight >= 1):
+            raise ValueError(
+                f"max_residual_weight must be a number >= 1 (the largest weight relative to the batch's mean), "
+                f"got {max_residual_weight!r}."
+            )
+        if self.residual_weighting and advantage_gradient == "tail":
+            raise ValueError(
+                "residual_weighting=True weights one residual per window, and advantage_gradient='tail' fits one per "
+                "tail sub-window: use 'window_start' (or 'window') with it, or residual_weighting=False."
+            )
+        return float(max_residual_weight)
 
     @staticmethod
     def _check_later_step_samples(later_step_samples: int | None, advantage_gradient: str) -> int | None:
@@ -406,7 +435,10 @@ class CTDDPG(ContinuousTimeAlgorithm):
     def train(self, gradient_steps: int, batch_size: int = 256) -> None:
         assert self.dt is not None
         self.policy.set_training_mode(True)
-        self._update_learning_rate([self.actor.optimizer, self.critic.optimizer])
+        optimizers = [self.actor.optimizer, self.critic.optimizer]
+        if self.policy.residual_variance is not None:
+            optimizers.append(self.policy.residual_variance.optimizer)
+        self._update_learning_rate(optimizers)
         logs: dict[str, list[float]] = {
             "martingale_loss": [],
             "terminal_loss": [],
@@ -430,7 +462,10 @@ class CTDDPG(ContinuousTimeAlgorithm):
 
             # Critic: L_M + alpha L_C on (psi, theta)                        (Algorithm 1)
             target, tail_loss = self._split_tail_targets(windows, self.martingale_target(windows, policy_actions))
-            martingale_loss, terminal_loss = self._value_losses(self.critic.value, states, target, terminal)
+            weights = self._residual_weights(states, windows.actions[:, 0], logs) if self.residual_weighting else None
+            martingale_loss, terminal_loss, residuals = self._value_losses(
+                self.critic.value, states, target, terminal, weights=weights
+            )
             critic_loss = martingale_loss + tail_loss + self.terminal_weight * terminal_loss
             if "tail_loss" in logs:
                 logs["tail_loss"].append(tail_loss.item())
@@ -438,6 +473,8 @@ class CTDDPG(ContinuousTimeAlgorithm):
             self.critic.optimizer.zero_grad()
             critic_loss.backward()
             self.critic.optimizer.step()
+            if self.residual_weighting:
+                self._fit_residual_variance(states, windows.actions[:, 0], residuals, logs)
 
             with th.no_grad():
                 at_bound = policy_actions.abs() > SATURATION_THRESHOLD
@@ -473,6 +510,34 @@ class CTDDPG(ContinuousTimeAlgorithm):
             logs["window_length"].append(window_length)
 
         self._record_train_logs(logs)
+
+    def _residual_weights(self, states: th.Tensor, start_actions: th.Tensor, logs: dict[str, list[float]]) -> th.Tensor:
+        """The windows' inverse-variance weights from the residual-variance network, without gradient."""
+        assert self.policy.residual_variance is not None
+        with th.no_grad():
+            weights = inverse_variance_weights(self.policy.residual_variance(states, start_actions), self.max_residual_weight)
+        # the share of the batch the weighted fit effectively uses: 1 for equal weights
+        logs.setdefault("residual_weight_ess", []).append((weights.sum() ** 2 / (weights**2).sum() / len(weights)).item())
+        return weights
+
+    def _fit_residual_variance(
+        self, states: th.Tensor, start_actions: th.Tensor, residuals: th.Tensor, logs: dict[str, list[float]]
+    ) -> None:
+        """One step of the residual-variance network on this batch's residuals (before the critic's step)."""
+        network = self.policy.residual_variance
+        assert network is not None
+        loss = residual_variance_loss(network(states, start_actions), residuals)
+        self._check_finite(loss, "residual-variance loss")
+        network.optimizer.zero_grad()
+        loss.backward()
+        network.optimizer.step()
+        logs.setdefault("residual_variance_loss", []).append(loss.item())
+
+    def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
+        state_dicts, tensors = super()._get_torch_save_params()
+        if self.policy.residual_variance is not None:
+            state_dicts.append("policy.residual_variance.optimizer")
+        return state_dicts, tensors
 
     def learn(
         self: SelfCTDDPG,

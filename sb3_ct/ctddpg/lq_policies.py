@@ -122,6 +122,9 @@ class LinearQuadraticPolicy(CTDDPGPolicy):
     :param gain_init: initial gain of the actor
     :param optimizer_class: The optimizer to use
     :param optimizer_kwargs: Additional keyword arguments, excluding the learning rate
+    :param residual_variance: also build the residual-variance network (an MLP of the observation and the action;
+        the algorithm sets it for ``residual_weighting=True``)
+    :param residual_variance_net_arch: its hidden layer sizes (default ``[64, 64]``)
     """
 
     actor: LinearFeedbackActor  # type: ignore[assignment]
@@ -135,6 +138,8 @@ class LinearQuadraticPolicy(CTDDPGPolicy):
         gain_init: float = 0.0,
         optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
         optimizer_kwargs: dict[str, Any] | None = None,
+        residual_variance: bool = False,
+        residual_variance_net_arch: list[int] | None = None,
     ):
         if action_space.shape != (1,):
             raise ValueError(f"LinearQuadraticPolicy is for 1-D LQ problems, got the action space {action_space}.")
@@ -152,6 +157,8 @@ class LinearQuadraticPolicy(CTDDPGPolicy):
             net_arch=[],
             optimizer_class=optimizer_class,
             optimizer_kwargs=optimizer_kwargs,
+            residual_variance=residual_variance,
+            residual_variance_net_arch=residual_variance_net_arch,
         )
 
     def make_actor(self) -> LinearFeedbackActor:  # type: ignore[override]

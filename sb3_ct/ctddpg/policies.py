@@ -13,7 +13,13 @@ from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from stable_baselines3.td3.policies import Actor
 from torch import nn
 
-from sb3_ct.common.policies import FeaturesMlpModel, ValueNetwork, make_optimizer, split_net_arch
+from sb3_ct.common.policies import (
+    FeaturesMlpModel,
+    ResidualVarianceNetwork,
+    ValueNetwork,
+    make_optimizer,
+    split_net_arch,
+)
 
 ADVANTAGE_FORMS = ("mlp", "quadratic")
 
@@ -120,11 +126,16 @@ class CTDDPGPolicy(BasePolicy):
         ``"quadratic"``: a concave quadratic in the action whose slope and curvature are MLPs of the state
         (:class:`QuadraticActionAdvantage`; exact where the dynamics are affine and the reward quadratic in the
         action)
+    :param residual_variance: also build the residual-variance network ``log s^2(x~, a)``
+        (:class:`~sb3_ct.common.policies.ResidualVarianceNetwork`, with its own optimizer): the algorithm sets it
+        for ``residual_weighting=True``
+    :param residual_variance_net_arch: hidden layer sizes of the residual-variance network (default ``[64, 64]``)
     """
 
     actor: Actor
     critic: AdvantageValueCritic
     value_target: ValueNetwork
+    residual_variance: ResidualVarianceNetwork | None
 
     def __init__(
         self,
@@ -139,10 +150,14 @@ class CTDDPGPolicy(BasePolicy):
         optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
         optimizer_kwargs: dict[str, Any] | None = None,
         advantage_form: Literal["mlp", "quadratic"] = "mlp",
+        residual_variance: bool = False,
+        residual_variance_net_arch: list[int] | None = None,
     ):
         if advantage_form not in ADVANTAGE_FORMS:
             raise ValueError(f"advantage_form must be one of {ADVANTAGE_FORMS}, got {advantage_form!r}.")
         self.advantage_form = advantage_form
+        self.use_residual_variance = bool(residual_variance)
+        self.residual_variance_net_arch = [64, 64] if residual_variance_net_arch is None else list(residual_variance_net_arch)
         super().__init__(
             observation_space,
             action_space,
@@ -167,6 +182,7 @@ class CTDDPGPolicy(BasePolicy):
         self.actor_kwargs = {**base_kwargs, "net_arch": actor_arch}
         self.advantage_kwargs = {**base_kwargs, "net_arch": advantage_arch, "n_critics": 1}
         self.value_kwargs = {**base_kwargs, "net_arch": value_arch}
+        self.residual_variance_kwargs = {**base_kwargs, "net_arch": self.residual_variance_net_arch}
         self._build(lr_schedule)
 
     def _build(self, lr_schedule: Schedule) -> None:
@@ -180,6 +196,12 @@ class CTDDPGPolicy(BasePolicy):
         # Target networks are never trained directly
         self.value_target.set_training_mode(False)
         self.value_target.requires_grad_(False)
+        self.residual_variance = None
+        if self.use_residual_variance:
+            self.residual_variance = self.make_residual_variance()
+            self.residual_variance.optimizer = make_optimizer(
+                self.optimizer_class, self.residual_variance.parameters(), lr, self.optimizer_kwargs
+            )
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
@@ -193,6 +215,8 @@ class CTDDPGPolicy(BasePolicy):
                 features_extractor_class=self.features_extractor_class,
                 features_extractor_kwargs=self.features_extractor_kwargs,
                 advantage_form=self.advantage_form,
+                residual_variance=self.use_residual_variance,
+                residual_variance_net_arch=self.residual_variance_net_arch,
             )
         )
         return data
@@ -212,6 +236,10 @@ class CTDDPGPolicy(BasePolicy):
         kwargs = self._update_features_extractor(self.value_kwargs)
         return ValueNetwork(**kwargs).to(self.device)
 
+    def make_residual_variance(self) -> ResidualVarianceNetwork:
+        kwargs = self._update_features_extractor(self.residual_variance_kwargs)
+        return ResidualVarianceNetwork(**kwargs).to(self.device)
+
     def forward(self, observation: PyTorchObs, deterministic: bool = False) -> th.Tensor:
         return self._predict(observation, deterministic=deterministic)
 
@@ -226,6 +254,8 @@ class CTDDPGPolicy(BasePolicy):
             return
         self.actor.set_training_mode(mode)
         self.critic.set_training_mode(mode)
+        if self.residual_variance is not None:
+            self.residual_variance.set_training_mode(mode)
         self.training = mode
 
 

@@ -225,7 +225,7 @@ class CTSPG(ContinuousTimeAlgorithm):
 
             # Critic: L_M + alpha L_C + consistency penalty on (psi, theta)
             target, tail_loss = self._split_tail_targets(windows, self.martingale_target(windows))
-            martingale_loss, terminal_loss = self._value_losses(self.critic.value, states, target, terminal)
+            martingale_loss, terminal_loss, _ = self._value_losses(self.critic.value, states, target, terminal)
             penalty = self.consistency_penalty(states)
             critic_loss = (
                 martingale_loss + tail_loss + self.terminal_weight * terminal_loss + self.consistency_weight * penalty

@@ -1,0 +1,99 @@
+"""CT-DDPG's residual_weighting: inverse-variance weights of the martingale residuals, with a learned variance."""
+
+import numpy as np
+import pytest
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.torch_layers import FlattenExtractor
+
+from sb3_ct import CTDDPG, DAU
+from sb3_ct.common.martingale import inverse_variance_weights, residual_variance_loss
+from sb3_ct.common.policies import ResidualVarianceNetwork
+
+
+def test_weights_are_inverse_variances_normalized_and_capped():
+    log_variances = th.log(th.tensor([1.0, 2.0, 4.0, 4.0]))
+    weights = inverse_variance_weights(log_variances, max_weight=10.0)
+    th.testing.assert_close(weights.mean(), th.tensor(1.0))
+    th.testing.assert_close(weights[0] / weights[1], th.tensor(2.0))
+    th.testing.assert_close(weights[0] / weights[2], th.tensor(4.0))
+    # a variance 1e6 times smaller than the rest takes the cap, not the whole batch
+    capped = inverse_variance_weights(th.log(th.tensor([1e-6, 1.0, 1.0, 1.0])), max_weight=3.0)
+    assert capped[0] == 3.0 and th.all(capped[1:] < 1e-5)
+    # any scale of the variances: no overflow at log-variances of -100
+    th.testing.assert_close(inverse_variance_weights(log_variances - 100.0, 10.0), weights)
+
+
+def test_the_variance_network_learns_the_residuals_relative_variance():
+    # residuals with std 1 where the action is negative and 3 where it is positive: a variance ratio of 9
+    th.manual_seed(0)
+    observation_space = spaces.Box(-1.0, 1.0, (2,))
+    action_space = spaces.Box(-1.0, 1.0, (1,))
+    network = ResidualVarianceNetwork(
+        observation_space, action_space, [32], FlattenExtractor(observation_space), features_dim=2
+    )
+    optimizer = th.optim.Adam(network.parameters(), lr=1e-2)
+    for _ in range(800):
+        obs, actions = th.rand(256, 2) * 2 - 1, th.rand(256, 1) * 2 - 1
+        residuals = th.where(actions[:, 0] > 0, 3.0, 1.0) * th.randn(256) * 1e-3  # the size of h-scaled residuals
+        loss = residual_variance_loss(network(obs, actions), residuals)
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+    obs = th.zeros(2, 2)
+    with th.no_grad():
+        log_variance = network(obs, th.tensor([[0.5], [-0.5]]))
+    assert th.exp(log_variance[0] - log_variance[1]).item() == pytest.approx(9.0, rel=0.25)
+
+
+def test_residual_weighting_trains_logs_and_survives_save_load(tmp_path, tiny_kwargs):
+    env = make_vec_env("sb3_ct/ModelAgnosticLQ-v0", n_envs=2, env_kwargs=dict(h=0.05))
+    model = CTDDPG("MlpPolicy", env, window_length=(2, 5), residual_weighting=True, max_residual_weight=5.0, **tiny_kwargs)
+    assert model.policy.residual_variance is not None
+    before = [parameter.detach().clone() for parameter in model.policy.residual_variance.parameters()]
+    model.learn(300)
+    after = list(model.policy.residual_variance.parameters())
+    assert any(not th.equal(b, a) for b, a in zip(before, after, strict=True))  # the variance is fitted
+    ess = model.logger.name_to_value["train/residual_weight_ess"]
+    assert 0.0 < ess <= 1.0
+    model.save(tmp_path / "weighted")
+    loaded = CTDDPG.load(tmp_path / "weighted", env=env)
+    assert loaded.residual_weighting and loaded.max_residual_weight == 5.0
+    for key, value in model.policy.state_dict().items():
+        th.testing.assert_close(loaded.policy.state_dict()[key], value)
+    saved_state = model.policy.residual_variance.optimizer.state_dict()["state"]
+    loaded_state = loaded.policy.residual_variance.optimizer.state_dict()["state"]
+    assert saved_state.keys() == loaded_state.keys()
+    th.testing.assert_close(loaded_state[0]["exp_avg"], saved_state[0]["exp_avg"])
+    loaded.learn(100, reset_num_timesteps=False)
+
+
+def test_without_weighting_there_is_no_variance_network(tiny_kwargs):
+    env = make_vec_env("sb3_ct/ModelAgnosticLQ-v0", n_envs=1, env_kwargs=dict(h=0.05))
+    assert CTDDPG("MlpPolicy", env, **tiny_kwargs).policy.residual_variance is None
+    assert DAU("MlpPolicy", env, residual_weighting=True, **tiny_kwargs).policy.residual_variance is not None
+
+
+def test_bad_residual_weighting_settings_say_what_to_do(tiny_kwargs):
+    env = make_vec_env("sb3_ct/ModelAgnosticLQ-v0", n_envs=1, env_kwargs=dict(h=0.05))
+    with pytest.raises(ValueError, match="use 'window_start'"):
+        CTDDPG("MlpPolicy", env, advantage_gradient="tail", residual_weighting=True, **tiny_kwargs)
+    with pytest.raises(ValueError, match="max_residual_weight must be a number >= 1"):
+        CTDDPG("MlpPolicy", env, residual_weighting=True, max_residual_weight=0.5, **tiny_kwargs)
+
+
+def test_weights_change_the_critics_step_and_equal_weights_do_not():
+    # the weighted martingale loss with weights of 1 is the paper's loss
+    th.manual_seed(0)
+    target, values = th.randn(8), th.randn(8, requires_grad=True)
+    model = CTDDPG.__new__(CTDDPG)
+    model.device = th.device("cpu")
+    value_net = lambda obs: values  # noqa: E731
+    plain, _, residuals = model._value_losses(value_net, th.zeros(8, 1), target, None)
+    equal, _, _ = model._value_losses(value_net, th.zeros(8, 1), target, None, weights=th.ones(8))
+    th.testing.assert_close(plain, equal)
+    weights = th.arange(1.0, 9.0)
+    weighted, _, _ = model._value_losses(value_net, th.zeros(8, 1), target, None, weights=weights)
+    th.testing.assert_close(weighted, (weights * residuals**2).mean())
+    np.testing.assert_allclose(residuals.numpy(), (values - target).detach().numpy())
