@@ -31,7 +31,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.utils import LinearSchedule
 
 from sb3_ct import CTDDPG
-from sb3_ct.ctddpg.ctddpg import DEFAULT_EXPLORATION_STD, DEFAULT_MAX_RESIDUAL_WEIGHT, OU_SIGMA, OU_THETA
+from sb3_ct.ctddpg.ctddpg import DEFAULT_EXPLORATION_STD, DEFAULT_RESIDUAL_VARIANCE_FLOOR, OU_SIGMA, OU_THETA
 from sb3_ct.ctddpg.lq_policies import LinearQuadraticPolicy, QuadraticAdvantage, QuadraticValue
 from sb3_ct.envs import LQVecEnv
 from sb3_ct.envs.lq import MODEL_AWARE, LQProblem
@@ -100,7 +100,7 @@ def run(seed: int, args: argparse.Namespace) -> list[dict]:
         gradient_steps=args.gradient_steps,
         tau=args.tau,
         residual_weighting=args.residual_weighting,
-        max_residual_weight=args.max_residual_weight,
+        residual_variance_floor=args.residual_variance_floor,
         seed=seed,
     )
     # SB3 seeds the env with the model's seed on construction: the paths' own seed goes in after it
@@ -119,7 +119,7 @@ def run(seed: int, args: argparse.Namespace) -> list[dict]:
         gradient_steps=args.gradient_steps,
         tau=args.tau,
         residual_weighting=args.residual_weighting,
-        max_residual_weight=args.max_residual_weight,
+        residual_variance_floor=args.residual_variance_floor,
         action_bound=args.action_bound,
         env_seed=env_seed,
     )
@@ -167,7 +167,7 @@ def main() -> None:
         action="store_true",
         help="weight the residuals by their inverse variance, learned (CT-DDPG's residual_weighting)",
     )
-    parser.add_argument("--max-residual-weight", type=float, default=DEFAULT_MAX_RESIDUAL_WEIGHT)
+    parser.add_argument("--residual-variance-floor", type=float, default=DEFAULT_RESIDUAL_VARIANCE_FLOOR)
     parser.add_argument(
         "--action-bound",
         type=float,

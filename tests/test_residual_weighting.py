@@ -12,17 +12,18 @@ from sb3_ct.common.martingale import inverse_variance_weights, residual_variance
 from sb3_ct.common.policies import ResidualVarianceNetwork
 
 
-def test_weights_are_inverse_variances_normalized_and_capped():
-    log_variances = th.log(th.tensor([1.0, 2.0, 4.0, 4.0]))
-    weights = inverse_variance_weights(log_variances, max_weight=10.0)
+def test_weights_are_inverse_variances_with_a_floor_and_mean_one():
+    variances = th.tensor([1.0, 2.0, 4.0, 4.0, 8.0])
+    weights = inverse_variance_weights(th.log(variances), variance_floor=0.1)
     th.testing.assert_close(weights.mean(), th.tensor(1.0))
-    th.testing.assert_close(weights[0] / weights[1], th.tensor(2.0))
-    th.testing.assert_close(weights[0] / weights[2], th.tensor(4.0))
-    # a variance 1e6 times smaller than the rest takes the cap, not the whole batch
-    capped = inverse_variance_weights(th.log(th.tensor([1e-6, 1.0, 1.0, 1.0])), max_weight=3.0)
-    assert capped[0] == 3.0 and th.all(capped[1:] < 1e-5)
+    # the floor is 0.1 of the median variance, 4
+    expected = 1.0 / (variances + 0.4)
+    th.testing.assert_close(weights, expected / expected.mean())
+    # a window of no noise weighs 1 + 1 / floor times the median window, not the whole batch
+    quiet = inverse_variance_weights(th.log(th.tensor([1e-9, 1.0, 1.0, 1.0, 1.0])), variance_floor=0.1)
+    th.testing.assert_close(quiet[0] / quiet[1], th.tensor(11.0), rtol=1e-6, atol=0.0)
     # any scale of the variances: no overflow at log-variances of -100
-    th.testing.assert_close(inverse_variance_weights(log_variances - 100.0, 10.0), weights)
+    th.testing.assert_close(inverse_variance_weights(th.log(variances) - 100.0, 0.1), weights)
 
 
 def test_the_variance_network_learns_the_residuals_relative_variance():
@@ -49,7 +50,7 @@ def test_the_variance_network_learns_the_residuals_relative_variance():
 
 def test_residual_weighting_trains_logs_and_survives_save_load(tmp_path, tiny_kwargs):
     env = make_vec_env("sb3_ct/ModelAgnosticLQ-v0", n_envs=2, env_kwargs=dict(h=0.05))
-    model = CTDDPG("MlpPolicy", env, window_length=(2, 5), residual_weighting=True, max_residual_weight=5.0, **tiny_kwargs)
+    model = CTDDPG("MlpPolicy", env, window_length=(2, 5), residual_weighting=True, residual_variance_floor=0.2, **tiny_kwargs)
     assert model.policy.residual_variance is not None
     before = [parameter.detach().clone() for parameter in model.policy.residual_variance.parameters()]
     model.learn(300)
@@ -59,7 +60,7 @@ def test_residual_weighting_trains_logs_and_survives_save_load(tmp_path, tiny_kw
     assert 0.0 < ess <= 1.0
     model.save(tmp_path / "weighted")
     loaded = CTDDPG.load(tmp_path / "weighted", env=env)
-    assert loaded.residual_weighting and loaded.max_residual_weight == 5.0
+    assert loaded.residual_weighting and loaded.residual_variance_floor == 0.2
     for key, value in model.policy.state_dict().items():
         th.testing.assert_close(loaded.policy.state_dict()[key], value)
     saved_state = model.policy.residual_variance.optimizer.state_dict()["state"]
@@ -79,21 +80,21 @@ def test_bad_residual_weighting_settings_say_what_to_do(tiny_kwargs):
     env = make_vec_env("sb3_ct/ModelAgnosticLQ-v0", n_envs=1, env_kwargs=dict(h=0.05))
     with pytest.raises(ValueError, match="use 'window_start'"):
         CTDDPG("MlpPolicy", env, advantage_gradient="tail", residual_weighting=True, **tiny_kwargs)
-    with pytest.raises(ValueError, match="max_residual_weight must be a number >= 1"):
-        CTDDPG("MlpPolicy", env, residual_weighting=True, max_residual_weight=0.5, **tiny_kwargs)
+    with pytest.raises(ValueError, match="residual_variance_floor must be a number > 0"):
+        CTDDPG("MlpPolicy", env, residual_weighting=True, residual_variance_floor=0.0, **tiny_kwargs)
 
 
-def test_weights_change_the_critics_step_and_equal_weights_do_not():
-    # the weighted martingale loss with weights of 1 is the paper's loss
-    th.manual_seed(0)
-    target, values = th.randn(8), th.randn(8, requires_grad=True)
-    model = CTDDPG.__new__(CTDDPG)
-    model.device = th.device("cpu")
-    value_net = lambda obs: values  # noqa: E731
-    plain, _, residuals = model._value_losses(value_net, th.zeros(8, 1), target, None)
-    equal, _, _ = model._value_losses(value_net, th.zeros(8, 1), target, None, weights=th.ones(8))
+def test_the_weighted_martingale_loss_with_equal_weights_is_the_papers(tiny_kwargs):
+    env = make_vec_env("sb3_ct/ModelAgnosticLQ-v0", n_envs=1, env_kwargs=dict(h=0.05))
+    model = CTDDPG("MlpPolicy", env, **tiny_kwargs)
+    states = th.as_tensor(np.stack([env.observation_space.sample() for _ in range(8)]))
+    target = th.randn(8)
+    plain, _, residuals = model._value_losses(model.critic.value, states, target, None)
+    equal, _, _ = model._value_losses(model.critic.value, states, target, None, weights=th.ones(8))
     th.testing.assert_close(plain, equal)
     weights = th.arange(1.0, 9.0)
-    weighted, _, _ = model._value_losses(value_net, th.zeros(8, 1), target, None, weights=weights)
+    weighted, _, _ = model._value_losses(model.critic.value, states, target, None, weights=weights)
     th.testing.assert_close(weighted, (weights * residuals**2).mean())
-    np.testing.assert_allclose(residuals.numpy(), (values - target).detach().numpy())
+    with th.no_grad():
+        th.testing.assert_close(residuals, model.critic.value(states) - target)
+    assert weighted.requires_grad and not residuals.requires_grad

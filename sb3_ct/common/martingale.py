@@ -144,25 +144,28 @@ def restrict_advantage_gradient(advantage_rates: th.Tensor, advantage_gradient: 
     return th.cat([advantage_rates[:, :1], advantage_rates[:, 1:].detach()], dim=1)
 
 
-def inverse_variance_weights(log_variances: th.Tensor, max_weight: float) -> th.Tensor:
+def inverse_variance_weights(log_variances: th.Tensor, variance_floor: float) -> th.Tensor:
     """
-    Weights ``1 / s^2(x~_k, a_k)`` of the windows' squared martingale residuals, normalized to mean 1 over the
-    batch and capped at ``max_weight``: a weighted least-squares fit of the martingale loss.
+    Weights ``1 / (s^2(x~_k, a_k) + c m)`` of the windows' squared martingale residuals, ``m`` the batch's median
+    variance and ``c`` the ``variance_floor``, normalized to mean 1 over the batch: a weighted least-squares fit of
+    the martingale loss.
 
     The residual of a window is a martingale increment plus the critic's error; its noise is the value's
     diffusion over the window, ``dV/dx sigma(x, a) dW``, whose size changes with the state and the action (on the
     LQ problems it is proportional to ``(x - w) a``). Weights that are functions of the window's start state and
     action keep the fixed point (the residual has mean 0 given them, at the true ``V`` and ``q``), and the inverse
-    of the residual's conditional variance makes the fit efficient: on the model-aware LQ problem it cuts the
-    gain's standard deviation at the one-step fixed point by about half (docs/results.md). The cap bounds the
-    share of a batch a few low-variance windows can take while the variance is still being learned.
+    of the residual's conditional variance makes the fit efficient: on the model-aware LQ problem it halves the
+    gain's standard deviation at the one-step fixed point (docs/results.md). The floor keeps the windows of
+    nearly no noise (there, near ``x = w`` or ``a = 0``) from taking the batch: with ``c = 0.1`` no window
+    weighs more than 11 times the median window.
 
     :param log_variances: ``(B,)`` log-variances ``log s^2`` of the windows' residuals, without gradient
-    :param max_weight: the largest normalized weight, >= 1
+    :param variance_floor: ``c > 0``, the floor under the variance as a fraction of the batch's median
     :return: ``(B,)`` weights
     """
-    weights = th.exp(-(log_variances - log_variances.max()))  # stable for any scale of the variances
-    return th.clamp(weights / weights.mean(), max=max_weight)
+    relative = th.exp(log_variances - log_variances.median())  # any scale of the variances
+    weights = 1.0 / (relative + variance_floor)
+    return weights / weights.mean()
 
 
 def residual_variance_loss(log_variances: th.Tensor, residuals: th.Tensor) -> th.Tensor:

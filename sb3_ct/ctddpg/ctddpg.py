@@ -41,7 +41,7 @@ OU_THETA = 7.5
 OU_SIGMA = 1.5
 DEFAULT_CRITIC_WARMUP_STEPS = 500
 DEFAULT_PRE_TANH_PENALTY = 1e-3
-DEFAULT_MAX_RESIDUAL_WEIGHT = 10.0
+DEFAULT_RESIDUAL_VARIANCE_FLOOR = 0.1
 # a scaled action beyond this is counted as at the bound (tanh' < 0.02)
 SATURATION_THRESHOLD = 0.99
 
@@ -96,7 +96,10 @@ class CTDDPG(ContinuousTimeAlgorithm):
         the same fixed point, whose estimate is less noisy where the value's diffusion varies with the state and
         the action (on the model-aware LQ problem its one-step fixed point has about half the gain's standard
         deviation, docs/results.md). Not with ``advantage_gradient="tail"``
-    :param max_residual_weight: the cap on a window's weight, relative to the batch's mean weight
+    :param residual_variance_floor: the floor under the learned variance in the weights, as a fraction of the
+        batch's median variance: a window weighs at most ``1 + 1 / floor`` times the median window (the
+        windows of nearly no noise would otherwise take the batch, and the fit's steps would be as noisy as a
+        batch of a few windows)
     :param replay_buffer_class: :class:`SequenceReplayBuffer` (default) or a subclass
     :param replay_buffer_kwargs: Keyword arguments to pass to the replay buffer on creation
     :param window_length: number of transitions ``L`` per window: an int, or a ``(low, high)`` pair
@@ -193,7 +196,7 @@ class CTDDPG(ContinuousTimeAlgorithm):
         horizon_bootstrap: str = "value",
         exploration_std: float | None = None,
         residual_weighting: bool = False,
-        max_residual_weight: float = DEFAULT_MAX_RESIDUAL_WEIGHT,
+        residual_variance_floor: float = DEFAULT_RESIDUAL_VARIANCE_FLOOR,
         dt: float | None = None,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
@@ -246,24 +249,25 @@ class CTDDPG(ContinuousTimeAlgorithm):
         if self.centred_test_function and getattr(self, "action_space", None) is not None:
             self._exploration_std()  # a clear error now rather than at the first gradient step
         self.residual_weighting = bool(residual_weighting)
-        self.max_residual_weight = self._check_residual_weighting(max_residual_weight, advantage_gradient)
+        self.residual_variance_floor = self._check_residual_weighting(residual_variance_floor, advantage_gradient)
         if self.residual_weighting:
             self.policy_kwargs = {**self.policy_kwargs, "residual_variance": True}
         if _init_setup_model:
             self._setup_model()
 
-    def _check_residual_weighting(self, max_residual_weight: float, advantage_gradient: str) -> float:
-        if not (isinstance(max_residual_weight, (int, float)) and max_residual_weight >= 1):
+    def _check_residual_weighting(self, residual_variance_floor: float, advantage_gradient: str) -> float:
+        if not (isinstance(residual_variance_floor, (int, float)) and residual_variance_floor > 0):
             raise ValueError(
-                f"max_residual_weight must be a number >= 1 (the largest weight relative to the batch's mean), "
-                f"got {max_residual_weight!r}."
+                "residual_variance_floor must be a number > 0 (the floor under the learned variance as a fraction of "
+                f"the batch's median; 0.1 caps a window's weight at 11 times the median window's), got "
+                f"{residual_variance_floor!r}."
             )
         if self.residual_weighting and advantage_gradient == "tail":
             raise ValueError(
                 "residual_weighting=True weights one residual per window, and advantage_gradient='tail' fits one per "
                 "tail sub-window: use 'window_start' (or 'window') with it, or residual_weighting=False."
             )
-        return float(max_residual_weight)
+        return float(residual_variance_floor)
 
     @staticmethod
     def _check_later_step_samples(later_step_samples: int | None, advantage_gradient: str) -> int | None:
@@ -515,7 +519,9 @@ class CTDDPG(ContinuousTimeAlgorithm):
         """The windows' inverse-variance weights from the residual-variance network, without gradient."""
         assert self.policy.residual_variance is not None
         with th.no_grad():
-            weights = inverse_variance_weights(self.policy.residual_variance(states, start_actions), self.max_residual_weight)
+            weights = inverse_variance_weights(
+                self.policy.residual_variance(states, start_actions), self.residual_variance_floor
+            )
         # the share of the batch the weighted fit effectively uses: 1 for equal weights
         logs.setdefault("residual_weight_ess", []).append((weights.sum() ** 2 / (weights**2).sum() / len(weights)).item())
         return weights

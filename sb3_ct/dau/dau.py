@@ -10,7 +10,7 @@ from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
 
 from sb3_ct.common.schedules import StepScaledSchedule
-from sb3_ct.ctddpg.ctddpg import CTDDPG, DEFAULT_CRITIC_WARMUP_STEPS, DEFAULT_MAX_RESIDUAL_WEIGHT, DEFAULT_PRE_TANH_PENALTY
+from sb3_ct.ctddpg.ctddpg import CTDDPG, DEFAULT_CRITIC_WARMUP_STEPS, DEFAULT_PRE_TANH_PENALTY, DEFAULT_RESIDUAL_VARIANCE_FLOOR
 from sb3_ct.ctddpg.policies import CTDDPGPolicy
 
 SelfDAU = TypeVar("SelfDAU", bound="DAU")
@@ -68,7 +68,7 @@ class DAU(CTDDPG):
         horizon_bootstrap: str = "value",
         exploration_std: float | None = None,
         residual_weighting: bool = False,
-        max_residual_weight: float = DEFAULT_MAX_RESIDUAL_WEIGHT,
+        residual_variance_floor: float = DEFAULT_RESIDUAL_VARIANCE_FLOOR,
         dt: float | None = None,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
@@ -106,7 +106,7 @@ class DAU(CTDDPG):
             horizon_bootstrap=horizon_bootstrap,
             exploration_std=exploration_std,
             residual_weighting=residual_weighting,
-            max_residual_weight=max_residual_weight,
+            residual_variance_floor=residual_variance_floor,
             dt=dt,
             stats_window_size=stats_window_size,
             tensorboard_log=tensorboard_log,
