@@ -26,7 +26,7 @@ def test_the_maximum_likelihood_gain_is_unbiased_and_on_the_floor():
 
 
 def test_weighting_the_one_step_fit_by_its_residual_variance_brings_it_near_the_floor():
-    # 32 episodes of 16 paths (512 s): unweighted, the one-step fixed point's gain has about 2.5 times the
+    # 32 episodes of 16 paths (512 s): unweighted, the one-step fixed point's gain has about 3 times the
     # floor's sd; weighted by the inverse of the residual's variance, about the floor's. Both are consistent.
     replicates, episodes = 48, 32
     gains = simulated_gains(np.random.default_rng(1), replicates, [episodes], 1e-2, 2.0, 5.0, 0.05)[episodes]

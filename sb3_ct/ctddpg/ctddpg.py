@@ -94,8 +94,9 @@ class CTDDPG(ContinuousTimeAlgorithm):
         given the window's start state and action, learned alongside by a residual-variance network
         (``policy.residual_variance``, the Gaussian likelihood of the residuals): a weighted least-squares fit with
         the same fixed point, whose estimate is less noisy where the value's diffusion varies with the state and
-        the action (on the model-aware LQ problem its one-step fixed point has about half the gain's standard
-        deviation, docs/results.md). Not with ``advantage_gradient="tail"``
+        the action (on the model-aware LQ problem the one-step fixed point's gain has a third of the unweighted
+        standard deviation; in training runs there it did not yet bring the seeds closer, docs/results.md).
+        Not with ``advantage_gradient="tail"``
     :param residual_variance_floor: the floor under the learned variance in the weights, as a fraction of the
         batch's median variance: a window weighs at most ``1 + 1 / floor`` times the median window (the
         windows of nearly no noise would otherwise take the batch, and the fit's steps would be as noisy as a
