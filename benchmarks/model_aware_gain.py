@@ -15,7 +15,8 @@ replay buffer's capacity (SB3's 1M transitions hold the last 62 episodes of each
 the ``episodes`` column counts single paths' episodes, 16 per 1,000 vector steps),
 ``--batch-size`` the windows per gradient step, ``--gradient-steps`` the gradient steps per vector step,
 ``--action-bound`` the env's action box (the noise scales with it), ``--env-seed`` the paths' own seed (initial
-states and Brownian increments; default: the run's seed).
+states and Brownian increments; default: the run's seed), ``--tau`` the target value network's soft update (1: none),
+``--residual-weighting`` CT-DDPG's inverse-variance weights of the residuals (with ``--residual-variance-floor``).
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""The windowed martingale target shared by every algorithm of the package."""
+"""The windowed martingale target shared by every algorithm of the package, and the weights of its residuals."""
 
 from __future__ import annotations
 

@@ -165,15 +165,8 @@ class ValueNetwork(FeaturesMlpModel):
 class ResidualVarianceNetwork(FeaturesMlpModel):
     """
     ``log s^2(x~, a)``: the log of the martingale residual's conditional variance given a window's start state and
-    action, for the inverse-variance weights of :func:`~sb3_ct.common.martingale.inverse_variance_weights`.
-
-    :param observation_space: Observation space
-    :param action_space: Action space
-    :param net_arch: Hidden layer sizes
-    :param features_extractor: Network to extract features
-    :param features_dim: Number of features
-    :param activation_fn: Activation function
-    :param normalize_images: Whether to divide image observations by 255
+    action, for the inverse-variance weights of :func:`~sb3_ct.common.martingale.inverse_variance_weights`: an MLP
+    of the features and the action. The parameters are :class:`FeaturesMlpModel`'s.
     """
 
     optimizer: th.optim.Optimizer

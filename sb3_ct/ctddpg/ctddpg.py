@@ -530,7 +530,7 @@ class CTDDPG(ContinuousTimeAlgorithm):
     def _fit_residual_variance(
         self, states: th.Tensor, start_actions: th.Tensor, residuals: th.Tensor, logs: dict[str, list[float]]
     ) -> None:
-        """One step of the residual-variance network on this batch's residuals (before the critic's step)."""
+        """One step of the residual-variance network on this batch's residuals (computed before the critic's step)."""
         network = self.policy.residual_variance
         assert network is not None
         loss = residual_variance_loss(network(states, start_actions), residuals)
