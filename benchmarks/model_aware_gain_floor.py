@@ -139,9 +139,15 @@ def simulated_gains(
     exploration_std: float,
     action_bound: float,
     weight_floor: float,
+    behaviour_gains: tuple[float, ...] = (TRUE_GAIN,),
 ) -> dict[int, dict[str, np.ndarray]]:
-    """Each estimator's gain on each of ``replicates`` data sets, after each number of ``episodes``."""
+    """
+    Each estimator's gain on each of ``replicates`` data sets, after each number of ``episodes``. The paths act
+    around ``k (w - x)``, ``k`` cycling through ``behaviour_gains`` over the paths (the data of older policies in
+    a replay buffer); the one-step fits evaluate the policy ``2.5 (w - x)``.
+    """
     steps_per_episode = round(PROBLEM.T / h)
+    path_gains = np.resize(np.asarray(behaviour_gains, dtype=float), PATHS)
     estimators: dict[str, MaximumLikelihood | OneStepFixedPoint] = dict(
         maximum_likelihood=MaximumLikelihood(replicates, h),
         one_step=OneStepFixedPoint(replicates, weight_floor=None),
@@ -152,8 +158,9 @@ def simulated_gains(
         x = rng.uniform(PROBLEM.x_low, PROBLEM.x_high, (replicates, PATHS))
         for step in range(steps_per_episode):
             policy_action = np.clip(TRUE_GAIN * (W - x), -action_bound, action_bound)
+            behaviour_action = np.clip(path_gains * (W - x), -action_bound, action_bound)
             noise = exploration_std * rng.standard_normal(x.shape)
-            action = np.clip(policy_action + noise, -action_bound, action_bound)
+            action = np.clip(behaviour_action + noise, -action_bound, action_bound)
             next_x = PROBLEM.euler_step(x, action, h, rng.standard_normal(x.shape))
             for estimator in estimators.values():
                 estimator.add(
@@ -174,7 +181,14 @@ def simulated_gains(
 def simulate(args: argparse.Namespace) -> pd.DataFrame:
     rng = np.random.default_rng(args.seed)
     all_gains = simulated_gains(
-        rng, args.replicates, args.episodes_per_path, args.h, args.exploration_std, args.action_bound, args.weight_floor
+        rng,
+        args.replicates,
+        args.episodes_per_path,
+        args.h,
+        args.exploration_std,
+        args.action_bound,
+        args.weight_floor,
+        tuple(args.behaviour_gains),
     )
     rows = []
     for episodes, by_estimator in all_gains.items():
@@ -187,6 +201,7 @@ def simulate(args: argparse.Namespace) -> pd.DataFrame:
                     physical_seconds=physical_seconds,
                     replicates=args.replicates,
                     h=args.h,
+                    behaviour_gains=" ".join(f"{gain:g}" for gain in args.behaviour_gains),
                     mean=float(gains.mean()),
                     sd=float(gains.std(ddof=1)),
                     cramer_rao_sd=cramer_rao_sd(physical_seconds),
@@ -210,6 +225,13 @@ def main() -> None:
     parser.add_argument("--action-bound", type=float, default=5.0)
     parser.add_argument(
         "--weight-floor", type=float, default=0.05, help="floor of the weighted one-step fit's variance (x - w)^2 a^2"
+    )
+    parser.add_argument(
+        "--behaviour-gains",
+        type=float,
+        nargs="+",
+        default=[TRUE_GAIN],
+        help="gains the paths act with, cycled over the 16 paths (default: the true 2.5; older policies' data: 0.5 1.5 2.5)",
     )
     parser.add_argument("--replicates", type=int, default=200)
     parser.add_argument("--seed", type=int, default=0)

@@ -36,3 +36,12 @@ def test_weighting_the_one_step_fit_by_its_residual_variance_brings_it_near_the_
     assert weighted.std(ddof=1) < 1.4 * floor
     assert abs(weighted.mean() - TRUE_GAIN) < 4 * weighted.std(ddof=1) / np.sqrt(replicates)
     assert abs(unweighted.mean() - TRUE_GAIN) < 4 * unweighted.std(ddof=1) / np.sqrt(replicates)
+
+
+def test_the_weighted_fit_stays_on_the_truth_with_the_data_of_older_policies():
+    # a third of the paths act with gain 0.5 and a third with 1.5: the fit still evaluates the policy 2.5 (w - x)
+    replicates, episodes = 48, 32
+    gains = simulated_gains(np.random.default_rng(2), replicates, [episodes], 1e-2, 2.0, 5.0, 0.05, (0.5, 1.5, 2.5))
+    weighted = gains[episodes]["one_step_weighted"]
+    assert abs(weighted.mean() - TRUE_GAIN) < 4 * weighted.std(ddof=1) / np.sqrt(replicates)
+    assert weighted.std(ddof=1) < 1.5 * cramer_rao_sd(episodes * PATHS * 1.0)
