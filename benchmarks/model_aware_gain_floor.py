@@ -128,9 +128,6 @@ class OneStepFixedPoint:
         return (g0 + 0.5 * g1) / (b0 + 0.5 * b1)
 
 
-ESTIMATORS = ("maximum_likelihood", "one_step", "one_step_weighted")
-
-
 def simulated_gains(
     rng: np.random.Generator,
     replicates: int,

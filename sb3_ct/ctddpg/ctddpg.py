@@ -467,7 +467,12 @@ class CTDDPG(ContinuousTimeAlgorithm):
 
             # Critic: L_M + alpha L_C on (psi, theta)                        (Algorithm 1)
             target, tail_loss = self._split_tail_targets(windows, self.martingale_target(windows, policy_actions))
-            weights = self._residual_weights(states, windows.actions[:, 0], logs) if self.residual_weighting else None
+            log_variances, weights = None, None
+            if self.residual_weighting:
+                assert self.policy.residual_variance is not None
+                # one pass serves the weights (detached) and, after the critic's step, the variance's own fit
+                log_variances = self.policy.residual_variance(states, windows.actions[:, 0])
+                weights = self._residual_weights(log_variances, logs)
             martingale_loss, terminal_loss, residuals = self._value_losses(
                 self.critic.value, states, target, terminal, weights=weights
             )
@@ -478,8 +483,8 @@ class CTDDPG(ContinuousTimeAlgorithm):
             self.critic.optimizer.zero_grad()
             critic_loss.backward()
             self.critic.optimizer.step()
-            if self.residual_weighting:
-                self._fit_residual_variance(states, windows.actions[:, 0], residuals, logs)
+            if log_variances is not None:
+                self._fit_residual_variance(log_variances, residuals, logs)
 
             with th.no_grad():
                 at_bound = policy_actions.abs() > SATURATION_THRESHOLD
@@ -516,24 +521,19 @@ class CTDDPG(ContinuousTimeAlgorithm):
 
         self._record_train_logs(logs)
 
-    def _residual_weights(self, states: th.Tensor, start_actions: th.Tensor, logs: dict[str, list[float]]) -> th.Tensor:
-        """The windows' inverse-variance weights from the residual-variance network, without gradient."""
-        assert self.policy.residual_variance is not None
+    def _residual_weights(self, log_variances: th.Tensor, logs: dict[str, list[float]]) -> th.Tensor:
+        """The windows' inverse-variance weights from the residual-variance network's output, without gradient."""
         with th.no_grad():
-            weights = inverse_variance_weights(
-                self.policy.residual_variance(states, start_actions), self.residual_variance_floor
-            )
+            weights = inverse_variance_weights(log_variances.detach(), self.residual_variance_floor)
         # the share of the batch the weighted fit effectively uses: 1 for equal weights
         logs.setdefault("residual_weight_ess", []).append((weights.sum() ** 2 / (weights**2).sum() / len(weights)).item())
         return weights
 
-    def _fit_residual_variance(
-        self, states: th.Tensor, start_actions: th.Tensor, residuals: th.Tensor, logs: dict[str, list[float]]
-    ) -> None:
+    def _fit_residual_variance(self, log_variances: th.Tensor, residuals: th.Tensor, logs: dict[str, list[float]]) -> None:
         """One step of the residual-variance network on this batch's residuals (computed before the critic's step)."""
         network = self.policy.residual_variance
         assert network is not None
-        loss = residual_variance_loss(network(states, start_actions), residuals)
+        loss = residual_variance_loss(log_variances, residuals)
         self._check_finite(loss, "residual-variance loss")
         network.optimizer.zero_grad()
         loss.backward()
