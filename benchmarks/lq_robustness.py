@@ -180,6 +180,10 @@ VARIANTS: dict[str, tuple[type, str, dict[str, Any]]] = {
     # LQ problem has this form, and the MLP's curvature at the policy's action turned convex mid-run on general_2
     # (q_curvature +1.72 / +0.43 at 60k steps, seeds 3 / 4, true -0.25) just before the gap's excursions
     "ctddpg_quadratic": (CTDDPG, "ctddpg", dict(policy_kwargs=dict(QUADRATIC_ADVANTAGE))),
+    # each window's squared residual weighted by the inverse of its learned variance: the diffusion C x + D a makes the
+    # residual's variance grow like x^4 across the states, so a few windows far from the origin dominate the unweighted
+    # loss (the model-aware problem's one-step fit: gain sd 0.32 -> 0.12 with the weights, docs/results.md)
+    "ctddpg_residual_weighting": (CTDDPG, "ctddpg", dict(residual_weighting=True)),
     "dau": (DAU, "dau", {}),
     "dau_quadratic": (DAU, "dau", dict(policy_kwargs=dict(QUADRATIC_ADVANTAGE))),
     "dau_relu": (DAU, "dau", dict(RELU_ENTRY)),

@@ -12,7 +12,8 @@ its stationary std, default 0.39 in the scaled action space) in place of i.i.d. 
 ``"window_start"`` target evaluate that many of a window's later steps (default: every one, as CT-DDPG's default
 and the runs in ``docs/figures/model_aware_gain.csv``; Pendulum's zoo entry draws 2); ``--buffer-size`` sets the
 replay buffer's capacity (SB3's 1M transitions hold the last 62 episodes of each of the 16 paths at ``h = 1e-3``;
-the ``episodes`` column counts single paths' episodes, 16 per 1,000 vector steps),
+the ``episodes`` column counts single paths' episodes, 16 per 1,000 vector steps), ``--n-paths`` the paths
+simulated side by side (16 by default; 64 at the same vector steps gives four times the experience),
 ``--batch-size`` the windows per gradient step, ``--gradient-steps`` the gradient steps per vector step,
 ``--action-bound`` the env's action box (the noise scales with it), ``--env-seed`` the paths' own seed (initial
 states and Brownian increments; default: the run's seed), ``--tau`` the target value network's soft update (1: none),
@@ -37,13 +38,13 @@ from sb3_ct.ctddpg.lq_policies import LinearQuadraticPolicy, QuadraticAdvantage,
 from sb3_ct.envs import LQVecEnv
 from sb3_ct.envs.lq import MODEL_AWARE, LQProblem
 
-N_PATHS = 16
+N_PATHS = 16  # lq_section51.py's paths; --n-paths changes it
 
 
 class GainLog(BaseCallback):
-    def __init__(self, every: int, seed: int, h: float, settings: dict):
+    def __init__(self, every: int, seed: int, h: float, n_paths: int, settings: dict):
         super().__init__()
-        self.every, self.seed, self.h, self.settings = every, seed, h, settings
+        self.every, self.seed, self.h, self.n_paths, self.settings = every, seed, h, n_paths, settings
         self.rows: list[dict] = []
 
     def _on_step(self) -> bool:
@@ -60,7 +61,7 @@ class GainLog(BaseCallback):
                 value_log_scale=value.theta[0].item(),
                 value_time_slope=value.theta[1].item(),
             )
-            episodes = self.n_calls * N_PATHS * self.h  # T = 1
+            episodes = self.n_calls * self.n_paths * self.h  # T = 1
             self.rows.append(
                 dict(seed=self.seed, vector_steps=self.n_calls, episodes=episodes, gain=gain, **critic, **self.settings)
             )
@@ -82,7 +83,7 @@ def effective_exploration_std(args: argparse.Namespace) -> float:
 def run(seed: int, args: argparse.Namespace) -> list[dict]:
     problem = LQProblem(**MODEL_AWARE)
     env_seed = seed if args.env_seed is None else args.env_seed
-    env = LQVecEnv(num_envs=N_PATHS, h=args.h, seed=seed, action_bound=args.action_bound, **MODEL_AWARE)
+    env = LQVecEnv(num_envs=args.n_paths, h=args.h, seed=seed, action_bound=args.action_bound, **MODEL_AWARE)
     model = CTDDPG(
         LinearQuadraticPolicy,
         env,
@@ -92,7 +93,7 @@ def run(seed: int, args: argparse.Namespace) -> list[dict]:
         later_step_samples=args.later_step_samples,
         discount_rate=problem.beta,
         terminal_weight=1.0,
-        learning_starts=100 * N_PATHS,
+        learning_starts=100 * args.n_paths,
         action_noise=args.action_noise,
         exploration_std=args.exploration_std,
         policy_kwargs=dict(target=MODEL_AWARE["w"]),
@@ -108,6 +109,7 @@ def run(seed: int, args: argparse.Namespace) -> list[dict]:
     env.seed(env_seed)
     settings = dict(
         h=args.h,
+        n_paths=args.n_paths,
         advantage_gradient=args.advantage_gradient,
         window_length=args.window_length,
         later_step_samples=args.later_step_samples,
@@ -124,8 +126,8 @@ def run(seed: int, args: argparse.Namespace) -> list[dict]:
         action_bound=args.action_bound,
         env_seed=env_seed,
     )
-    log = GainLog(args.log_every, seed, args.h, settings)
-    model.learn(args.vector_steps * N_PATHS, callback=log)
+    log = GainLog(args.log_every, seed, args.h, args.n_paths, settings)
+    model.learn(args.vector_steps * args.n_paths, callback=log)
     return log.rows
 
 
@@ -134,6 +136,12 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
     parser.add_argument("--h", type=float, default=1e-3)
     parser.add_argument("--vector-steps", type=int, default=32_000)
+    parser.add_argument(
+        "--n-paths",
+        type=int,
+        default=N_PATHS,
+        help="paths simulated side by side (16: lq_section51.py's; the experience is n_paths * vector_steps * h seconds)",
+    )
     parser.add_argument("--log-every", type=int, default=2000)
     parser.add_argument("--window-length", type=int, default=100)
     parser.add_argument("--advantage-gradient", default="window", choices=["window", "window_start", "tail"])
