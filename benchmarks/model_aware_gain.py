@@ -131,7 +131,8 @@ def run(seed: int, args: argparse.Namespace) -> list[dict]:
     return log.rows
 
 
-def main() -> None:
+def make_parser() -> argparse.ArgumentParser:
+    """The command line's flags (``parse_args`` leaves ``final_learning_rate`` None for a constant rate)."""
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
     parser.add_argument("--h", type=float, default=1e-3)
@@ -191,7 +192,11 @@ def main() -> None:
         "still sets the networks' initialization, the exploration noise and the batches",
     )
     parser.add_argument("--output", type=Path, default=None)
-    args = parser.parse_args()
+    return parser
+
+
+def main() -> None:
+    args = make_parser().parse_args()
     if args.final_learning_rate is None:
         args.final_learning_rate = args.learning_rate
     th.set_num_threads(1)
