@@ -9,7 +9,7 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 
-import model_aware_gain  # noqa: E402
+import model_aware_gain
 
 
 @pytest.mark.parametrize("n_paths", [4, 16])
