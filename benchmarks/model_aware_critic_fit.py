@@ -1,0 +1,157 @@
+"""
+CT-DDPG's own critic fitted on fixed data of the model-aware LQ problem: how far the package's estimator lands from
+the true gain when no learning loop is involved.
+
+    python benchmarks/model_aware_critic_fit.py --h 1e-2 --episodes-per-path 128 --replicates 8 \
+        --output results/model_aware_critic_fit.csv
+
+Each replicate collects a data set with the policy held at the true gain 2.5 (``LinearQuadraticPolicy`` with
+``gain_init=2.5``, no gradient step; 16 paths, Gaussian exploration of ``--exploration-std`` in the scaled box, as
+``benchmarks/model_aware_gain.py``'s one-step command), then fits CT-DDPG's critic on it twice, unweighted and with
+``residual_weighting=True``: one-step windows, ``"window_start"``, no target network (``tau = 1``), the actor frozen
+at 2.5, batches of ``--batch-size`` windows for ``--fit-steps`` gradient steps with the learning rate decayed
+linearly from 3e-3 to 1e-5. The critic starts at the true parameters, and the fit is run long enough to leave them:
+the ``gain_trace`` column (the critic's gain every 500 steps) shows it settle at the data's own fixed point. Compare
+the sd over replicates with ``benchmarks/model_aware_gain_floor.py``'s one-step fixed point (the same estimator
+solved exactly in a linear family) and with the learning runs of ``benchmarks/model_aware_gain.py``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+from typing import cast
+
+import numpy as np
+import pandas as pd
+import torch as th
+from stable_baselines3.common.utils import LinearSchedule
+
+from sb3_ct import CTDDPG
+from sb3_ct.ctddpg.lq_policies import LinearQuadraticPolicy, QuadraticAdvantage, QuadraticValue
+from sb3_ct.envs import LQVecEnv
+from sb3_ct.envs.lq import MODEL_AWARE
+
+TRUE_GAIN = MODEL_AWARE["B"] / MODEL_AWARE["D"] ** 2
+TRUE_VALUE_TIME_SLOPE = -(MODEL_AWARE["B"] ** 2) / MODEL_AWARE["D"] ** 2
+PATHS = 16
+TRACE_EVERY = 500
+
+
+def make_model(env: LQVecEnv, transitions: int, weighted: bool, exploration_std: float, seed: int) -> CTDDPG:
+    """CT-DDPG with the model-aware policy held at the true gain: it collects data without a gradient step."""
+    return CTDDPG(
+        LinearQuadraticPolicy,
+        env,
+        learning_rate=LinearSchedule(3e-3, 1e-5, 1.0),
+        window_length=1,
+        advantage_gradient="window_start",
+        discount_rate=0.0,
+        terminal_weight=1.0,
+        learning_starts=0,  # SB3 acts uniformly at random before learning_starts
+        exploration_std=exploration_std,
+        policy_kwargs=dict(target=MODEL_AWARE["w"], gain_init=TRUE_GAIN),
+        buffer_size=transitions + 1,
+        gradient_steps=0,
+        tau=1.0,
+        residual_weighting=weighted,
+        critic_warmup_steps=2**62,  # the actor never steps
+        seed=seed,
+    )
+
+
+def critic_parts(policy: LinearQuadraticPolicy) -> tuple[QuadraticAdvantage, QuadraticValue]:
+    return cast(QuadraticAdvantage, policy.critic.advantage), cast(QuadraticValue, policy.critic.value)
+
+
+def start_at_truth(policy: LinearQuadraticPolicy) -> None:
+    """The critic's true parameters: ``q = -0.04 exp(-0.25 tau) (a + 2.5 (x - w))^2``, ``V = -exp(-0.25 tau) (x - w)^2``."""
+    advantage, value = critic_parts(policy)
+    with th.no_grad():
+        advantage.log_scale.copy_(th.tensor([math.log(MODEL_AWARE["D"] ** 2), TRUE_VALUE_TIME_SLOPE]))
+        advantage.gain.fill_(TRUE_GAIN)
+        value.theta.copy_(th.tensor([0.0, TRUE_VALUE_TIME_SLOPE, 0.0]))
+        policy.value_target.load_state_dict(policy.critic.value.state_dict())
+
+
+def fit(model: CTDDPG, fit_steps: int, batch_size: int) -> list[float]:
+    """The critic's gradient steps on the model's buffer, the rate decayed over them; the gain every 500 steps."""
+    policy = model.policy
+    assert isinstance(policy, LinearQuadraticPolicy)
+    start_at_truth(policy)
+    trace = []
+    chunks = max(1, fit_steps // TRACE_EVERY)
+    for chunk in range(chunks):
+        model._current_progress_remaining = 1.0 - chunk / chunks  # the schedule SB3's learn() would follow
+        model.train(gradient_steps=TRACE_EVERY, batch_size=batch_size)
+        trace.append(critic_parts(policy)[0].gain.item())
+    return trace
+
+
+def replicate(index: int, args: argparse.Namespace) -> list[dict]:
+    """One data set and the unweighted and weighted fits on it."""
+    steps = round(args.episodes_per_path / args.h)
+    rows, data = [], None
+    for weighted in (False, True):
+        env = LQVecEnv(num_envs=PATHS, h=args.h, seed=index, action_bound=5.0, **MODEL_AWARE)
+        model = make_model(env, steps * PATHS, weighted, args.exploration_std, seed=args.seed + index)
+        if data is None:
+            env.seed(args.seed + 1000 + index)  # SB3 seeds the env with the model's seed on construction
+            model.learn(steps * PATHS)
+            data = model.replay_buffer
+        else:
+            model.replay_buffer = data  # the same data set for both fits
+            model._setup_learn(0)
+        trace = fit(model, args.fit_steps, args.batch_size)
+        policy = model.policy
+        assert isinstance(policy, LinearQuadraticPolicy)
+        rows.append(
+            dict(
+                replicate=index,
+                h=args.h,
+                episodes_per_path=args.episodes_per_path,
+                seconds=args.episodes_per_path * PATHS,
+                residual_weighting=weighted,
+                gain=trace[-1],
+                value_time_slope=critic_parts(policy)[1].theta[1].item(),
+                gain_trace=" ".join(f"{g:.3f}" for g in trace),
+                exploration_std=args.exploration_std,
+                fit_steps=args.fit_steps,
+                batch_size=args.batch_size,
+            )
+        )
+        fit_name = "weighted" if weighted else "unweighted"
+        print(f"replicate {index}, {fit_name}: gain {trace[-1]:.3f} (trace {rows[-1]['gain_trace']})", flush=True)
+    return rows
+
+
+def make_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--h", type=float, default=1e-2)
+    parser.add_argument("--episodes-per-path", type=int, default=128, help="128: 2,048 s of data over the 16 paths")
+    parser.add_argument("--replicates", type=int, default=8)
+    parser.add_argument("--exploration-std", type=float, default=0.4, help="in the scaled action box (0.4 of 5 is 2)")
+    parser.add_argument("--fit-steps", type=int, default=4000)
+    parser.add_argument("--batch-size", type=int, default=8192)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--output", type=Path, default=None)
+    return parser
+
+
+def main() -> None:
+    args = make_parser().parse_args()
+    th.set_num_threads(1)
+    table = pd.DataFrame([row for index in range(args.replicates) for row in replicate(index, args)])
+    for weighted, group in table.groupby("residual_weighting"):
+        gains = group["gain"].to_numpy()
+        within = np.mean(np.abs(gains - TRUE_GAIN) <= 0.05 * TRUE_GAIN)
+        fit_name = "weighted" if weighted else "unweighted"
+        print(f"{fit_name}: mean {gains.mean():.3f}, sd {gains.std(ddof=1):.3f}, within 5 % {within:.0%}")
+    if args.output is not None:
+        args.output.parent.mkdir(parents=True, exist_ok=True)
+        table.to_csv(args.output, index=False)
+
+
+if __name__ == "__main__":
+    main()
