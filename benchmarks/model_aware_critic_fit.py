@@ -102,7 +102,7 @@ def replicate(index: int, args: argparse.Namespace) -> list[dict]:
             data = model.replay_buffer
         else:
             model.replay_buffer = data  # the same data set for both fits
-            model._setup_learn(0)
+            model._setup_learn(0)  # the logger that train() writes to, as learn() would set it up
         trace = fit(model, args.fit_steps, args.batch_size)
         policy = model.policy
         assert isinstance(policy, LinearQuadraticPolicy)
