@@ -524,7 +524,7 @@ class CTDDPG(ContinuousTimeAlgorithm):
     def _residual_weights(self, log_variances: th.Tensor, logs: dict[str, list[float]]) -> th.Tensor:
         """The windows' inverse-variance weights from the residual-variance network's output, without gradient."""
         with th.no_grad():
-            weights = inverse_variance_weights(log_variances.detach(), self.residual_variance_floor)
+            weights = inverse_variance_weights(log_variances, self.residual_variance_floor)
         # the share of the batch the weighted fit effectively uses: 1 for equal weights
         logs.setdefault("residual_weight_ess", []).append((weights.sum() ** 2 / (weights**2).sum() / len(weights)).item())
         return weights
