@@ -184,6 +184,11 @@ VARIANTS: dict[str, tuple[type, str, dict[str, Any]]] = {
     # residual's variance grow like x^4 across the states, so a few windows far from the origin dominate the unweighted
     # loss (the model-aware problem's one-step fit: gain sd 0.32 -> 0.12 with the weights, docs/results.md)
     "ctddpg_residual_weighting": (CTDDPG, "ctddpg", dict(residual_weighting=True)),
+    # the advantage's test function against its window's first step's own residual, the value network against the
+    # whole window's: the advantage's gradient noise of a one-step window (about E[L] = 6 times less variance), the
+    # value's bootstrap over 2-10 steps. The advantage's action slope, learned to about 0.3 in the action by one
+    # test function per window, is what general_2 misses (docs/results.md#advantage-is-the-bottleneck)
+    "ctddpg_first_step": (CTDDPG, "ctddpg", dict(advantage_gradient="first_step")),
     "dau": (DAU, "dau", {}),
     "dau_quadratic": (DAU, "dau", dict(policy_kwargs=dict(QUADRATIC_ADVANTAGE))),
     "dau_relu": (DAU, "dau", dict(RELU_ENTRY)),

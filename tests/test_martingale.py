@@ -83,6 +83,54 @@ def test_tail_targets_hand_computed_and_one_gradient_per_term():
         th.testing.assert_close(grad[0], th.tensor([-h if j == step else 0.0 for j in range(3)]))
 
 
+def test_first_step_targets_hand_computed_with_the_advantage_gradient_on_the_first_step_alone():
+    from sb3_ct.common.martingale import first_step_martingale_targets, restrict_advantage_gradient
+
+    h, beta = 0.5, 0.4
+    decay = math.exp(-beta * h)
+    rewards = th.tensor([[1.0, 2.0, 3.0], [4.0, 0.0, 0.0]])
+    q = th.tensor([[0.5, 1.0, -1.0], [1.0, 9.0, 9.0]], requires_grad=True)
+    mask = th.tensor([[1.0, 1.0, 1.0], [1.0, 0.0, 0.0]])
+    bootstrap, terminated, payoff = th.tensor([10.0, 30.0]), th.tensor([0.0, 1.0]), th.tensor([0.0, -7.0])
+    second_values = th.tensor([5.0, 99.0])  # the one-step window's is not used: it has no second state
+    targets = first_step_martingale_targets(
+        rewards, restrict_advantage_gradient(q, "first_step"), mask, bootstrap, second_values, terminated, payoff,
+        dt=h, discount_rate=beta,
+    )  # fmt: skip
+    full = windowed_martingale_target(rewards, q, mask, bootstrap, terminated, payoff, dt=h, discount_rate=beta)
+    th.testing.assert_close(targets[:, 0], full.detach())
+    # a window of several steps bootstraps its first step from V'(x_{k+1}); a one-step window is its own first step
+    th.testing.assert_close(targets[:, 1], th.tensor([0.5 * h + decay * 5.0, 3.0 * h + decay * -7.0]))
+    # the value network's target has every rate as a value; the first step's carries q_k's gradient alone
+    (grad,) = th.autograd.grad(targets[:, 0].sum(), q, retain_graph=True)
+    th.testing.assert_close(grad, th.zeros_like(q))
+    (grad,) = th.autograd.grad(targets[:, 1].sum(), q)
+    th.testing.assert_close(grad, th.tensor([[-h, 0.0, 0.0], [-h, 0.0, 0.0]]))
+
+
+def test_first_step_mode_adds_the_first_steps_loss_and_refuses_residual_weighting():
+    from sb3_ct import CTDDPG
+    from sb3_ct.envs import LQVecEnv
+    from sb3_ct.envs.lq import MODEL_AWARE
+
+    env = LQVecEnv(num_envs=2, h=0.05, seed=0, **MODEL_AWARE)
+    kwargs = dict(window_length=4, learning_starts=40, batch_size=8, policy_kwargs=dict(net_arch=[8]), seed=0)
+    model = CTDDPG("MlpPolicy", env, advantage_gradient="first_step", **kwargs)
+    model.learn(60)
+    windows = model.replay_buffer.sample_windows(8, 4)
+    states = windows.observations[:, 0]
+    targets = model.martingale_target(windows, model.actor(states))
+    target, first_step_loss = model._split_tail_targets(windows, targets)
+    with th.no_grad():
+        expected = ((model.value_target(states) - targets[:, 1]) ** 2).mean()
+    th.testing.assert_close(first_step_loss.detach(), expected)
+    # the value network's target is the window's, as with "window_start"
+    model.advantage_gradient = "window_start"
+    th.testing.assert_close(target.detach(), model.martingale_target(windows, model.actor(states)).detach())
+    with pytest.raises(ValueError, match=r"residual_weighting=True.*'first_step'"):
+        CTDDPG("MlpPolicy", env, advantage_gradient="first_step", residual_weighting=True, **kwargs)
+
+
 def test_tail_mode_gives_the_window_start_gradient_to_g0_and_q_l_to_each_tail_term():
     # the tail terms must keep their gradients: a restriction that detached the later steps (as
     # "window_start" does) made "tail" train exactly as "window_start"

@@ -12,7 +12,12 @@ import torch as th
 
 from sb3_ct import CTDDPG
 from sb3_ct.common.callbacks import GradientNoiseRatioCallback, noise_to_signal_ratio, value_gradient_samples
-from sb3_ct.common.martingale import restrict_advantage_gradient, tail_martingale_targets, windowed_martingale_target
+from sb3_ct.common.martingale import (
+    first_step_martingale_targets,
+    restrict_advantage_gradient,
+    tail_martingale_targets,
+    windowed_martingale_target,
+)
 from sb3_ct.ctddpg.lq_policies import LinearQuadraticPolicy
 from sb3_ct.envs import LQVecEnv
 from sb3_ct.envs.lq import MODEL_AWARE, LQProblem
@@ -100,7 +105,7 @@ def test_value_gradient_with_a_fixed_window_and_the_target_synced():
         th.testing.assert_close(gradient, expected)
 
 
-@pytest.mark.parametrize("advantage_gradient", ["window_start", "tail"])
+@pytest.mark.parametrize("advantage_gradient", ["window_start", "tail", "first_step"])
 def test_nsr_callback_takes_ctspg_and_the_tail_estimator(advantage_gradient):
     from sb3_ct import CTSPG
 
@@ -154,6 +159,12 @@ def fixed_point(features: th.Tensor, values: th.Tensor, h: float, advantage_grad
         if advantage_gradient == "tail":
             targets = tail_martingale_targets(rewards, q, mask, values[:, -1], zeros, zeros, dt=h, discount_rate=0.0)
             loss = ((values[:, :-1] - targets) ** 2).sum(dim=1).mean()
+        elif advantage_gradient == "first_step":
+            # the advantage's share of the package's loss: the first step's target against V at the window start
+            targets = first_step_martingale_targets(
+                rewards, q, mask, values[:, -1], values[:, 1], zeros, zeros, dt=h, discount_rate=0.0
+            )
+            loss = ((values[:, 0] - targets[:, 1]) ** 2).mean()
         else:
             target = windowed_martingale_target(rewards, q, mask, values[:, -1], zeros, zeros, dt=h, discount_rate=0.0)
             loss = ((values[:, 0] - target) ** 2).mean()
@@ -175,3 +186,23 @@ def test_tail_estimator_is_unbiased_where_the_full_window_gradient_is_not():
     tail = fixed_point(features, values, h, "tail")
     assert abs(tail[0] - 1.0) < 0.3 and np.all(np.abs(tail[1:]) < 0.05)
     assert window[0] > 1.8 and window[2] > 0.05
+
+
+def test_first_step_estimator_is_unbiased_and_learns_the_action_slope_with_less_noise():
+    # One step's residual in place of the window's: the slope's test function u multiplies one step's noise, not
+    # ten. Seen (h = 0.01, L = 10, exploration 2, 6 data sets of 50k windows): slope p1 sd 0.104 (window_start) ->
+    # 0.026 (first_step); the curvature p0 sd 0.37 -> 0.55 (window_start also identifies it through the later
+    # steps' rates, whose u^2 share the exploration's mean); means 0.98 / 1.26 of the true 1.
+    h = 0.01
+    estimates: dict[str, list[np.ndarray]] = {"window_start": [], "first_step": []}
+    for seed in range(4):
+        features, values = model_aware_windows(50_000, h, window_length=10, exploration=2.0, seed=seed)
+        for advantage_gradient, found in estimates.items():
+            found.append(fixed_point(features, values, h, advantage_gradient))
+    window_start, first_step = (np.array(found) for found in estimates.values())
+    assert first_step[:, 1].std() < 0.5 * window_start[:, 1].std()
+    assert np.all(np.abs(first_step[:, 1:]) < 0.08)
+    # unbiased where the full window's gradient is not (its p0 is 2.1 on these data, the previous test)
+    features, values = model_aware_windows(400_000, h, window_length=10, exploration=2.0, seed=0)
+    pooled = fixed_point(features, values, h, "first_step")
+    assert abs(pooled[0] - 1.0) < 0.6 and np.all(np.abs(pooled[1:]) < 0.05)

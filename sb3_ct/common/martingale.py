@@ -51,7 +51,7 @@ def windowed_martingale_target(
     return running_reward + th.exp(-discount_rate * dt * n_valid) * bootstrap
 
 
-ADVANTAGE_GRADIENTS = ("window_start", "window", "tail")
+ADVANTAGE_GRADIENTS = ("window_start", "window", "tail", "first_step")
 
 
 def sample_later_steps(mask: th.Tensor, n_samples: int) -> tuple[th.Tensor, th.Tensor]:
@@ -121,6 +121,60 @@ def tail_martingale_targets(
     return th.stack(targets[::-1], dim=1)
 
 
+def first_step_martingale_targets(
+    reward_rates: th.Tensor,
+    advantage_rates: th.Tensor,
+    mask: th.Tensor,
+    bootstrap_values: th.Tensor,
+    second_state_values: th.Tensor,
+    terminated: th.Tensor,
+    terminal_rewards: th.Tensor,
+    dt: float,
+    discount_rate: float,
+) -> th.Tensor:
+    """
+    The window's target of ``V(x_k)`` for the value network and, beside it, the target of its first step alone
+    for the advantage rate's test function::
+
+        G   = windowed_martingale_target(...)                    (every rate a value: theta's target)
+        G_1 = h (r_k - q(x_k, a_k)) + exp(-beta h) V'(x_{k+1})   (q_k's gradient: psi's target)
+
+    Both are martingale conditions (windows of ``n`` and of 1 step), so each estimating equation is unbiased at
+    the true ``V`` and ``q``. The test function ``dq(x_k, a_k)/dpsi`` of ``"window_start"`` multiplies the whole
+    window's residual, whose noise (the value's diffusion over the window) grows like ``n h`` while the
+    advantage's share of it is one step's ``h q``; against ``G_1`` it multiplies one step's noise only, about
+    ``n`` times less variance for the same signal. The value network still learns from the whole window, whose
+    longer bootstrap carries the payoff back in time faster than one-step targets (DAU's).
+
+    :param reward_rates: ``(B, L)`` reward rates ``r``
+    :param advantage_rates: ``(B, L)`` advantage rates ``q``; the first step's carries the gradient
+    :param mask: ``(B, L)`` 1.0 for valid steps; each row is a run of ones then zeros
+    :param bootstrap_values: ``(B,)`` value of the state after the last valid step
+    :param second_state_values: ``(B,)`` value ``V'(x_{k+1})`` of each window's second state (used where the
+        window has a second step; a one-step window's ``G_1`` is its ``G``)
+    :param terminated: ``(B,)`` 1.0 where the last valid step is a termination
+    :param terminal_rewards: ``(B,)`` terminal payoff ``g`` at a termination
+    :param dt: step size ``h`` in seconds
+    :param discount_rate: discount rate ``beta`` (per second)
+    :return: ``(B, 2)``: ``G`` (no gradient in ``q``) and ``G_1``
+    """
+    window = windowed_martingale_target(
+        reward_rates, advantage_rates.detach(), mask, bootstrap_values, terminated, terminal_rewards, dt, discount_rate
+    )
+    one_step = mask[:, 1] < 0.5 if mask.shape[1] > 1 else th.ones_like(terminated, dtype=th.bool)
+    first_step = windowed_martingale_target(
+        reward_rates[:, :1],
+        advantage_rates[:, :1],
+        mask[:, :1],
+        th.where(one_step, bootstrap_values, second_state_values),
+        terminated * one_step,
+        terminal_rewards,
+        dt,
+        discount_rate,
+    )
+    return th.stack([window, first_step], dim=1)
+
+
 def restrict_advantage_gradient(advantage_rates: th.Tensor, advantage_gradient: str) -> th.Tensor:
     """
     Choose the test function of the advantage-rate update in the full-window target.
@@ -129,6 +183,8 @@ def restrict_advantage_gradient(advantage_rates: th.Tensor, advantage_gradient: 
       ``d q_psi(t, x_t, a_t) / d psi`` of Section 4 (the paper's update of ``psi``): only ``q`` at the
       window's first step carries a gradient, the later ones enter the target as values;
     - ``"window"``: the gradient of ``L_M`` through every ``q`` of the window (Algorithm 1 read literally);
+    - ``"first_step"``: as ``"window_start"``, for :func:`first_step_martingale_targets`, which takes the first
+      step's gradient against that step's own residual;
     - ``"tail"``: every ``q`` keeps its gradient, for :func:`tail_martingale_targets`, whose stop-gradient
       gives term ``l`` the gradient of ``q_l`` alone (its ``G_0`` has the ``"window_start"`` gradient).
       Detaching the later steps here would silence every tail term. These rates are not for

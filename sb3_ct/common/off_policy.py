@@ -26,7 +26,13 @@ from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_ct.common.buffers import SequenceReplayBuffer, TerminalSamples, WindowSamples
 from sb3_ct.common.integral_return import INTEGRAL_EPISODE_KEY, with_integral_return
-from sb3_ct.common.martingale import ADVANTAGE_GRADIENTS
+from sb3_ct.common.martingale import (
+    ADVANTAGE_GRADIENTS,
+    first_step_martingale_targets,
+    restrict_advantage_gradient,
+    tail_martingale_targets,
+    windowed_martingale_target,
+)
 from sb3_ct.common.noise import vectorize_action_noise
 
 WindowLength = int | tuple[int, int]
@@ -444,12 +450,44 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
         steps_after_warmup = self._n_updates - self.critic_warmup_steps
         return steps_after_warmup > 0 and steps_after_warmup % self.policy_delay == 0
 
+    def _window_targets(self, windows: WindowSamples, advantage_rates: th.Tensor) -> th.Tensor:
+        """
+        The martingale targets of ``advantage_gradient``'s estimator from the windows' advantage rates of the taken
+        actions (with their gradients): ``(B,)`` window targets (``"window_start"``, ``"window"``), ``(B, L)`` tail
+        targets (``"tail"``) or ``(B, 2)`` window and first-step targets (``"first_step"``), for
+        :meth:`_split_tail_targets`. Every bootstrap is the target value network.
+
+        :param windows: the sampled windows
+        :param advantage_rates: ``(B, L)`` advantage rates ``q`` of the windows' steps
+        """
+        assert self.dt is not None
+        with th.no_grad():
+            bootstrap_values = self.value_target(windows.next_observations)
+        data = (
+            windows.rewards,
+            restrict_advantage_gradient(advantage_rates, self.advantage_gradient),
+            windows.mask,
+            bootstrap_values,
+        )
+        ends = (windows.terminated, windows.terminal_rewards)
+        if self.advantage_gradient == "tail":
+            return tail_martingale_targets(*data, *ends, dt=self.dt, discount_rate=self.discount_rate)
+        if self.advantage_gradient == "first_step" and windows.mask.shape[1] > 1:
+            with th.no_grad():
+                second_state_values = self.value_target(windows.observations[:, 1])
+            return first_step_martingale_targets(
+                *data, second_state_values, *ends, dt=self.dt, discount_rate=self.discount_rate
+            )
+        return windowed_martingale_target(*data, *ends, dt=self.dt, discount_rate=self.discount_rate)
+
     def _split_tail_targets(self, windows: WindowSamples, targets: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
         """
-        The window-start target of ``L_M`` and, for ``advantage_gradient="tail"``, the later tail
-        sub-windows' part of the estimator, ``mean_batch sum_{1 <= l < n} (V'(x_{k+l}) - G_l)^2`` with
-        ``G_l`` of :func:`~sb3_ct.common.martingale.tail_martingale_targets` and ``V'`` the target value
-        network (no gradient).
+        The window-start target of ``L_M`` and the advantage's loss beyond it: for ``advantage_gradient="tail"``
+        the later tail sub-windows' part of the estimator, ``mean_batch sum_{1 <= l < n} (V'(x_{k+l}) - G_l)^2``
+        with ``G_l`` of :func:`~sb3_ct.common.martingale.tail_martingale_targets`; for ``"first_step"``
+        ``mean_batch (V'(x_k) - G_1)^2`` with ``G_1`` of
+        :func:`~sb3_ct.common.martingale.first_step_martingale_targets`. ``V'`` is the target value
+        network (no gradient), the same network as the bootstraps.
 
         The baseline at the later states is the target network, the same network as the bootstrap: with the
         online ``V``, a window whose later advantage rates fit their own tails has ``G_1 = V(x_{k+1})``, so
@@ -459,14 +497,19 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
         alone: a short tail has the variance of a one-step target.
 
         :param windows: the sampled windows
-        :param targets: ``(B,)`` window targets, or ``(B, L)`` tail targets in ``"tail"`` mode
-        :return: ``(B,)`` targets of ``V(x_k)`` and the tail loss (0 outside ``"tail"`` mode and for one-step windows)
+        :param targets: the targets of :meth:`_window_targets`
+        :return: ``(B,)`` targets of ``V(x_k)`` and the advantage's extra loss (0 for ``"window_start"`` and
+            ``"window"`` and for one-step windows)
         """
         batch, length = windows.mask.shape
-        if self.advantage_gradient != "tail":
+        if targets.ndim == 1:
             return targets, th.zeros((), device=self.device)
         if length == 1:
             return targets[:, 0], th.zeros((), device=self.device)
+        if self.advantage_gradient == "first_step":
+            with th.no_grad():
+                start_values = self._tail_baseline(windows.observations[:, 0])
+            return targets[:, 0], ((start_values - targets[:, 1]) ** 2).mean()
         later_states = windows.observations[:, 1:].reshape(batch * (length - 1), *windows.observations.shape[2:])
         with th.no_grad():
             later_values = self._tail_baseline(later_states).reshape(batch, length - 1)

@@ -22,10 +22,7 @@ from sb3_ct.common.buffers import WindowSamples
 from sb3_ct.common.martingale import (
     inverse_variance_weights,
     residual_variance_loss,
-    restrict_advantage_gradient,
     sample_later_steps,
-    tail_martingale_targets,
-    windowed_martingale_target,
 )
 from sb3_ct.common.off_policy import ContinuousTimeAlgorithm, WindowLength
 from sb3_ct.common.policies import ValueNetwork, frozen
@@ -117,7 +114,9 @@ class CTDDPG(ContinuousTimeAlgorithm):
         Section 4 update), ``"window"`` (through every step of the window, Algorithm 1 read literally;
         biased where the diffusion depends on the action, and unstable in our runs when window lengths
         vary) or ``"tail"`` (every step's test function against the increments after it, over the
-        tail sub-windows of each window: unbiased, see docs/ctddpg.md)
+        tail sub-windows of each window: unbiased, see docs/ctddpg.md) or ``"first_step"`` (the window start's
+        test function against its first step's own residual, the value network against the whole window's:
+        unbiased, with the advantage's gradient noise of a one-step window, see docs/ctddpg.md)
     :param later_step_samples: with ``"window_start"``, how many of a window's later steps (after its start)
         have their advantage rate evaluated for the target, ``None`` (default) for every step. The steps are
         drawn uniformly without replacement for each window and weighted ``(n - 1) / m``, so that the target
@@ -263,10 +262,11 @@ class CTDDPG(ContinuousTimeAlgorithm):
                 f"the batch's median; 0.1 caps a window's weight at 11 times the median window's), got "
                 f"{residual_variance_floor!r}."
             )
-        if self.residual_weighting and advantage_gradient == "tail":
+        if self.residual_weighting and advantage_gradient in ("tail", "first_step"):
             raise ValueError(
-                "residual_weighting=True weights one residual per window, and advantage_gradient='tail' fits one per "
-                "tail sub-window: use 'window_start' (or 'window') with it, or residual_weighting=False."
+                f"residual_weighting=True weights one residual per window, and advantage_gradient={advantage_gradient!r} "
+                "fits the advantage to a second residual: use 'window_start' (or 'window') with it, or "
+                "residual_weighting=False."
             )
         return float(residual_variance_floor)
 
@@ -276,10 +276,11 @@ class CTDDPG(ContinuousTimeAlgorithm):
             return None
         if isinstance(later_step_samples, bool) or not (isinstance(later_step_samples, int) and later_step_samples >= 1):
             raise ValueError(f"later_step_samples must be an int >= 1, or None for every step, got {later_step_samples!r}.")
-        if advantage_gradient != "window_start":
+        if advantage_gradient not in ("window_start", "first_step"):
             raise ValueError(
-                f"later_step_samples={later_step_samples} needs advantage_gradient='window_start' (the later steps' "
-                f"rates enter its target as values); with {advantage_gradient!r} every step carries a gradient: pass None."
+                f"later_step_samples={later_step_samples} needs advantage_gradient='window_start' or 'first_step' (the "
+                f"later steps' rates enter their targets as values); with {advantage_gradient!r} every step carries a "
+                "gradient: pass None."
             )
         return later_step_samples
 
@@ -323,7 +324,7 @@ class CTDDPG(ContinuousTimeAlgorithm):
         :param start_policy_actions: ``mu_phi`` at the window starts, already computed for the actor step
         """
         batch, length = windows.mask.shape
-        if self.advantage_gradient == "window_start" and length > 1:
+        if self.advantage_gradient in ("window_start", "first_step") and length > 1:
             start_rates = self._recentred_advantage_rates(
                 windows.observations[:, 0], windows.actions[:, 0], start_policy_actions.detach()
             )
@@ -403,27 +404,15 @@ class CTDDPG(ContinuousTimeAlgorithm):
     def martingale_target(self, windows: WindowSamples, start_policy_actions: th.Tensor) -> th.Tensor:
         """
         Target of ``V(x_k)`` in the martingale loss (Algorithm 1), differentiable in ``psi``; with
-        ``advantage_gradient="tail"``, the targets ``G_l`` of every tail sub-window.
+        ``advantage_gradient="tail"``, the targets ``G_l`` of every tail sub-window, with ``"first_step"`` the
+        window's target and its first step's (:func:`~sb3_ct.common.martingale.first_step_martingale_targets`).
 
         :param windows: the sampled windows
         :param start_policy_actions: ``mu_phi`` at the window starts
-        :return: ``(B,)`` targets, or ``(B, L)`` tail targets whose column 0 is the window's target
+        :return: ``(B,)`` targets, or ``(B, L)`` tail / ``(B, 2)`` first-step targets whose column 0 is the
+            window's target
         """
-        assert self.dt is not None
-        with th.no_grad():
-            bootstrap_values = self.value_target(windows.next_observations)
-        advantage_rates = self._advantage_rates(windows, start_policy_actions)
-        target_of = tail_martingale_targets if self.advantage_gradient == "tail" else windowed_martingale_target
-        return target_of(
-            windows.rewards,
-            restrict_advantage_gradient(advantage_rates, self.advantage_gradient),
-            windows.mask,
-            bootstrap_values,
-            windows.terminated,
-            windows.terminal_rewards,
-            dt=self.dt,
-            discount_rate=self.discount_rate,
-        )
+        return self._window_targets(windows, self._advantage_rates(windows, start_policy_actions))
 
     def window_start_target(self, windows: WindowSamples) -> th.Tensor:
         target = self.martingale_target(windows, self.actor(windows.observations[:, 0]))

@@ -11,11 +11,6 @@ from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedul
 from stable_baselines3.sac.policies import Actor as GaussianActor
 
 from sb3_ct.common.buffers import WindowSamples
-from sb3_ct.common.martingale import (
-    restrict_advantage_gradient,
-    tail_martingale_targets,
-    windowed_martingale_target,
-)
 from sb3_ct.common.off_policy import ContinuousTimeAlgorithm, WindowLength
 from sb3_ct.common.policies import ValueNetwork, frozen
 from sb3_ct.ctddpg.policies import AdvantageValueCritic
@@ -54,7 +49,8 @@ class CTSPG(ContinuousTimeAlgorithm):
 
     Parameters shared with :class:`~sb3_ct.ctddpg.CTDDPG` are documented there; in addition:
 
-    :param advantage_gradient: ``"window_start"`` (default), ``"window"`` or ``"tail"``, as CT-DDPG's
+    :param advantage_gradient: ``"window_start"`` (default), ``"window"``, ``"tail"`` or ``"first_step"``, as
+        CT-DDPG's
     :param critic_warmup_steps: gradient steps of the critic alone before the policy's first step
         (default 0 here: the entropy term keeps the Gaussian policy from saturating; see CT-DDPG's)
     :param policy_delay: the policy is updated once every ``policy_delay`` critic updates
@@ -164,25 +160,13 @@ class CTSPG(ContinuousTimeAlgorithm):
     def martingale_target(self, windows: WindowSamples) -> th.Tensor:
         """
         Target of ``V(x_k)`` in the martingale loss, with ``q_psi`` of the taken actions (differentiable);
-        ``(B, L)`` tail targets with ``advantage_gradient="tail"``, as CT-DDPG's.
+        ``(B, L)`` tail targets with ``advantage_gradient="tail"`` and ``(B, 2)`` with ``"first_step"``, as CT-DDPG's.
         """
         assert self.dt is not None
         batch, length = windows.mask.shape
         obs = windows.observations.reshape(batch * length, *windows.observations.shape[2:])
         q_taken = self.critic.advantage_rate(obs, windows.actions.reshape(batch * length, -1)).reshape(batch, length)
-        with th.no_grad():
-            bootstrap_values = self.value_target(windows.next_observations)
-        target_of = tail_martingale_targets if self.advantage_gradient == "tail" else windowed_martingale_target
-        return target_of(
-            windows.rewards,
-            restrict_advantage_gradient(q_taken, self.advantage_gradient),
-            windows.mask,
-            bootstrap_values,
-            windows.terminated,
-            windows.terminal_rewards,
-            dt=self.dt,
-            discount_rate=self.discount_rate,
-        )
+        return self._window_targets(windows, q_taken)
 
     def window_start_target(self, windows: WindowSamples) -> th.Tensor:
         target = self.martingale_target(windows)
