@@ -142,7 +142,7 @@ def test_tail_terms_give_the_later_steps_test_functions_a_gradient(tiny_kwargs):
     def advantage_gradient(mode: str) -> tuple[th.Tensor, th.Tensor]:
         model.advantage_gradient = mode
         targets = model.martingale_target(windows, model.actor(windows.observations[:, 0]))
-        target, tail_loss = model._split_tail_targets(windows, targets)
+        target, tail_loss = model._split_targets(windows, targets)
         loss = ((model.critic.value(windows.observations[:, 0]) - target) ** 2).mean() + tail_loss
         grads = th.autograd.grad(loss, list(model.critic.advantage.parameters()))
         return th.cat([grad.flatten() for grad in grads]), tail_loss
@@ -176,7 +176,7 @@ def test_tail_terms_compare_their_targets_with_the_target_value_network(tiny_kwa
     windows = model.replay_buffer.sample_windows(64, 4)
     with th.no_grad():
         targets = model.martingale_target(windows, model.actor(windows.observations[:, 0]))
-        _, tail_loss = model._split_tail_targets(windows, targets)
+        _, tail_loss = model._split_targets(windows, targets)
         later = windows.observations[:, 1:].reshape(64 * 3, -1)
 
         def tail_loss_with(value_net: th.nn.Module) -> th.Tensor:

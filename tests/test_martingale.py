@@ -120,7 +120,7 @@ def test_first_step_mode_adds_the_first_steps_loss_and_refuses_residual_weightin
     windows = model.replay_buffer.sample_windows(8, 4)
     states = windows.observations[:, 0]
     targets = model.martingale_target(windows, model.actor(states))
-    target, first_step_loss = model._split_tail_targets(windows, targets)
+    target, first_step_loss = model._split_targets(windows, targets)
     with th.no_grad():
         expected = ((model.value_target(states) - targets[:, 1]) ** 2).mean()
     th.testing.assert_close(first_step_loss.detach(), expected)

@@ -455,7 +455,7 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
         The martingale targets of ``advantage_gradient``'s estimator from the windows' advantage rates of the taken
         actions (with their gradients): ``(B,)`` window targets (``"window_start"``, ``"window"``), ``(B, L)`` tail
         targets (``"tail"``) or ``(B, 2)`` window and first-step targets (``"first_step"``), for
-        :meth:`_split_tail_targets`. Every bootstrap is the target value network.
+        :meth:`_split_targets`. Every bootstrap is the target value network.
 
         :param windows: the sampled windows
         :param advantage_rates: ``(B, L)`` advantage rates ``q`` of the windows' steps
@@ -480,7 +480,7 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
             )
         return windowed_martingale_target(*data, *ends, dt=self.dt, discount_rate=self.discount_rate)
 
-    def _split_tail_targets(self, windows: WindowSamples, targets: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
+    def _split_targets(self, windows: WindowSamples, targets: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
         """
         The window-start target of ``L_M`` and the advantage's loss beyond it: for ``advantage_gradient="tail"``
         the later tail sub-windows' part of the estimator, ``mean_batch sum_{1 <= l < n} (V'(x_{k+l}) - G_l)^2``
@@ -517,7 +517,7 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
         return targets[:, 0], (residuals**2).sum(dim=1).mean()
 
     def _tail_baseline(self, states: th.Tensor) -> th.Tensor:
-        """The value the later tails' targets are compared with: the target value network (see ``_split_tail_targets``)."""
+        """The value the later tails' targets are compared with: the target value network (see ``_split_targets``)."""
         return self.value_target(states)
 
     def _value_losses(

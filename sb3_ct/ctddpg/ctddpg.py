@@ -443,8 +443,10 @@ class CTDDPG(ContinuousTimeAlgorithm):
             "pre_tanh_abs_mean": [],
             "inward_slope_at_bound": [],
         }
-        if self.advantage_gradient == "tail":
-            logs["tail_loss"] = []
+        # the advantage's loss beyond L_M: the later tails' ("tail") or the first step's ("first_step")
+        advantage_loss_key = {"tail": "tail_loss", "first_step": "first_step_loss"}.get(self.advantage_gradient)
+        if advantage_loss_key is not None:
+            logs[advantage_loss_key] = []
 
         for _ in range(gradient_steps):
             self._n_updates += 1
@@ -455,7 +457,7 @@ class CTDDPG(ContinuousTimeAlgorithm):
             policy_actions, pre_tanh = self._policy_actions(states)
 
             # Critic: L_M + alpha L_C on (psi, theta)                        (Algorithm 1)
-            target, tail_loss = self._split_tail_targets(windows, self.martingale_target(windows, policy_actions))
+            target, advantage_loss = self._split_targets(windows, self.martingale_target(windows, policy_actions))
             log_variances, weights = None, None
             if self.residual_weighting:
                 assert self.policy.residual_variance is not None
@@ -465,9 +467,9 @@ class CTDDPG(ContinuousTimeAlgorithm):
             martingale_loss, terminal_loss, residuals = self._value_losses(
                 self.critic.value, states, target, terminal, weights=weights
             )
-            critic_loss = martingale_loss + tail_loss + self.terminal_weight * terminal_loss
-            if "tail_loss" in logs:
-                logs["tail_loss"].append(tail_loss.item())
+            critic_loss = martingale_loss + advantage_loss + self.terminal_weight * terminal_loss
+            if advantage_loss_key is not None:
+                logs[advantage_loss_key].append(advantage_loss.item())
             self._check_finite(critic_loss, "critic loss (martingale + terminal)")
             self.critic.optimizer.zero_grad()
             critic_loss.backward()
@@ -505,7 +507,7 @@ class CTDDPG(ContinuousTimeAlgorithm):
 
             logs["martingale_loss"].append(martingale_loss.item())
             logs["terminal_loss"].append(terminal_loss.item())
-            logs["critic_loss"].append(critic_loss.item())  # the loss minimized, tail terms included
+            logs["critic_loss"].append(critic_loss.item())  # the loss minimized, the advantage's extra loss included
             logs["window_length"].append(window_length)
 
         self._record_train_logs(logs)

@@ -208,7 +208,7 @@ class CTSPG(ContinuousTimeAlgorithm):
             states = windows.observations[:, 0]
 
             # Critic: L_M + alpha L_C + consistency penalty on (psi, theta)
-            target, tail_loss = self._split_tail_targets(windows, self.martingale_target(windows))
+            target, tail_loss = self._split_targets(windows, self.martingale_target(windows))
             martingale_loss, terminal_loss, _ = self._value_losses(self.critic.value, states, target, terminal)
             penalty = self.consistency_penalty(states)
             critic_loss = (
