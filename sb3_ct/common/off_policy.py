@@ -461,8 +461,11 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
         :param advantage_rates: ``(B, L)`` advantage rates ``q`` of the windows' steps
         """
         assert self.dt is not None
-        with th.no_grad():
-            bootstrap_values = self.value_target(windows.next_observations)
+        first_step = self.advantage_gradient == "first_step" and windows.mask.shape[1] > 1
+        states = [windows.next_observations, windows.observations[:, 1]] if first_step else [windows.next_observations]
+        with th.no_grad():  # one pass of the target network over every state it bootstraps from
+            values = self.value_target(th.cat(states)).split(len(windows.mask))
+        bootstrap_values = values[0]
         data = (
             windows.rewards,
             restrict_advantage_gradient(advantage_rates, self.advantage_gradient),
@@ -472,12 +475,8 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
         ends = (windows.terminated, windows.terminal_rewards)
         if self.advantage_gradient == "tail":
             return tail_martingale_targets(*data, *ends, dt=self.dt, discount_rate=self.discount_rate)
-        if self.advantage_gradient == "first_step" and windows.mask.shape[1] > 1:
-            with th.no_grad():
-                second_state_values = self.value_target(windows.observations[:, 1])
-            return first_step_martingale_targets(
-                *data, second_state_values, *ends, dt=self.dt, discount_rate=self.discount_rate
-            )
+        if first_step:
+            return first_step_martingale_targets(*data, values[1], *ends, dt=self.dt, discount_rate=self.discount_rate)
         return windowed_martingale_target(*data, *ends, dt=self.dt, discount_rate=self.discount_rate)
 
     def _split_targets(self, windows: WindowSamples, targets: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
