@@ -189,6 +189,11 @@ VARIANTS: dict[str, tuple[type, str, dict[str, Any]]] = {
     # value's bootstrap over 2-10 steps. The advantage's action slope, learned to about 0.3 in the action by one
     # test function per window, is what general_2 misses (docs/results.md#advantage-is-the-bottleneck)
     "ctddpg_first_step": (CTDDPG, "ctddpg", dict(advantage_gradient="first_step")),
+    # with the test function centred on the exploration noise: the one-step residual's state-only part (the target
+    # network's own error over a step) is not absorbed by the value network's fit, as the window's is, and leaks into
+    # q through the test function's mean over the exploration (general_2 at h = 1e-3, seed 0: -0.76, q's curvature
+    # 4x the truth)
+    "ctddpg_first_step_centred": (CTDDPG, "ctddpg", dict(advantage_gradient="first_step", centred_test_function=True)),
     "dau": (DAU, "dau", {}),
     "dau_quadratic": (DAU, "dau", dict(policy_kwargs=dict(QUADRATIC_ADVANTAGE))),
     "dau_relu": (DAU, "dau", dict(RELU_ENTRY)),
