@@ -187,12 +187,13 @@ VARIANTS: dict[str, tuple[type, str, dict[str, Any]]] = {
     # the advantage's test function against its window's first step's own residual, the value network against the
     # whole window's: the advantage's gradient noise of a one-step window (about E[L] = 6 times less variance), the
     # value's bootstrap over 2-10 steps. The advantage's action slope, learned to about 0.3 in the action by one
-    # test function per window, is what general_2 misses (docs/results.md#advantage-is-the-bottleneck)
+    # test function per window, is what general_2 misses (docs/results.md#advantage-is-the-bottleneck). general_2 at
+    # h = 1e-2: 6 of 7 seeds within 0.02 (the entry 2 of 7); at h = 1e-3 it diverged on seeds 0 and 1
     "ctddpg_first_step": (CTDDPG, "ctddpg", dict(advantage_gradient="first_step")),
     # with the test function centred on the exploration noise: the one-step residual's state-only part (the target
     # network's own error over a step) is not absorbed by the value network's fit, as the window's is, and leaks into
     # q through the test function's mean over the exploration (general_2 at h = 1e-3, seed 0: -0.76, q's curvature
-    # 4x the truth)
+    # 4x the truth). It set the curvature right and ended at -0.99 there: the slope, not the curvature, goes wrong
     "ctddpg_first_step_centred": (CTDDPG, "ctddpg", dict(advantage_gradient="first_step", centred_test_function=True)),
     "dau": (DAU, "dau", {}),
     "dau_quadratic": (DAU, "dau", dict(policy_kwargs=dict(QUADRATIC_ADVANTAGE))),

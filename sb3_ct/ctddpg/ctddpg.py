@@ -116,7 +116,8 @@ class CTDDPG(ContinuousTimeAlgorithm):
         vary) or ``"tail"`` (every step's test function against the increments after it, over the
         tail sub-windows of each window: unbiased, see docs/ctddpg.md) or ``"first_step"`` (the window start's
         test function against its first step's own residual, the value network against the whole window's:
-        unbiased, with the advantage's gradient noise of a one-step window, see docs/ctddpg.md)
+        unbiased, with the advantage's gradient noise of a one-step window; on a general LQ problem closer to the
+        optimum at ``h = 1e-2`` and divergent at ``h = 1e-3``, see docs/ctddpg.md)
     :param later_step_samples: with ``"window_start"``, how many of a window's later steps (after its start)
         have their advantage rate evaluated for the target, ``None`` (default) for every step. The steps are
         drawn uniformly without replacement for each window and weighted ``(n - 1) / m``, so that the target
