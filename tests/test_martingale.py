@@ -60,15 +60,21 @@ def test_advantage_gradient_test_functions():
         th.testing.assert_close(q.grad, th.tensor(expected))
 
 
+def two_windows() -> tuple[th.Tensor, ...]:
+    """A window of 3 steps with a bootstrap and a one-step window that ends on a termination (payoff -7)."""
+    rewards = th.tensor([[1.0, 2.0, 3.0], [4.0, 0.0, 0.0]])
+    q = th.tensor([[0.5, 1.0, -1.0], [1.0, 9.0, 9.0]], requires_grad=True)
+    mask = th.tensor([[1.0, 1.0, 1.0], [1.0, 0.0, 0.0]])
+    bootstrap, terminated, payoff = th.tensor([10.0, 30.0]), th.tensor([0.0, 1.0]), th.tensor([0.0, -7.0])
+    return rewards, q, mask, bootstrap, terminated, payoff
+
+
 def test_tail_targets_hand_computed_and_one_gradient_per_term():
     from sb3_ct.common.martingale import tail_martingale_targets
 
     h, beta = 0.5, 0.4
     decay = math.exp(-beta * h)
-    rewards = th.tensor([[1.0, 2.0, 3.0], [4.0, 0.0, 0.0]])
-    q = th.tensor([[0.5, 1.0, -1.0], [1.0, 9.0, 9.0]], requires_grad=True)
-    mask = th.tensor([[1.0, 1.0, 1.0], [1.0, 0.0, 0.0]])
-    bootstrap, terminated, payoff = th.tensor([10.0, 30.0]), th.tensor([0.0, 1.0]), th.tensor([0.0, -7.0])
+    rewards, q, mask, bootstrap, terminated, payoff = two_windows()
     targets = tail_martingale_targets(rewards, q, mask, bootstrap, terminated, payoff, dt=h, discount_rate=beta)
     last = 4.0 * h + decay * 10.0
     middle = 1.0 * h + decay * last
@@ -88,10 +94,7 @@ def test_first_step_targets_hand_computed_with_the_advantage_gradient_on_the_fir
 
     h, beta = 0.5, 0.4
     decay = math.exp(-beta * h)
-    rewards = th.tensor([[1.0, 2.0, 3.0], [4.0, 0.0, 0.0]])
-    q = th.tensor([[0.5, 1.0, -1.0], [1.0, 9.0, 9.0]], requires_grad=True)
-    mask = th.tensor([[1.0, 1.0, 1.0], [1.0, 0.0, 0.0]])
-    bootstrap, terminated, payoff = th.tensor([10.0, 30.0]), th.tensor([0.0, 1.0]), th.tensor([0.0, -7.0])
+    rewards, q, mask, bootstrap, terminated, payoff = two_windows()
     second_values = th.tensor([5.0, 99.0])  # the one-step window's is not used: it has no second state
     targets = first_step_martingale_targets(
         rewards, restrict_advantage_gradient(q, "first_step"), mask, bootstrap, second_values, terminated, payoff,
