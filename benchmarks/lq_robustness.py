@@ -195,6 +195,10 @@ VARIANTS: dict[str, tuple[type, str, dict[str, Any]]] = {
     # q through the test function's mean over the exploration (general_2 at h = 1e-3, seed 0: -0.76, q's curvature
     # 4x the truth). It set the curvature right and ended at -0.99 there: the slope, not the curvature, goes wrong
     "ctddpg_first_step_centred": (CTDDPG, "ctddpg", dict(advantage_gradient="first_step", centred_test_function=True)),
+    # a third of the entry's learning rate: Adam scales each parameter's step by its gradient's RMS, so the first step's
+    # quieter gradient moves q about sqrt(L) times faster on the same signal than "window_start"'s does; is that speed
+    # what diverges at h = 1e-3? (general_2 seed 1: -10.7, diverged as well)
+    "ctddpg_first_step_lr_3e-4": (CTDDPG, "ctddpg", dict(advantage_gradient="first_step", learning_rate=3e-4)),
     "dau": (DAU, "dau", {}),
     "dau_quadratic": (DAU, "dau", dict(policy_kwargs=dict(QUADRATIC_ADVANTAGE))),
     "dau_relu": (DAU, "dau", dict(RELU_ENTRY)),
