@@ -21,7 +21,6 @@ from __future__ import annotations
 import argparse
 import math
 from pathlib import Path
-from typing import cast
 
 import numpy as np
 import pandas as pd
@@ -29,7 +28,7 @@ import torch as th
 from stable_baselines3.common.utils import LinearSchedule
 
 from sb3_ct import CTDDPG
-from sb3_ct.ctddpg.lq_policies import LinearQuadraticPolicy, QuadraticAdvantage, QuadraticValue
+from sb3_ct.ctddpg.lq_policies import LinearQuadraticPolicy
 from sb3_ct.envs import LQVecEnv
 from sb3_ct.envs.lq import MODEL_AWARE
 
@@ -61,13 +60,9 @@ def make_model(env: LQVecEnv, transitions: int, weighted: bool, exploration_std:
     )
 
 
-def critic_parts(policy: LinearQuadraticPolicy) -> tuple[QuadraticAdvantage, QuadraticValue]:
-    return cast(QuadraticAdvantage, policy.critic.advantage), cast(QuadraticValue, policy.critic.value)
-
-
 def start_at_truth(policy: LinearQuadraticPolicy) -> None:
     """The critic's true parameters: ``q = -0.04 exp(-0.25 tau) (a + 2.5 (x - w))^2``, ``V = -exp(-0.25 tau) (x - w)^2``."""
-    advantage, value = critic_parts(policy)
+    advantage, value = policy.quadratic_critic()
     with th.no_grad():
         advantage.log_scale.copy_(th.tensor([math.log(MODEL_AWARE["D"] ** 2), TRUE_VALUE_TIME_SLOPE]))
         advantage.gain.fill_(TRUE_GAIN)
@@ -85,7 +80,7 @@ def fit(model: CTDDPG, fit_steps: int, batch_size: int) -> list[float]:
     for chunk in range(chunks):
         model._current_progress_remaining = 1.0 - chunk / chunks  # the schedule SB3's learn() would follow
         model.train(gradient_steps=TRACE_EVERY, batch_size=batch_size)
-        trace.append(critic_parts(policy)[0].gain.item())
+        trace.append(policy.quadratic_critic()[0].gain.item())
     return trace
 
 
@@ -114,7 +109,7 @@ def replicate(index: int, args: argparse.Namespace) -> list[dict]:
                 seconds=args.episodes_per_path * PATHS,
                 residual_weighting=weighted,
                 gain=trace[-1],
-                value_time_slope=critic_parts(policy)[1].theta[1].item(),
+                value_time_slope=policy.quadratic_critic()[1].theta[1].item(),
                 gain_trace=" ".join(f"{g:.3f}" for g in trace),
                 exploration_std=args.exploration_std,
                 fit_steps=args.fit_steps,

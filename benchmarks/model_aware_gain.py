@@ -34,7 +34,7 @@ from stable_baselines3.common.utils import LinearSchedule
 
 from sb3_ct import CTDDPG
 from sb3_ct.ctddpg.ctddpg import DEFAULT_EXPLORATION_STD, DEFAULT_RESIDUAL_VARIANCE_FLOOR, OU_SIGMA, OU_THETA
-from sb3_ct.ctddpg.lq_policies import LinearQuadraticPolicy, QuadraticAdvantage, QuadraticValue
+from sb3_ct.ctddpg.lq_policies import LinearQuadraticPolicy
 from sb3_ct.envs import LQVecEnv
 from sb3_ct.envs.lq import MODEL_AWARE, LQProblem
 
@@ -51,7 +51,7 @@ class GainLog(BaseCallback):
         if self.n_calls % self.every == 0:
             policy = cast(LinearQuadraticPolicy, self.model.policy)
             gain = policy.actor.gain.item()
-            advantage, value = cast(QuadraticAdvantage, policy.critic.advantage), cast(QuadraticValue, policy.critic.value)
+            advantage, value = policy.quadratic_critic()
             # the critic's own parameters show whether the actor waits on the advantage's scale (greedy gain near
             # the actor's while the scale is too large) or follows a wrong slope (greedy gain away from 2.5)
             critic = dict(

@@ -9,7 +9,7 @@ be the last observation feature (time features ``"sinusoid+fraction"`` or ``"fra
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, cast
 
 import torch as th
 from gymnasium import spaces
@@ -171,6 +171,10 @@ class LinearQuadraticPolicy(CTDDPGPolicy):
 
     def make_value(self) -> QuadraticValue:  # type: ignore[override]
         return QuadraticValue(self.target).to(self.device)
+
+    def quadratic_critic(self) -> tuple[QuadraticAdvantage, QuadraticValue]:
+        """The critic's advantage and value networks, typed as this policy makes them (to read their parameters)."""
+        return cast(QuadraticAdvantage, self.critic.advantage), cast(QuadraticValue, self.critic.value)
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
