@@ -199,6 +199,10 @@ VARIANTS: dict[str, tuple[type, str, dict[str, Any]]] = {
     # quieter gradient moves q about sqrt(L) times faster on the same signal than "window_start"'s does; is that speed
     # what diverges at h = 1e-3? (general_2 seed 1: -10.7, diverged as well)
     "ctddpg_first_step_lr_3e-4": (CTDDPG, "ctddpg", dict(advantage_gradient="first_step", learning_rate=3e-4)),
+    # the first step of fixed duration, 0.01 s: one step at h = 1e-2 ("first_step" as above), at h = 1e-3 ten steps,
+    # at least as long as the entry's windows of 2-10 steps, so every window is fitted as with "window_start" (the
+    # entry's estimator there, bit for bit): the advantage's test function sees the noise of at most 0.01 s at any h
+    "ctddpg_first_step_0.01s": (CTDDPG, "ctddpg", dict(advantage_gradient="first_step", first_step_time=0.01)),
     "dau": (DAU, "dau", {}),
     "dau_quadratic": (DAU, "dau", dict(policy_kwargs=dict(QUADRATIC_ADVANTAGE))),
     "dau_relu": (DAU, "dau", dict(RELU_ENTRY)),

@@ -51,7 +51,7 @@ def make_models(env_id: str, hidden: int, fill_steps: int):
     common: dict[str, Any] = dict(batch_size=256, learning_starts=fill_steps + 1, seed=0, buffer_size=100_000)
     # no critic warm-up: every timed step has its actor step, as after the first 500 of a run (with the
     # warm-up the few hundred steps timed here were all critic-only, about four fifths of a full step's cost)
-    ct_common = dict(common, critic_warmup_steps=0)
+    ct_common: dict[str, Any] = dict(common, critic_warmup_steps=0)
     settings: dict[str, dict[str, Any]] = {estimator: dict(advantage_gradient=estimator) for estimator in ADVANTAGE_GRADIENTS}
     settings["window_start, 2 later steps"] = dict(advantage_gradient="window_start", later_step_samples=2)
     models: dict[str, CTDDPG | DDPG] = {}

@@ -111,6 +111,62 @@ def test_first_step_targets_hand_computed_with_the_advantage_gradient_on_the_fir
     th.testing.assert_close(grad, th.tensor([[-h, 0.0, 0.0], [-h, 0.0, 0.0]]))
 
 
+def test_first_step_of_two_steps_hand_computed():
+    from sb3_ct.common.martingale import first_step_martingale_targets, restrict_advantage_gradient
+
+    h, beta = 0.5, 0.4
+    decay = math.exp(-beta * h)
+    rewards, q, mask, bootstrap, terminated, payoff = two_windows()
+    end_values = th.tensor([5.0, 99.0])  # V'(x_{k+2}); the one-step window ends within its first step
+    targets = first_step_martingale_targets(
+        rewards, restrict_advantage_gradient(q, "first_step"), mask, bootstrap, end_values, terminated, payoff,
+        dt=h, discount_rate=beta, first_step_length=2,
+    )  # fmt: skip
+    # two steps of (r - q) h, then V'(x_{k+2}); the later step's rate is a value, q_k carries the gradient alone
+    expected = th.tensor([(0.5 + decay * 1.0) * h + decay**2 * 5.0, 3.0 * h + decay * -7.0])
+    th.testing.assert_close(targets[:, 1], expected)
+    (grad,) = th.autograd.grad(targets[:, 1].sum(), q)
+    th.testing.assert_close(grad, th.tensor([[-h, 0.0, 0.0], [-h, 0.0, 0.0]]))
+
+
+def test_first_step_time_sets_the_first_step_in_seconds_and_covering_the_window_is_window_start():
+    import hashlib
+
+    from sb3_ct import CTDDPG
+    from sb3_ct.envs import LQVecEnv
+    from sb3_ct.envs.lq import MODEL_AWARE
+
+    def trained(**estimator) -> tuple[CTDDPG, str]:
+        env = LQVecEnv(num_envs=2, h=0.05, seed=0, **MODEL_AWARE)
+        model = CTDDPG(
+            "MlpPolicy", env, window_length=(2, 3), learning_starts=40, batch_size=8, policy_kwargs=dict(net_arch=[8]),
+            seed=0, **estimator,
+        )  # fmt: skip
+        model.learn(80)
+        digest = hashlib.sha256(b"".join(p.detach().numpy().tobytes() for p in model.policy.parameters()))
+        return model, digest.hexdigest()
+
+    model, one_step = trained(advantage_gradient="first_step")
+    assert model.first_step_length() == 1
+    model, two_steps = trained(advantage_gradient="first_step", first_step_time=0.1)
+    assert model.first_step_length() == 2
+    # the first step of windows of 2-3 steps covers the 2-step ones: a different fit from one step's
+    assert two_steps != one_step
+    # a first step at least as long as every window: each window is fitted as with "window_start", bit for bit
+    model, covering = trained(advantage_gradient="first_step", first_step_time=0.15)
+    assert model.first_step_length() == 3
+    assert covering == trained(advantage_gradient="window_start")[1]
+    assert covering != one_step
+    # the duration stays in seconds when the step size changes
+    model.dt = 0.01
+    assert model.first_step_length() == 15
+    env = LQVecEnv(num_envs=2, h=0.05, seed=0, **MODEL_AWARE)
+    with pytest.raises(ValueError, match=r"first_step_time is the duration"):
+        CTDDPG("MlpPolicy", env, advantage_gradient="first_step", first_step_time=0.0)
+    with pytest.raises(ValueError, match=r"first_step_time=0.1 sets the first step.*'window_start'"):
+        CTDDPG("MlpPolicy", env, first_step_time=0.1)
+
+
 def test_first_step_mode_adds_the_first_steps_loss_and_refuses_residual_weighting():
     from sb3_ct import CTDDPG
     from sb3_ct.envs import LQVecEnv

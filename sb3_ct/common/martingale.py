@@ -126,48 +126,55 @@ def first_step_martingale_targets(
     advantage_rates: th.Tensor,
     mask: th.Tensor,
     bootstrap_values: th.Tensor,
-    second_state_values: th.Tensor,
+    first_step_end_values: th.Tensor,
     terminated: th.Tensor,
     terminal_rewards: th.Tensor,
     dt: float,
     discount_rate: float,
+    first_step_length: int = 1,
 ) -> th.Tensor:
     """
     The window's target of ``V(x_k)`` for the value network and, beside it, the target of its first step alone
-    for the advantage rate's test function::
+    for the advantage rate's test function; the first step is the window's first ``m = first_step_length`` steps
+    of ``h`` (one step by default)::
 
         G   = windowed_martingale_target(...)                    (every rate a value: theta's target)
-        G_1 = h (r_k - q(x_k, a_k)) + exp(-beta h) V'(x_{k+1})   (q_k's gradient: psi's target)
+        G_1 = sum_{l<m} exp(-beta l h) h (r_{k+l} - q_{k+l}) + exp(-beta m h) V'(x_{k+m})
+                                                                 (q_k's gradient: psi's target)
 
-    Both are martingale conditions (windows of ``n`` and of 1 step), so each estimating equation is unbiased at
-    the true ``V`` and ``q``. The test function ``dq(x_k, a_k)/dpsi`` of ``"window_start"`` multiplies the whole
+    Both are martingale conditions (windows of ``n`` and of ``m`` steps), so each estimating equation is unbiased
+    at the true ``V`` and ``q``. The test function ``dq(x_k, a_k)/dpsi`` of ``"window_start"`` multiplies the whole
     window's residual, whose noise (the value's diffusion over the window) grows like ``n h`` while the
-    advantage's share of it is one step's ``h q``; against ``G_1`` it multiplies one step's noise only, about
-    ``n`` times less variance for the same signal. The value network still learns from the whole window, whose
-    longer bootstrap carries the payoff back in time faster than one-step targets (DAU's).
+    advantage's share of it is one step's ``h q``; against ``G_1`` it multiplies ``m`` steps' noise only, about
+    ``n / m`` times less variance for the same signal. The value network still learns from the whole window, whose
+    longer bootstrap carries the payoff back in time faster than one-step targets (DAU's). A window of at most
+    ``m`` steps (or one that ends within them) has ``G_1 = G``.
 
     :param reward_rates: ``(B, L)`` reward rates ``r``
     :param advantage_rates: ``(B, L)`` advantage rates ``q``; the first step's carries the gradient
     :param mask: ``(B, L)`` 1.0 for valid steps; each row is a run of ones then zeros
     :param bootstrap_values: ``(B,)`` value of the state after the last valid step
-    :param second_state_values: ``(B,)`` value ``V'(x_{k+1})`` of each window's second state (used where the
-        window has a second step; a one-step window's ``G_1`` is its ``G``)
+    :param first_step_end_values: ``(B,)`` value ``V'(x_{k+m})`` of the state after each window's first step
+        (used where the window goes on after it; ignored when ``L <= m``)
     :param terminated: ``(B,)`` 1.0 where the last valid step is a termination
     :param terminal_rewards: ``(B,)`` terminal payoff ``g`` at a termination
     :param dt: step size ``h`` in seconds
     :param discount_rate: discount rate ``beta`` (per second)
+    :param first_step_length: ``m >= 1``, the first step's number of steps of ``h``
     :return: ``(B, 2)``: ``G`` (no gradient in ``q``) and ``G_1``
     """
     window = windowed_martingale_target(
         reward_rates, advantage_rates.detach(), mask, bootstrap_values, terminated, terminal_rewards, dt, discount_rate
     )
-    one_step = mask[:, 1] < 0.5 if mask.shape[1] > 1 else th.ones_like(terminated, dtype=th.bool)
+    head = first_step_length
+    # windows that end within the first step bootstrap as the whole window does
+    ends_early = mask[:, head] < 0.5 if mask.shape[1] > head else th.ones_like(terminated, dtype=th.bool)
     first_step = windowed_martingale_target(
-        reward_rates[:, :1],
-        advantage_rates[:, :1],
-        mask[:, :1],
-        th.where(one_step, bootstrap_values, second_state_values),
-        terminated * one_step,
+        reward_rates[:, :head],
+        advantage_rates[:, :head],
+        mask[:, :head],
+        th.where(ends_early, bootstrap_values, first_step_end_values),
+        terminated * ends_early,
         terminal_rewards,
         dt,
         discount_rate,

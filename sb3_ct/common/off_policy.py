@@ -154,6 +154,7 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
         horizon_bootstrap: str = "value",
         train_time: float | None = None,
         buffer_time: float | None = None,
+        first_step_time: float | None = None,
     ):
         name = type(self).__name__
         if not isinstance(env, str) and env is not None:
@@ -188,6 +189,18 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
             raise ValueError(
                 f"buffer_time is the replay buffer's capacity in seconds of experience (over all envs) and must be > 0 "
                 f"(or None to use buffer_size in transitions), got {buffer_time!r}."
+            )
+        if first_step_time is not None and not (
+            isinstance(first_step_time, (int, float)) and math.isfinite(first_step_time) and first_step_time > 0
+        ):
+            raise ValueError(
+                f"first_step_time is the duration in seconds of the first step that the advantage is fitted to and "
+                f"must be > 0 (or None for one step of h), got {first_step_time!r}."
+            )
+        if first_step_time is not None and advantage_gradient != "first_step":
+            raise ValueError(
+                f"first_step_time={first_step_time} sets the first step of advantage_gradient='first_step', got "
+                f"advantage_gradient={advantage_gradient!r}: pass advantage_gradient='first_step', or first_step_time=None."
             )
         if horizon_bootstrap not in HORIZON_BOOTSTRAPS:
             raise ValueError(
@@ -234,6 +247,7 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
         self.window_time = window_time
         self.train_time = train_time
         self.buffer_time = buffer_time
+        self.first_step_time = first_step_time
         self._window_range: tuple[int, int] | None = None
         if self.dt is not None:
             self._window_range = self._resolve_window_range()
@@ -450,6 +464,16 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
         steps_after_warmup = self._n_updates - self.critic_warmup_steps
         return steps_after_warmup > 0 and steps_after_warmup % self.policy_delay == 0
 
+    def first_step_length(self) -> int:
+        """
+        The steps of ``h`` in ``advantage_gradient="first_step"``'s first step: ``round(first_step_time / h)`` (at
+        least one), or one without ``first_step_time``. Windows of no more steps than this fit the advantage to
+        their whole residual, as ``"window_start"`` does.
+        """
+        assert self.dt is not None
+        first_step_time = getattr(self, "first_step_time", None)  # None in models saved before the option
+        return 1 if first_step_time is None else steps_of_duration(first_step_time, self.dt)
+
     def _window_targets(self, windows: WindowSamples, advantage_rates: th.Tensor) -> th.Tensor:
         """
         The martingale targets of ``advantage_gradient``'s estimator from the windows' advantage rates of the taken
@@ -461,8 +485,10 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
         :param advantage_rates: ``(B, L)`` advantage rates ``q`` of the windows' steps
         """
         assert self.dt is not None
-        first_step = self.advantage_gradient == "first_step" and windows.mask.shape[1] > 1
-        states = [windows.next_observations, windows.observations[:, 1]] if first_step else [windows.next_observations]
+        head = self.first_step_length() if self.advantage_gradient == "first_step" else 0
+        # a window no longer than the first step is its own first step: the "window_start" target
+        first_step = 0 < head < windows.mask.shape[1]
+        states = [windows.next_observations, windows.observations[:, head]] if first_step else [windows.next_observations]
         with th.no_grad():  # one pass of the target network over every state it bootstraps from
             values = self.value_target(th.cat(states)).split(len(windows.mask))
         bootstrap_values = values[0]
@@ -476,7 +502,9 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
         if self.advantage_gradient == "tail":
             return tail_martingale_targets(*data, *ends, dt=self.dt, discount_rate=self.discount_rate)
         if first_step:
-            return first_step_martingale_targets(*data, values[1], *ends, dt=self.dt, discount_rate=self.discount_rate)
+            return first_step_martingale_targets(
+                *data, values[1], *ends, dt=self.dt, discount_rate=self.discount_rate, first_step_length=head
+            )
         return windowed_martingale_target(*data, *ends, dt=self.dt, discount_rate=self.discount_rate)
 
     def _split_targets(self, windows: WindowSamples, targets: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
@@ -498,7 +526,7 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
         :param windows: the sampled windows
         :param targets: the targets of :meth:`_window_targets`
         :return: ``(B,)`` targets of ``V(x_k)`` and the advantage's extra loss (0 for ``"window_start"`` and
-            ``"window"`` and for one-step windows)
+            ``"window"`` and for windows no longer than ``"first_step"``'s first step)
         """
         batch, length = windows.mask.shape
         if targets.ndim == 1:

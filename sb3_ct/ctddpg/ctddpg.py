@@ -117,7 +117,13 @@ class CTDDPG(ContinuousTimeAlgorithm):
         tail sub-windows of each window: unbiased, see docs/ctddpg.md) or ``"first_step"`` (the window start's
         test function against its first step's own residual, the value network against the whole window's:
         unbiased, with the advantage's gradient noise of a one-step window; on a general LQ problem closer to the
-        optimum at ``h = 1e-2`` and divergent at ``h = 1e-3``, see docs/ctddpg.md)
+        optimum at ``h = 1e-2`` and divergent at ``h = 1e-3``, see docs/ctddpg.md; with ``first_step_time``
+        a first step of fixed duration)
+    :param first_step_time: with ``"first_step"``, the duration in seconds of the first step whose residual the
+        advantage is fitted to: the window's first ``round(first_step_time / h)`` steps (at least one), so that
+        the advantage's test function sees the same stretch of noise at any ``h``; windows no longer than it
+        are fitted as with ``"window_start"``. ``None`` (default): one step of ``h``. ``sb3_ct/LQ-v0``'s entry
+        in ``zoo_configs/`` uses 0.01 (docs/results.md#first-step-of-fixed-duration)
     :param later_step_samples: with ``"window_start"``, how many of a window's later steps (after its start)
         have their advantage rate evaluated for the target, ``None`` (default) for every step. The steps are
         drawn uniformly without replacement for each window and weighted ``(n - 1) / m``, so that the target
@@ -189,6 +195,7 @@ class CTDDPG(ContinuousTimeAlgorithm):
         discount_rate: float = 0.8,
         terminal_weight: float = 0.002,
         advantage_gradient: str = "window_start",
+        first_step_time: float | None = None,
         later_step_samples: int | None = None,
         centred_test_function: bool = False,
         critic_warmup_steps: int = DEFAULT_CRITIC_WARMUP_STEPS,
@@ -237,6 +244,7 @@ class CTDDPG(ContinuousTimeAlgorithm):
             horizon_bootstrap=horizon_bootstrap,
             train_time=train_time,
             buffer_time=buffer_time,
+            first_step_time=first_step_time,
         )
         if not (isinstance(pre_tanh_penalty, (int, float)) and pre_tanh_penalty >= 0):
             raise ValueError(f"pre_tanh_penalty (lambda) must be a number >= 0, 0 for none, got {pre_tanh_penalty!r}.")

@@ -51,6 +51,7 @@ class CTSPG(ContinuousTimeAlgorithm):
 
     :param advantage_gradient: ``"window_start"`` (default), ``"window"``, ``"tail"`` or ``"first_step"``, as
         CT-DDPG's
+    :param first_step_time: the duration in seconds of ``"first_step"``'s first step, as CT-DDPG's
     :param critic_warmup_steps: gradient steps of the critic alone before the policy's first step
         (default 0 here: the entropy term keeps the Gaussian policy from saturating; see CT-DDPG's)
     :param policy_delay: the policy is updated once every ``policy_delay`` critic updates
@@ -90,6 +91,7 @@ class CTSPG(ContinuousTimeAlgorithm):
         discount_rate: float = 0.8,
         terminal_weight: float = 0.002,
         advantage_gradient: str = "window_start",
+        first_step_time: float | None = None,
         critic_warmup_steps: int = 0,
         policy_delay: int = 1,
         horizon_bootstrap: str = "value",
@@ -149,6 +151,7 @@ class CTSPG(ContinuousTimeAlgorithm):
             horizon_bootstrap=horizon_bootstrap,
             train_time=train_time,
             buffer_time=buffer_time,
+            first_step_time=first_step_time,
         )
         self.temperature = float(temperature)
         self.n_action_samples = int(n_action_samples)
