@@ -203,6 +203,14 @@ VARIANTS: dict[str, tuple[type, str, dict[str, Any]]] = {
     # at least as long as the entry's windows of 2-10 steps, so every window is fitted as with "window_start" (the
     # entry's estimator there, bit for bit): the advantage's test function sees the noise of at most 0.01 s at any h
     "ctddpg_first_step_0.01s": (CTDDPG, "ctddpg", dict(advantage_gradient="first_step", first_step_time=0.01)),
+    # with windows of 0.02-0.1 s at every h as well (Pendulum's entry): at h = 1e-2 the entry's 2-10 steps, at h = 1e-3
+    # 20-100 steps, whose value bootstrap spans what it spans at h = 1e-2; 9 later steps drawn for the target (every
+    # later step of a window at h = 1e-2, the same run bit for bit; all of 20-100 steps would cost 6x a gradient step)
+    "ctddpg_first_step_0.01s_window_time": (
+        CTDDPG,
+        "ctddpg",
+        dict(advantage_gradient="first_step", first_step_time=0.01, window_time=(0.02, 0.1), later_step_samples=9),
+    ),
     "dau": (DAU, "dau", {}),
     "dau_quadratic": (DAU, "dau", dict(policy_kwargs=dict(QUADRATIC_ADVANTAGE))),
     "dau_relu": (DAU, "dau", dict(RELU_ENTRY)),

@@ -127,9 +127,8 @@ def test_tail_estimator_trains_and_logs_its_loss(algorithm, tiny_kwargs, tmp_pat
     model.set_logger(configure(str(tmp_path), ["csv"]))
     model.learn(300, log_interval=1)
     assert not th.equal(th.nn.utils.parameters_to_vector(model.critic.advantage.parameters()), start)
-    if algorithm is CTDDPG:
-        tail_loss = pd.read_csv(tmp_path / "progress.csv")["train/tail_loss"].dropna()
-        assert len(tail_loss) > 0 and (tail_loss > 0).all()
+    tail_loss = pd.read_csv(tmp_path / "progress.csv")["train/tail_loss"].dropna()
+    assert len(tail_loss) > 0 and (tail_loss > 0).all()
 
 
 def test_tail_terms_give_the_later_steps_test_functions_a_gradient(tiny_kwargs):

@@ -464,6 +464,10 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
         steps_after_warmup = self._n_updates - self.critic_warmup_steps
         return steps_after_warmup > 0 and steps_after_warmup % self.policy_delay == 0
 
+    def _advantage_loss_key(self) -> str | None:
+        """The log key (under ``train/``) of the advantage's loss beyond ``L_M``: the later tails' or the first step's."""
+        return {"tail": "tail_loss", "first_step": "first_step_loss"}.get(self.advantage_gradient)
+
     def first_step_length(self) -> int:
         """
         The steps of ``h`` in ``advantage_gradient="first_step"``'s first step: ``round(first_step_time / h)`` (at

@@ -452,8 +452,7 @@ class CTDDPG(ContinuousTimeAlgorithm):
             "pre_tanh_abs_mean": [],
             "inward_slope_at_bound": [],
         }
-        # the advantage's loss beyond L_M: the later tails' ("tail") or the first step's ("first_step")
-        advantage_loss_key = {"tail": "tail_loss", "first_step": "first_step_loss"}.get(self.advantage_gradient)
+        advantage_loss_key = self._advantage_loss_key()
         if advantage_loss_key is not None:
             logs[advantage_loss_key] = []
 

@@ -205,18 +205,23 @@ class CTSPG(ContinuousTimeAlgorithm):
             "entropy": [],
             "window_length": [],
         }
+        advantage_loss_key = self._advantage_loss_key()
+        if advantage_loss_key is not None:
+            logs[advantage_loss_key] = []
         for _ in range(gradient_steps):
             self._n_updates += 1
             window_length, windows, terminal = self._sample_windows_and_terminals(batch_size)
             states = windows.observations[:, 0]
 
             # Critic: L_M + alpha L_C + consistency penalty on (psi, theta)
-            target, tail_loss = self._split_targets(windows, self.martingale_target(windows))
+            target, advantage_loss = self._split_targets(windows, self.martingale_target(windows))
             martingale_loss, terminal_loss, _ = self._value_losses(self.critic.value, states, target, terminal)
             penalty = self.consistency_penalty(states)
             critic_loss = (
-                martingale_loss + tail_loss + self.terminal_weight * terminal_loss + self.consistency_weight * penalty
+                martingale_loss + advantage_loss + self.terminal_weight * terminal_loss + self.consistency_weight * penalty
             )
+            if advantage_loss_key is not None:
+                logs[advantage_loss_key].append(advantage_loss.item())
             self._check_finite(critic_loss, "critic loss (martingale + terminal + consistency)")
             self.critic.optimizer.zero_grad()
             critic_loss.backward()
