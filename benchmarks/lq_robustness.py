@@ -82,6 +82,8 @@ def anneal_last_third(progress_remaining: float) -> float:
 # algorithm, zoo file, settings over the zoo entry (n_timesteps: the budget, in place of the entry's)
 VARIANTS: dict[str, tuple[type, str, dict[str, Any]]] = {
     "ctddpg": (CTDDPG, "ctddpg", {}),
+    # sb3_ct/LQ-v0's entry before 2026-12-20: the advantage against the whole window's residual
+    "ctddpg_window_start": (CTDDPG, "ctddpg", dict(advantage_gradient="window_start", first_step_time=None)),
     "ctddpg_no_warmup": (CTDDPG, "ctddpg", dict(critic_warmup_steps=0)),
     # a critic warm-up 4x the default (2000 gradient steps, 500 vector steps: 5 s of experience per env at h = 1e-2)
     "ctddpg_warmup_2000": (CTDDPG, "ctddpg", dict(critic_warmup_steps=2000)),

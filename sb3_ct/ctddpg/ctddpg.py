@@ -118,7 +118,7 @@ class CTDDPG(ContinuousTimeAlgorithm):
         test function against its first step's own residual, the value network against the whole window's:
         unbiased, with the advantage's gradient noise of a one-step window; on a general LQ problem closer to the
         optimum at ``h = 1e-2`` and divergent at ``h = 1e-3``, see docs/ctddpg.md; with ``first_step_time``
-        a first step of fixed duration)
+        a first step of fixed duration; on Pendulum it fails at ``h <= 0.01``)
     :param first_step_time: with ``"first_step"``, the duration in seconds of the first step whose residual the
         advantage is fitted to: the window's first ``round(first_step_time / h)`` steps (at least one), so that
         the advantage's test function sees the same stretch of noise at any ``h``; windows no longer than it
