@@ -166,13 +166,13 @@ def first_step_martingale_targets(
     window = windowed_martingale_target(
         reward_rates, advantage_rates.detach(), mask, bootstrap_values, terminated, terminal_rewards, dt, discount_rate
     )
-    head = first_step_length
+    steps = first_step_length
     # windows that end within the first step bootstrap as the whole window does
-    ends_early = mask[:, head] < 0.5 if mask.shape[1] > head else th.ones_like(terminated, dtype=th.bool)
+    ends_early = mask[:, steps] < 0.5 if mask.shape[1] > steps else th.ones_like(terminated, dtype=th.bool)
     first_step = windowed_martingale_target(
-        reward_rates[:, :head],
-        advantage_rates[:, :head],
-        mask[:, :head],
+        reward_rates[:, :steps],
+        advantage_rates[:, :steps],
+        mask[:, :steps],
         th.where(ends_early, bootstrap_values, first_step_end_values),
         terminated * ends_early,
         terminal_rewards,

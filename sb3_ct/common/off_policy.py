@@ -489,10 +489,12 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
         :param advantage_rates: ``(B, L)`` advantage rates ``q`` of the windows' steps
         """
         assert self.dt is not None
-        head = self.first_step_length() if self.advantage_gradient == "first_step" else 0
+        first_steps = self.first_step_length() if self.advantage_gradient == "first_step" else 0
         # a window no longer than the first step is its own first step: the "window_start" target
-        first_step = 0 < head < windows.mask.shape[1]
-        states = [windows.next_observations, windows.observations[:, head]] if first_step else [windows.next_observations]
+        split_first_step = 0 < first_steps < windows.mask.shape[1]
+        states = [windows.next_observations]
+        if split_first_step:
+            states.append(windows.observations[:, first_steps])
         with th.no_grad():  # one pass of the target network over every state it bootstraps from
             values = self.value_target(th.cat(states)).split(len(windows.mask))
         bootstrap_values = values[0]
@@ -505,9 +507,9 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
         ends = (windows.terminated, windows.terminal_rewards)
         if self.advantage_gradient == "tail":
             return tail_martingale_targets(*data, *ends, dt=self.dt, discount_rate=self.discount_rate)
-        if first_step:
+        if split_first_step:
             return first_step_martingale_targets(
-                *data, values[1], *ends, dt=self.dt, discount_rate=self.discount_rate, first_step_length=head
+                *data, values[1], *ends, dt=self.dt, discount_rate=self.discount_rate, first_step_length=first_steps
             )
         return windowed_martingale_target(*data, *ends, dt=self.dt, discount_rate=self.discount_rate)
 
