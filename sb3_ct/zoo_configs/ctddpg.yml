@@ -131,9 +131,10 @@ sb3_ct/LQ-v0:
   terminal_weight: 1.0
   window_length: [2, 10]
   # the advantage fitted to the residual of its window's first 0.01 s, the value to the whole window's: one step at
-  # h = 1e-2, where general_2 came within 0.02 of J* on 6 of 7 seeds (-0.020 / -0.046 / -0.007 / -0.016 / -0.005 /
-  # -0.013 / -0.008 for seeds 0-6; "window_start" 2 of 7: -0.018 / -0.015 / -0.030 / -0.033 / -0.031 / -0.120 /
-  # -0.045) and general_1 on 3 of 3 (-0.002 / -0.002 / -0.003; -0.002 / -0.004 / -0.006); at h = 1e-3 ten steps, as
+  # h = 1e-2, where general_2 came within 0.02 of J* on 6 of 9 seeds (-0.020 / -0.046 / -0.007 / -0.016 / -0.005 /
+  # -0.013 / -0.008 / -0.026 / -0.023 for seeds 0-8, mean -0.018; "window_start" 3 of 9: -0.018 / -0.015 / -0.030 /
+  # -0.033 / -0.031 / -0.120 / -0.045 / -0.020 / -0.105, mean -0.046) and general_1 on 3 of 3 (-0.002 / -0.002 /
+  # -0.003; "window_start" -0.002 / -0.004 / -0.006); at h = 1e-3 ten steps, as
   # long as the longest window, so "window_start" bit for bit there, where a first step of one step diverged
   # (docs/results.md#first-step-of-fixed-duration)
   advantage_gradient: 'first_step'
