@@ -82,6 +82,11 @@ def resolve_dt(env: VecEnv | None, dt: float | None, algorithm: str) -> float | 
     return dt
 
 
+def is_duration(seconds: Any) -> bool:
+    """Whether ``seconds`` is a finite number of seconds > 0 (the ``*_time`` arguments)."""
+    return isinstance(seconds, (int, float)) and math.isfinite(seconds) and seconds > 0
+
+
 def steps_of_duration(seconds: float, dt: float) -> int:
     """The number of steps of ``dt`` seconds closest to ``seconds``, at least one."""
     return max(1, round(seconds / dt))
@@ -176,23 +181,17 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
             raise ValueError(
                 f"policy_delay must be an int >= 1 (1: an actor step after every critic step), got {policy_delay!r}."
             )
-        if train_time is not None and not (
-            isinstance(train_time, (int, float)) and math.isfinite(train_time) and train_time > 0
-        ):
+        if train_time is not None and not is_duration(train_time):
             raise ValueError(
                 f"train_time is the physical time in seconds between updates and must be > 0 (or None to use "
                 f"train_freq in steps), got {train_time!r}."
             )
-        if buffer_time is not None and not (
-            isinstance(buffer_time, (int, float)) and math.isfinite(buffer_time) and buffer_time > 0
-        ):
+        if buffer_time is not None and not is_duration(buffer_time):
             raise ValueError(
                 f"buffer_time is the replay buffer's capacity in seconds of experience (over all envs) and must be > 0 "
                 f"(or None to use buffer_size in transitions), got {buffer_time!r}."
             )
-        if first_step_time is not None and not (
-            isinstance(first_step_time, (int, float)) and math.isfinite(first_step_time) and first_step_time > 0
-        ):
+        if first_step_time is not None and not is_duration(first_step_time):
             raise ValueError(
                 f"first_step_time is the duration in seconds of the first step that the advantage is fitted to and "
                 f"must be > 0 (or None for one step of h), got {first_step_time!r}."
@@ -475,8 +474,7 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
         their whole residual, as ``"window_start"`` does.
         """
         assert self.dt is not None
-        first_step_time = getattr(self, "first_step_time", None)  # None in models saved before the option
-        return 1 if first_step_time is None else steps_of_duration(first_step_time, self.dt)
+        return 1 if self.first_step_time is None else steps_of_duration(self.first_step_time, self.dt)
 
     def _window_targets(self, windows: WindowSamples, advantage_rates: th.Tensor) -> th.Tensor:
         """
