@@ -213,6 +213,10 @@ VARIANTS: dict[str, tuple[type, str, dict[str, Any]]] = {
         "ctddpg",
         dict(advantage_gradient="first_step", first_step_time=0.01, window_time=(0.02, 0.1), later_step_samples=9),
     ),
+    # every step of 0.01 s in a window fits the advantage to its own residual, not the first alone: n test
+    # functions per window of n steps at h = 1e-2; at h = 1e-3 every window (2-10 steps) is one step of 0.01 s,
+    # so the entry's "window_start" there bit for bit
+    "ctddpg_each_step_0.01s": (CTDDPG, "ctddpg", dict(advantage_gradient="each_step", first_step_time=0.01)),
     "dau": (DAU, "dau", {}),
     "dau_quadratic": (DAU, "dau", dict(policy_kwargs=dict(QUADRATIC_ADVANTAGE))),
     "dau_relu": (DAU, "dau", dict(RELU_ENTRY)),

@@ -13,6 +13,7 @@ import torch as th
 from sb3_ct import CTDDPG
 from sb3_ct.common.callbacks import GradientNoiseRatioCallback, noise_to_signal_ratio, value_gradient_samples
 from sb3_ct.common.martingale import (
+    each_step_martingale_targets,
     first_step_martingale_targets,
     restrict_advantage_gradient,
     tail_martingale_targets,
@@ -105,7 +106,7 @@ def test_value_gradient_with_a_fixed_window_and_the_target_synced():
         th.testing.assert_close(gradient, expected)
 
 
-@pytest.mark.parametrize("advantage_gradient", ["window_start", "tail", "first_step"])
+@pytest.mark.parametrize("advantage_gradient", ["window_start", "tail", "first_step", "each_step"])
 def test_nsr_callback_takes_ctspg_and_the_tail_estimator(advantage_gradient):
     from sb3_ct import CTSPG
 
@@ -165,6 +166,12 @@ def fixed_point(features: th.Tensor, values: th.Tensor, h: float, advantage_grad
                 rewards, q, mask, values[:, -1], values[:, 1], zeros, zeros, dt=h, discount_rate=0.0
             )
             loss = ((values[:, 0] - targets[:, 1]) ** 2).mean()
+        elif advantage_gradient == "each_step":
+            # every step's one-step target against V at its start
+            targets = each_step_martingale_targets(
+                rewards, q, mask, values[:, -1], values[:, :-1], zeros, zeros, dt=h, discount_rate=0.0
+            )
+            loss = ((values[:, :-1] - targets[:, 1:]) ** 2).sum(dim=1).mean()
         else:
             target = windowed_martingale_target(rewards, q, mask, values[:, -1], zeros, zeros, dt=h, discount_rate=0.0)
             loss = ((values[:, 0] - target) ** 2).mean()
@@ -206,3 +213,22 @@ def test_first_step_estimator_is_unbiased_and_learns_the_action_slope_with_less_
     features, values = model_aware_windows(400_000, h, window_length=10, exploration=2.0, seed=0)
     pooled = fixed_point(features, values, h, "first_step")
     assert abs(pooled[0] - 1.0) < 0.6 and np.all(np.abs(pooled[1:]) < 0.05)
+
+
+def test_each_step_estimator_is_unbiased_and_uses_every_step_of_the_window():
+    # Every step's test function against its own step's residual: ten per window of ten steps where "first_step"
+    # has one. Seen (the data sets of the previous test): slope p1 sd 0.026 (first_step) -> 0.014 (each_step),
+    # curvature p0 sd 0.53 -> 0.27, means 1.05 / 0.91 of the true 1; pooled 400k windows p = (0.88, 0.00, -0.01).
+    h = 0.01
+    estimates: dict[str, list[np.ndarray]] = {"first_step": [], "each_step": []}
+    for seed in range(4):
+        features, values = model_aware_windows(50_000, h, window_length=10, exploration=2.0, seed=seed)
+        for advantage_gradient, found in estimates.items():
+            found.append(fixed_point(features, values, h, advantage_gradient))
+    first_step, each_step = (np.array(found) for found in estimates.values())
+    assert each_step[:, 1].std() < 0.75 * first_step[:, 1].std()
+    assert each_step[:, 0].std() < 0.75 * first_step[:, 0].std()
+    assert np.all(np.abs(each_step[:, 1:]) < 0.05)
+    features, values = model_aware_windows(400_000, h, window_length=10, exploration=2.0, seed=0)
+    pooled = fixed_point(features, values, h, "each_step")
+    assert abs(pooled[0] - 1.0) < 0.3 and np.all(np.abs(pooled[1:]) < 0.05)

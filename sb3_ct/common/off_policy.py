@@ -28,6 +28,7 @@ from sb3_ct.common.buffers import SequenceReplayBuffer, TerminalSamples, WindowS
 from sb3_ct.common.integral_return import INTEGRAL_EPISODE_KEY, with_integral_return
 from sb3_ct.common.martingale import (
     ADVANTAGE_GRADIENTS,
+    each_step_martingale_targets,
     first_step_martingale_targets,
     restrict_advantage_gradient,
     tail_martingale_targets,
@@ -37,6 +38,8 @@ from sb3_ct.common.noise import vectorize_action_noise
 
 WindowLength = int | tuple[int, int]
 HORIZON_BOOTSTRAPS = ("value", "payoff")
+# the estimators that fit the advantage to steps of first_step_time seconds
+STEPPED_ADVANTAGE_GRADIENTS = ("first_step", "each_step")
 SelfContinuousTimeAlgorithm = TypeVar("SelfContinuousTimeAlgorithm", bound="ContinuousTimeAlgorithm")
 
 
@@ -196,10 +199,10 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
                 f"first_step_time is the duration in seconds of the first step that the advantage is fitted to and "
                 f"must be > 0 (or None for one step of h), got {first_step_time!r}."
             )
-        if first_step_time is not None and advantage_gradient != "first_step":
+        if first_step_time is not None and advantage_gradient not in STEPPED_ADVANTAGE_GRADIENTS:
             raise ValueError(
-                f"first_step_time={first_step_time} sets the first step of advantage_gradient='first_step', got "
-                f"advantage_gradient={advantage_gradient!r}: pass advantage_gradient='first_step', or first_step_time=None."
+                f"first_step_time={first_step_time} sets the step of advantage_gradient='first_step' or 'each_step', "
+                f"got advantage_gradient={advantage_gradient!r}: pass one of these, or first_step_time=None."
             )
         if horizon_bootstrap not in HORIZON_BOOTSTRAPS:
             raise ValueError(
@@ -465,13 +468,15 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
 
     def _advantage_loss_key(self) -> str | None:
         """The log key (under ``train/``) of the advantage's loss beyond ``L_M``: the later tails' or the first step's."""
-        return {"tail": "tail_loss", "first_step": "first_step_loss"}.get(self.advantage_gradient)
+        return {"tail": "tail_loss", "first_step": "first_step_loss", "each_step": "each_step_loss"}.get(
+            self.advantage_gradient
+        )
 
     def first_step_length(self) -> int:
         """
-        The steps of ``h`` in ``advantage_gradient="first_step"``'s first step: ``round(first_step_time / h)`` (at
-        least one), or one without ``first_step_time``. Windows of no more steps than this fit the advantage to
-        their whole residual, as ``"window_start"`` does.
+        The steps of ``h`` in ``advantage_gradient="first_step"``'s first step (and in each of ``"each_step"``'s
+        steps): ``round(first_step_time / h)`` (at least one), or one without ``first_step_time``. Windows of no
+        more steps than this fit the advantage to their whole residual, as ``"window_start"`` does.
         """
         assert self.dt is not None
         return 1 if self.first_step_time is None else steps_of_duration(self.first_step_time, self.dt)
@@ -480,36 +485,53 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
         """
         The martingale targets of ``advantage_gradient``'s estimator from the windows' advantage rates of the taken
         actions (with their gradients): ``(B,)`` window targets (``"window_start"``, ``"window"``), ``(B, L)`` tail
-        targets (``"tail"``) or ``(B, 2)`` window and first-step targets (``"first_step"``), for
+        targets (``"tail"``), ``(B, 2)`` window and first-step targets (``"first_step"``) or ``(B, 1 + J)`` window
+        and step targets (``"each_step"``), for
         :meth:`_split_targets`. Every bootstrap is the target value network.
 
         :param windows: the sampled windows
         :param advantage_rates: ``(B, L)`` advantage rates ``q`` of the windows' steps
         """
         assert self.dt is not None
-        first_steps = self.first_step_length() if self.advantage_gradient == "first_step" else 0
-        # a window no longer than the first step is its own first step: the "window_start" target
-        split_first_step = 0 < first_steps < windows.mask.shape[1]
+        estimator = self._window_estimator(windows.mask.shape[1])
+        first_steps = self.first_step_length()
+        batch = len(windows.mask)
         states = [windows.next_observations]
-        if split_first_step:
+        if estimator == "first_step":
             states.append(windows.observations[:, first_steps])
+        elif estimator == "each_step":  # every step's start, step by step
+            states.append(windows.observations[:, ::first_steps].transpose(0, 1).flatten(0, 1))
         with th.no_grad():  # one pass of the target network over every state it bootstraps from
-            values = self.value_target(th.cat(states)).split(len(windows.mask))
-        bootstrap_values = values[0]
+            values = self.value_target(th.cat(states))
+        bootstrap_values = values[:batch]
         data = (
             windows.rewards,
-            restrict_advantage_gradient(advantage_rates, self.advantage_gradient),
+            restrict_advantage_gradient(advantage_rates, estimator),
             windows.mask,
             bootstrap_values,
         )
         ends = (windows.terminated, windows.terminal_rewards)
-        if self.advantage_gradient == "tail":
+        if estimator == "tail":
             return tail_martingale_targets(*data, *ends, dt=self.dt, discount_rate=self.discount_rate)
-        if split_first_step:
+        if estimator == "first_step":
             return first_step_martingale_targets(
-                *data, values[1], *ends, dt=self.dt, discount_rate=self.discount_rate, first_step_length=first_steps
+                *data, values[batch:], *ends, dt=self.dt, discount_rate=self.discount_rate, first_step_length=first_steps
+            )
+        if estimator == "each_step":
+            step_start_values = values[batch:].reshape(-1, batch).transpose(0, 1)
+            return each_step_martingale_targets(
+                *data, step_start_values, *ends, dt=self.dt, discount_rate=self.discount_rate, step_length=first_steps
             )
         return windowed_martingale_target(*data, *ends, dt=self.dt, discount_rate=self.discount_rate)
+
+    def _window_estimator(self, window_length: int) -> str:
+        """
+        ``advantage_gradient`` for windows of ``window_length`` steps: ``"first_step"`` and ``"each_step"`` fit a
+        window no longer than their step (:meth:`first_step_length`) to its whole residual, as ``"window_start"``.
+        """
+        if self.advantage_gradient in STEPPED_ADVANTAGE_GRADIENTS and window_length <= self.first_step_length():
+            return "window_start"
+        return self.advantage_gradient
 
     def _split_targets(self, windows: WindowSamples, targets: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
         """
@@ -517,7 +539,9 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
         the later tail sub-windows' part of the estimator, ``mean_batch sum_{1 <= l < n} (V'(x_{k+l}) - G_l)^2``
         with ``G_l`` of :func:`~sb3_ct.common.martingale.tail_martingale_targets`; for ``"first_step"``
         ``mean_batch (V'(x_k) - G_1)^2`` with ``G_1`` of
-        :func:`~sb3_ct.common.martingale.first_step_martingale_targets`. ``V'`` is the target value
+        :func:`~sb3_ct.common.martingale.first_step_martingale_targets`; for ``"each_step"``
+        ``mean_batch sum_j (V'(x_{k+jm}) - G_j)^2`` over the window's valid steps, with ``G_j`` of
+        :func:`~sb3_ct.common.martingale.each_step_martingale_targets`. ``V'`` is the target value
         network (no gradient), the same network as the bootstraps.
 
         The baseline at the later states is the target network, the same network as the bootstrap: with the
@@ -530,7 +554,7 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
         :param windows: the sampled windows
         :param targets: the targets of :meth:`_window_targets`
         :return: ``(B,)`` targets of ``V(x_k)`` and the advantage's extra loss (0 for ``"window_start"`` and
-            ``"window"`` and for windows no longer than ``"first_step"``'s first step)
+            ``"window"`` and for windows no longer than ``"first_step"``'s or ``"each_step"``'s step)
         """
         batch, length = windows.mask.shape
         if targets.ndim == 1:
@@ -541,6 +565,12 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
             with th.no_grad():
                 start_values = self._tail_baseline(windows.observations[:, 0])
             return targets[:, 0], ((start_values - targets[:, 1]) ** 2).mean()
+        if self.advantage_gradient == "each_step":
+            step_starts = windows.observations[:, :: self.first_step_length()]
+            with th.no_grad():
+                start_values = self._tail_baseline(step_starts.flatten(0, 1)).reshape(step_starts.shape[:2])
+            residuals = (start_values - targets[:, 1:]) * windows.mask[:, :: self.first_step_length()]
+            return targets[:, 0], (residuals**2).sum(dim=1).mean()
         later_states = windows.observations[:, 1:].reshape(batch * (length - 1), *windows.observations.shape[2:])
         with th.no_grad():
             later_values = self._tail_baseline(later_states).reshape(batch, length - 1)

@@ -118,10 +118,13 @@ class CTDDPG(ContinuousTimeAlgorithm):
         test function against its first step's own residual, the value network against the whole window's:
         unbiased, with the advantage's gradient noise of a one-step window; on a general LQ problem closer to the
         optimum at ``h = 1e-2`` and divergent at ``h = 1e-3``, see docs/ctddpg.md; with ``first_step_time``
-        a first step of fixed duration; on Pendulum it fails at ``h <= 0.01``)
-    :param first_step_time: with ``"first_step"``, the duration in seconds of the first step whose residual the
-        advantage is fitted to: the window's first ``round(first_step_time / h)`` steps (at least one), so that
-        the advantage's test function sees the same stretch of noise at any ``h``; windows no longer than it
+        a first step of fixed duration; on Pendulum it fails at ``h <= 0.01``) or ``"each_step"`` (the same for
+        every step of the window: each step's test function against its own step's residual, ``n / m`` of them
+        per window of ``n`` steps, see docs/ctddpg.md)
+    :param first_step_time: with ``"first_step"`` (or ``"each_step"``), the duration in seconds of the first step
+        (of every step) whose residual the advantage is fitted to: the window's first ``round(first_step_time / h)``
+        steps (at least one), so that the advantage's test function sees the same stretch of noise at any ``h``;
+        windows no longer than it
         are fitted as with ``"window_start"``. ``None`` (default): one step of ``h``. ``sb3_ct/LQ-v0``'s entry
         in ``zoo_configs/`` uses 0.01 (docs/results.md#first-step-of-fixed-duration)
     :param later_step_samples: with ``"window_start"``, how many of a window's later steps (after its start)
@@ -271,7 +274,7 @@ class CTDDPG(ContinuousTimeAlgorithm):
                 f"the batch's median; 0.1 caps a window's weight at 11 times the median window's), got "
                 f"{residual_variance_floor!r}."
             )
-        if self.residual_weighting and advantage_gradient in ("tail", "first_step"):
+        if self.residual_weighting and advantage_gradient in ("tail", "first_step", "each_step"):
             raise ValueError(
                 f"residual_weighting=True weights one residual per window, and advantage_gradient={advantage_gradient!r} "
                 "fits the advantage to a second residual: use 'window_start' (or 'window') with it, or "
@@ -333,7 +336,7 @@ class CTDDPG(ContinuousTimeAlgorithm):
         :param start_policy_actions: ``mu_phi`` at the window starts, already computed for the actor step
         """
         batch, length = windows.mask.shape
-        if self.advantage_gradient in ("window_start", "first_step") and length > 1:
+        if self._window_estimator(length) in ("window_start", "first_step") and length > 1:
             start_rates = self._recentred_advantage_rates(
                 windows.observations[:, 0], windows.actions[:, 0], start_policy_actions.detach()
             )
@@ -414,12 +417,13 @@ class CTDDPG(ContinuousTimeAlgorithm):
         """
         Target of ``V(x_k)`` in the martingale loss (Algorithm 1), differentiable in ``psi``; with
         ``advantage_gradient="tail"``, the targets ``G_l`` of every tail sub-window, with ``"first_step"`` the
-        window's target and its first step's (:func:`~sb3_ct.common.martingale.first_step_martingale_targets`).
+        window's target and its first step's (:func:`~sb3_ct.common.martingale.first_step_martingale_targets`), with
+        ``"each_step"`` the window's and every step's (:func:`~sb3_ct.common.martingale.each_step_martingale_targets`).
 
         :param windows: the sampled windows
         :param start_policy_actions: ``mu_phi`` at the window starts
-        :return: ``(B,)`` targets, or ``(B, L)`` tail / ``(B, 2)`` first-step targets whose column 0 is the
-            window's target
+        :return: ``(B,)`` targets, or ``(B, L)`` tail / ``(B, 2)`` first-step / ``(B, 1 + J)`` step targets whose
+            column 0 is the window's target
         """
         return self._window_targets(windows, self._advantage_rates(windows, start_policy_actions))
 

@@ -49,9 +49,10 @@ class CTSPG(ContinuousTimeAlgorithm):
 
     Parameters shared with :class:`~sb3_ct.ctddpg.CTDDPG` are documented there; in addition:
 
-    :param advantage_gradient: ``"window_start"`` (default), ``"window"``, ``"tail"`` or ``"first_step"``, as
+    :param advantage_gradient: ``"window_start"`` (default), ``"window"``, ``"tail"``, ``"first_step"`` or
+        ``"each_step"``, as CT-DDPG's
+    :param first_step_time: the duration in seconds of ``"first_step"``'s first step (``"each_step"``'s steps), as
         CT-DDPG's
-    :param first_step_time: the duration in seconds of ``"first_step"``'s first step, as CT-DDPG's
     :param critic_warmup_steps: gradient steps of the critic alone before the policy's first step
         (default 0 here: the entropy term keeps the Gaussian policy from saturating; see CT-DDPG's)
     :param policy_delay: the policy is updated once every ``policy_delay`` critic updates
@@ -163,7 +164,8 @@ class CTSPG(ContinuousTimeAlgorithm):
     def martingale_target(self, windows: WindowSamples) -> th.Tensor:
         """
         Target of ``V(x_k)`` in the martingale loss, with ``q_psi`` of the taken actions (differentiable);
-        ``(B, L)`` tail targets with ``advantage_gradient="tail"`` and ``(B, 2)`` with ``"first_step"``, as CT-DDPG's.
+        ``(B, L)`` tail targets with ``advantage_gradient="tail"``, ``(B, 2)`` with ``"first_step"`` and
+        ``(B, 1 + J)`` with ``"each_step"``, as CT-DDPG's.
         """
         assert self.dt is not None
         batch, length = windows.mask.shape
