@@ -217,6 +217,9 @@ VARIANTS: dict[str, tuple[type, str, dict[str, Any]]] = {
     # functions per window of n steps at h = 1e-2; at h = 1e-3 every window (2-10 steps) is one step of 0.01 s,
     # so the entry's "window_start" there bit for bit
     "ctddpg_each_step_0.01s": (CTDDPG, "ctddpg", dict(advantage_gradient="each_step", first_step_time=0.01)),
+    # the entry (first step of 0.01 s) with twice the exploration: the first step's test function learns the
+    # action slope from one exploratory action, whose information on it grows with the noise's variance
+    "ctddpg_first_step_exploration_0.2": (CTDDPG, "ctddpg", dict(exploration_std=0.2)),
     "dau": (DAU, "dau", {}),
     "dau_quadratic": (DAU, "dau", dict(policy_kwargs=dict(QUADRATIC_ADVANTAGE))),
     "dau_relu": (DAU, "dau", dict(RELU_ENTRY)),
