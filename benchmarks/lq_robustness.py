@@ -35,6 +35,7 @@ import torch as th
 import yaml
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.noise import ActionNoise, VectorizedActionNoise
 from torch import nn
 
 from sb3_ct import CTDDPG, CTSPG, DAU
@@ -67,6 +68,31 @@ class OnlineTailBaseline(CTDDPG):
 
 # the LQ entries' networks with the advantage_form="quadratic" head
 QUADRATIC_ADVANTAGE: dict[str, Any] = dict(net_arch=[32, 32], activation_fn=nn.SiLU, advantage_form="quadratic")
+
+
+class HeldNormalNoise(VectorizedActionNoise):
+    """
+    Gaussian exploration held for ``hold_steps`` steps: one draw per env every ``hold_steps`` vector steps, the same
+    in between (a prototype of exploration in physical time, ``hold_steps = round(hold_time / h)``). With one step
+    it draws the numbers of the package's i.i.d. noise in the same order. Vectorized itself (SB3 would wrap it
+    otherwise).
+    """
+
+    def __init__(self, std: float, n_envs: int, action_dim: int, hold_steps: int):
+        ActionNoise.__init__(self)  # not the per-env copies of VectorizedActionNoise
+        self.n_envs = n_envs
+        self.std, self.shape, self.hold_steps = std, (n_envs, action_dim), hold_steps
+        self.calls = 0
+        self.draw = np.zeros(self.shape, dtype=np.float32)
+
+    def __call__(self) -> np.ndarray:
+        if self.calls % self.hold_steps == 0:
+            self.draw = (0.0 + self.std * np.random.standard_normal(self.shape)).astype(np.float32)
+        self.calls += 1
+        return self.draw
+
+    def reset(self, indices: Any = None) -> None:
+        """Episodes of the LQ problems end together at ``T``; the hold runs on across them."""
 
 
 def linear_decay(progress_remaining: float) -> float:
@@ -220,6 +246,9 @@ VARIANTS: dict[str, tuple[type, str, dict[str, Any]]] = {
     # the entry (first step of 0.01 s) with twice the exploration: the first step's test function learns the
     # action slope from one exploratory action, whose information on it grows with the noise's variance
     "ctddpg_first_step_exploration_0.2": (CTDDPG, "ctddpg", dict(exploration_std=0.2)),
+    # the same, each draw held for 0.01 s (one step at h = 1e-2, this variant's runs there are the one above's; at
+    # h = 1e-3 ten steps): at h = 1e-3 a window's actions share their offset, as one step's action does at 1e-2
+    "ctddpg_first_step_exploration_0.2_held_0.01s": (CTDDPG, "ctddpg", dict(exploration_std=0.2, exploration_hold_time=0.01)),
     "dau": (DAU, "dau", {}),
     "dau_quadratic": (DAU, "dau", dict(policy_kwargs=dict(QUADRATIC_ADVANTAGE))),
     "dau_relu": (DAU, "dau", dict(RELU_ENTRY)),
@@ -434,7 +463,10 @@ def run(
     variant_env_kwargs = hyperparams.pop("env_kwargs", {})
     env_kwargs = dict(h=h, **({} if problem_name == "model_agnostic" else coefficients), **variant_env_kwargs)
     env = make_vec_env(env_id, n_envs=n_envs, seed=seed, env_kwargs=env_kwargs)
+    hold_time = hyperparams.pop("exploration_hold_time", None)
     model = algorithm(policy, env, seed=seed, **hyperparams)
+    if hold_time is not None:
+        model.action_noise = HeldNormalNoise(hyperparams["exploration_std"], n_envs, 1, max(1, round(hold_time / h)))
     problem = env.get_attr("problem")[0]
     time_features = env.get_attr("time_feature_kind")[0]
     trajectory = (
