@@ -183,6 +183,12 @@ def fixed_point(features: th.Tensor, values: th.Tensor, h: float, advantage_grad
     return th.linalg.solve(jacobian, -offset).numpy()
 
 
+def fixed_points_over_data_sets(*advantage_gradients: str) -> list[np.ndarray]:
+    """Each estimator's ``(4, 3)`` fixed points on the same 4 data sets of 50k windows (``h = 0.01``, ``L = 10``)."""
+    data_sets = [model_aware_windows(50_000, 0.01, window_length=10, exploration=2.0, seed=seed) for seed in range(4)]
+    return [np.array([fixed_point(*data, 0.01, estimator) for data in data_sets]) for estimator in advantage_gradients]
+
+
 def test_tail_estimator_is_unbiased_where_the_full_window_gradient_is_not():
     # The diffusion D a depends on the action, so the later steps' test functions of "window" correlate
     # with the increments before them. Seen (seed 0, 400k windows): window p = (2.14, -0.00, 0.08),
@@ -200,18 +206,11 @@ def test_first_step_estimator_is_unbiased_and_learns_the_action_slope_with_less_
     # ten. Seen (h = 0.01, L = 10, exploration 2, 6 data sets of 50k windows): slope p1 sd 0.104 (window_start) ->
     # 0.026 (first_step); the curvature p0 sd 0.37 -> 0.55 (window_start also identifies it through the later
     # steps' rates, whose u^2 share the exploration's mean); means 0.98 / 1.26 of the true 1.
-    h = 0.01
-    estimates: dict[str, list[np.ndarray]] = {"window_start": [], "first_step": []}
-    for seed in range(4):
-        features, values = model_aware_windows(50_000, h, window_length=10, exploration=2.0, seed=seed)
-        for advantage_gradient, found in estimates.items():
-            found.append(fixed_point(features, values, h, advantage_gradient))
-    window_start, first_step = (np.array(found) for found in estimates.values())
+    window_start, first_step = fixed_points_over_data_sets("window_start", "first_step")
     assert first_step[:, 1].std() < 0.5 * window_start[:, 1].std()
     assert np.all(np.abs(first_step[:, 1:]) < 0.08)
     # unbiased where the full window's gradient is not (its p0 is 2.1 on these data, the previous test)
-    features, values = model_aware_windows(400_000, h, window_length=10, exploration=2.0, seed=0)
-    pooled = fixed_point(features, values, h, "first_step")
+    pooled = fixed_point(*model_aware_windows(400_000, 0.01, window_length=10, exploration=2.0, seed=0), 0.01, "first_step")
     assert abs(pooled[0] - 1.0) < 0.6 and np.all(np.abs(pooled[1:]) < 0.05)
 
 
@@ -219,16 +218,9 @@ def test_each_step_estimator_is_unbiased_and_uses_every_step_of_the_window():
     # Every step's test function against its own step's residual: ten per window of ten steps where "first_step"
     # has one. Seen (the data sets of the previous test): slope p1 sd 0.026 (first_step) -> 0.014 (each_step),
     # curvature p0 sd 0.53 -> 0.27, means 1.05 / 0.91 of the true 1; pooled 400k windows p = (0.88, 0.00, -0.01).
-    h = 0.01
-    estimates: dict[str, list[np.ndarray]] = {"first_step": [], "each_step": []}
-    for seed in range(4):
-        features, values = model_aware_windows(50_000, h, window_length=10, exploration=2.0, seed=seed)
-        for advantage_gradient, found in estimates.items():
-            found.append(fixed_point(features, values, h, advantage_gradient))
-    first_step, each_step = (np.array(found) for found in estimates.values())
+    first_step, each_step = fixed_points_over_data_sets("first_step", "each_step")
     assert each_step[:, 1].std() < 0.75 * first_step[:, 1].std()
     assert each_step[:, 0].std() < 0.75 * first_step[:, 0].std()
     assert np.all(np.abs(each_step[:, 1:]) < 0.05)
-    features, values = model_aware_windows(400_000, h, window_length=10, exploration=2.0, seed=0)
-    pooled = fixed_point(features, values, h, "each_step")
+    pooled = fixed_point(*model_aware_windows(400_000, 0.01, window_length=10, exploration=2.0, seed=0), 0.01, "each_step")
     assert abs(pooled[0] - 1.0) < 0.3 and np.all(np.abs(pooled[1:]) < 0.05)
