@@ -467,7 +467,7 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
         return steps_after_warmup > 0 and steps_after_warmup % self.policy_delay == 0
 
     def _advantage_loss_key(self) -> str | None:
-        """The log key (under ``train/``) of the advantage's loss beyond ``L_M``: the later tails' or the first step's."""
+        """The log key (under ``train/``) of the advantage's loss beyond ``L_M``: the tails', the first step's, the steps'."""
         return {"tail": "tail_loss", "first_step": "first_step_loss", "each_step": "each_step_loss"}.get(
             self.advantage_gradient
         )

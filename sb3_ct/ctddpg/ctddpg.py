@@ -124,9 +124,8 @@ class CTDDPG(ContinuousTimeAlgorithm):
     :param first_step_time: with ``"first_step"`` (or ``"each_step"``), the duration in seconds of the first step
         (of every step) whose residual the advantage is fitted to: the window's first ``round(first_step_time / h)``
         steps (at least one), so that the advantage's test function sees the same stretch of noise at any ``h``;
-        windows no longer than it
-        are fitted as with ``"window_start"``. ``None`` (default): one step of ``h``. ``sb3_ct/LQ-v0``'s entry
-        in ``zoo_configs/`` uses 0.01 (docs/results.md#first-step-of-fixed-duration)
+        windows no longer than it are fitted as with ``"window_start"``. ``None`` (default): one step of ``h``.
+        ``sb3_ct/LQ-v0``'s entry in ``zoo_configs/`` uses 0.01 (docs/results.md#first-step-of-fixed-duration)
     :param later_step_samples: with ``"window_start"``, how many of a window's later steps (after its start)
         have their advantage rate evaluated for the target, ``None`` (default) for every step. The steps are
         drawn uniformly without replacement for each window and weighted ``(n - 1) / m``, so that the target
