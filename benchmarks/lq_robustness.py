@@ -249,7 +249,7 @@ VARIANTS: dict[str, tuple[type, str, dict[str, Any]]] = {
     # the same, each draw held for 0.01 s (one step at h = 1e-2, this variant's runs there are the one above's; at
     # h = 1e-3 ten steps): at h = 1e-3 a window's actions share their offset, as one step's action does at 1e-2
     "ctddpg_first_step_exploration_0.2_held_0.01s": (CTDDPG, "ctddpg", dict(exploration_std=0.2, exploration_hold_time=0.01)),
-    # the entry's noise (0.1), held for 0.01 s: the entry bit for bit at h = 1e-2
+    # the entry's noise (0.1), held for 0.01 s: at h = 1e-2 the entry's draws
     "ctddpg_exploration_held_0.01s": (CTDDPG, "ctddpg", dict(exploration_std=0.1, exploration_hold_time=0.01)),
     "dau": (DAU, "dau", {}),
     "dau_quadratic": (DAU, "dau", dict(policy_kwargs=dict(QUADRATIC_ADVANTAGE))),
