@@ -35,11 +35,13 @@ import torch as th
 import yaml
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.env_util import make_vec_env
-from stable_baselines3.common.noise import ActionNoise, VectorizedActionNoise
+from stable_baselines3.common.noise import NormalActionNoise
 from torch import nn
 
 from sb3_ct import CTDDPG, CTSPG, DAU
 from sb3_ct.common.evaluation import evaluate_integral_return
+from sb3_ct.common.noise import VectorizedNormalActionNoise
+from sb3_ct.common.off_policy import steps_of_duration
 from sb3_ct.envs import LQVecEnv
 from sb3_ct.envs.lq import MODEL_AGNOSTIC, LQProblem
 from sb3_ct.envs.wrappers import TimeFeatureKind
@@ -70,24 +72,25 @@ class OnlineTailBaseline(CTDDPG):
 QUADRATIC_ADVANTAGE: dict[str, Any] = dict(net_arch=[32, 32], activation_fn=nn.SiLU, advantage_form="quadratic")
 
 
-class HeldNormalNoise(VectorizedActionNoise):
+class HeldNormalNoise(VectorizedNormalActionNoise):
     """
-    Gaussian exploration held for ``hold_steps`` steps: one draw per env every ``hold_steps`` vector steps, the same
-    in between (a prototype of exploration in physical time, ``hold_steps = round(hold_time / h)``). With one step
-    it draws the numbers of the package's i.i.d. noise in the same order. Vectorized itself (SB3 would wrap it
-    otherwise).
+    The package's vectorized Gaussian exploration, each draw held for ``hold_steps`` vector steps (a prototype of
+    exploration in physical time, ``hold_steps = round(hold_time / h)``); with one step it is that noise.
+
+    :param base_noise: the per-env Gaussian noise
+    :param n_envs: number of parallel environments
+    :param hold_steps: vector steps each draw is held for
     """
 
-    def __init__(self, std: float, n_envs: int, action_dim: int, hold_steps: int):
-        ActionNoise.__init__(self)  # not the per-env copies of VectorizedActionNoise
-        self.n_envs = n_envs
-        self.std, self.shape, self.hold_steps = std, (n_envs, action_dim), hold_steps
+    def __init__(self, base_noise: NormalActionNoise, n_envs: int, hold_steps: int):
+        super().__init__(base_noise, n_envs)
+        self.hold_steps = hold_steps
         self.calls = 0
-        self.draw = np.zeros(self.shape, dtype=np.float32)
+        self.draw = np.zeros(0)
 
     def __call__(self) -> np.ndarray:
         if self.calls % self.hold_steps == 0:
-            self.draw = (0.0 + self.std * np.random.standard_normal(self.shape)).astype(np.float32)
+            self.draw = super().__call__()
         self.calls += 1
         return self.draw
 
@@ -468,7 +471,8 @@ def run(
     hold_time = hyperparams.pop("exploration_hold_time", None)
     model = algorithm(policy, env, seed=seed, **hyperparams)
     if hold_time is not None:
-        model.action_noise = HeldNormalNoise(hyperparams["exploration_std"], n_envs, 1, max(1, round(hold_time / h)))
+        assert isinstance(model.action_noise, NormalActionNoise)  # the package's "default" noise
+        model.action_noise = HeldNormalNoise(model.action_noise, n_envs, steps_of_duration(hold_time, h))
     problem = env.get_attr("problem")[0]
     time_features = env.get_attr("time_feature_kind")[0]
     trajectory = (
