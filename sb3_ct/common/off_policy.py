@@ -566,10 +566,11 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
                 start_values = self._tail_baseline(windows.observations[:, 0])
             return targets[:, 0], ((start_values - targets[:, 1]) ** 2).mean()
         if self.advantage_gradient == "each_step":
-            step_starts = windows.observations[:, :: self.first_step_length()]
+            step_length = self.first_step_length()
+            step_starts = windows.observations[:, ::step_length]
             with th.no_grad():
                 start_values = self._tail_baseline(step_starts.flatten(0, 1)).reshape(step_starts.shape[:2])
-            residuals = (start_values - targets[:, 1:]) * windows.mask[:, :: self.first_step_length()]
+            residuals = (start_values - targets[:, 1:]) * windows.mask[:, ::step_length]
             return targets[:, 0], (residuals**2).sum(dim=1).mean()
         later_states = windows.observations[:, 1:].reshape(batch * (length - 1), *windows.observations.shape[2:])
         with th.no_grad():
