@@ -252,6 +252,18 @@ VARIANTS: dict[str, tuple[type, str, dict[str, Any]]] = {
     # the same, each draw held for 0.01 s (one step at h = 1e-2, this variant's runs there are the one above's; at
     # h = 1e-3 ten steps): at h = 1e-3 a window's actions share their offset, as one step's action does at 1e-2
     "ctddpg_first_step_exploration_0.2_held_0.01s": (CTDDPG, "ctddpg", dict(exploration_std=0.2, exploration_hold_time=0.01)),
+    # the entry with the noise's variance in proportion to h (0.2 at h = 1e-2 is 0.063 at 1e-3): whether the
+    # narrower noise helps "window_start" at h = 1e-3 as the wider one helped "first_step" at 1e-2
+    "ctddpg_first_step_exploration_0.063": (CTDDPG, "ctddpg", dict(exploration_std=0.063)),
+    # the one-step first step (first_step_time of one step at every h, as "ctddpg_first_step" before the entry had
+    # its 0.01 s), with sqrt(10) times the entry's noise: the one-step residual's information on the action slope
+    # per window grows like h sigma^2, so at h = 1e-3 this noise gives it what 0.1 gives at h = 1e-2. Is the
+    # divergence of the one-step first step at h = 1e-3 that information's lack?
+    "ctddpg_one_step_exploration_0.316": (
+        CTDDPG,
+        "ctddpg",
+        dict(advantage_gradient="first_step", first_step_time=None, exploration_std=0.316),
+    ),
     # the entry's noise (0.1), held for 0.01 s: at h = 1e-2 the entry's draws
     "ctddpg_exploration_held_0.01s": (CTDDPG, "ctddpg", dict(exploration_std=0.1, exploration_hold_time=0.01)),
     "dau": (DAU, "dau", {}),
