@@ -264,6 +264,14 @@ VARIANTS: dict[str, tuple[type, str, dict[str, Any]]] = {
         "ctddpg",
         dict(advantage_gradient="first_step", first_step_time=None, exploration_std=0.316),
     ),
+    # the same with the test function centred on the exploration noise: with it the one-step first step ended with
+    # the advantage 14-21x as concave in the action as the truth at h = 1e-3 (general_2 seeds 0 / 1), the leak of the
+    # one-step residual's state-only part that the centring takes out
+    "ctddpg_one_step_exploration_0.316_centred": (
+        CTDDPG,
+        "ctddpg",
+        dict(advantage_gradient="first_step", first_step_time=None, exploration_std=0.316, centred_test_function=True),
+    ),
     # the entry's noise (0.1), held for 0.01 s: at h = 1e-2 the entry's draws
     "ctddpg_exploration_held_0.01s": (CTDDPG, "ctddpg", dict(exploration_std=0.1, exploration_hold_time=0.01)),
     "dau": (DAU, "dau", {}),
