@@ -272,6 +272,19 @@ VARIANTS: dict[str, tuple[type, str, dict[str, Any]]] = {
         "ctddpg",
         dict(advantage_gradient="first_step", first_step_time=None, exploration_std=0.316, centred_test_function=True),
     ),
+    # the same with the package's white-noise exploration: std 0.01 / sqrt(h), the entry's 0.1 at h = 1e-2 (so there
+    # the entry with the centred test function), 0.316 at h = 1e-3
+    "ctddpg_white_centred": (
+        CTDDPG,
+        "ctddpg",
+        dict(
+            advantage_gradient="first_step",
+            first_step_time=None,
+            centred_test_function=True,
+            action_noise="white",
+            exploration_intensity=0.01,
+        ),
+    ),
     # the entry's noise (0.1), held for 0.01 s: at h = 1e-2 the entry's draws
     "ctddpg_exploration_held_0.01s": (CTDDPG, "ctddpg", dict(exploration_std=0.1, exploration_hold_time=0.01)),
     "dau": (DAU, "dau", {}),

@@ -150,3 +150,32 @@ def test_ctddpg_ou_exploration_is_in_physical_time(tiny_kwargs):
         CTDDPG("MlpPolicy", env, action_noise="gaussian", **tiny_kwargs)
     with pytest.raises(ValueError, match="exploration_std"):
         CTDDPG("MlpPolicy", env, exploration_std=-1.0, **tiny_kwargs)
+
+
+def test_white_noise_exploration_follows_the_step_size(tiny_kwargs, tmp_path):
+    from sb3_ct import CTDDPG, DAU
+
+    env = make_vec_env("sb3_ct/Pendulum-v1", n_envs=2, env_kwargs=dict(h=0.01))
+    model = CTDDPG("MlpPolicy", env, action_noise="white", exploration_intensity=0.02, **tiny_kwargs)
+    # std intensity / sqrt(h): the integral of the perturbation over a second has std 0.02 at any h
+    assert isinstance(model.action_noise, NormalActionNoise) and np.allclose(model.action_noise._sigma, 0.2)
+    model.learn(100)  # the noise is vectorized over the 2 envs
+    draws = np.array([model.action_noise() for _ in range(20_000)])
+    assert draws.shape == (20_000, 2, 1) and draws.std() == pytest.approx(0.2, rel=0.03)
+    model.replay_buffer.reset()
+    model.set_env(make_vec_env("sb3_ct/Pendulum-v1", n_envs=2, env_kwargs=dict(h=0.001)))
+    draws = np.array([model.action_noise() for _ in range(20_000)])
+    assert draws.std() == pytest.approx(0.2 * math.sqrt(10), rel=0.03)
+    # a saved model keeps its intensity, and the std follows the env it is loaded with
+    model.save(tmp_path / "white")
+    loaded = CTDDPG.load(tmp_path / "white", env=make_vec_env("sb3_ct/Pendulum-v1", n_envs=2, env_kwargs=dict(h=0.04)))
+    assert loaded.exploration_intensity == 0.02
+    assert np.array([loaded.action_noise() for _ in range(20_000)]).std() == pytest.approx(0.1, rel=0.03)
+    default = DAU("MlpPolicy", env, action_noise="white", **tiny_kwargs).action_noise
+    assert np.allclose(default._sigma, 0.1)  # 0.01 per square root of a second at h = 0.01
+    with pytest.raises(ValueError, match="needs action_noise='white'"):
+        CTDDPG("MlpPolicy", env, exploration_intensity=0.01, **tiny_kwargs)
+    with pytest.raises(ValueError, match="not exploration_std as well"):
+        CTDDPG("MlpPolicy", env, action_noise="white", exploration_intensity=0.01, exploration_std=0.1, **tiny_kwargs)
+    with pytest.raises(ValueError, match="exploration_intensity must be a number > 0"):
+        CTDDPG("MlpPolicy", env, action_noise="white", exploration_intensity=0.0, **tiny_kwargs)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any, ClassVar, TypeVar
 
 import numpy as np
@@ -32,6 +33,8 @@ from sb3_ct.ctddpg.policies import AdvantageValueCritic, CTDDPGPolicy, MlpPolicy
 SelfCTDDPG = TypeVar("SelfCTDDPG", bound="CTDDPG")
 
 DEFAULT_EXPLORATION_STD = 0.1
+# white-noise exploration: per-step draws of std intensity / sqrt(h); 0.01 is the default noise's 0.1 at h = 0.01
+DEFAULT_EXPLORATION_INTENSITY = 0.01
 # Ornstein-Uhlenbeck exploration in physical time, DAU's original (Tallec, Blier, Ollivier 2019):
 # d eps = -theta eps dt + sigma dW, stepped with dt = h, so its correlation time 1/theta does not depend on h
 OU_THETA = 7.5
@@ -82,11 +85,19 @@ class CTDDPG(ContinuousTimeAlgorithm):
     :param action_noise: exploration noise added to the scaled action: ``"default"`` for the paper's
         i.i.d. Gaussian noise (standard deviation 0.1), ``"ou"`` for an Ornstein-Uhlenbeck process in
         physical time (``theta = 7.5`` per second, ``sigma = 1.5``, stepped with ``dt = h``: DAU's original),
+        ``"white"`` for i.i.d. Gaussian noise of standard deviation ``exploration_intensity / sqrt(h)`` (the
+        discretization of a white noise: the perturbation's integral over ``t`` seconds has standard deviation
+        ``exploration_intensity sqrt(t)`` at any ``h``, where a fixed standard deviation fades as ``h -> 0``),
         ``None`` for none, or any SB3 ``ActionNoise``. i.i.d. noise moves the state by about
-        ``sqrt(L) h std`` over a window of ``L`` steps, the Ornstein-Uhlenbeck process by about ``L h std``
+        ``sqrt(L) h std`` over a window of ``L`` steps, the Ornstein-Uhlenbeck process by about ``L h std``.
+        A one-step residual's information on the advantage's action slope grows like ``h std^2``: with
+        ``"white"`` it is the same at every ``h`` (docs/results.md#white-noise-exploration)
     :param exploration_std: standard deviation of the ``"default"`` Gaussian noise, or the stationary standard
         deviation ``sigma / sqrt(2 theta)`` of the ``"ou"`` process (``sigma`` then follows from it); ``None``
         for 0.1 and 1.5 / sqrt(15) = 0.39 respectively
+    :param exploration_intensity: with ``action_noise="white"``, the white noise's intensity in scaled-action
+        units per square root of a second; ``None`` for 0.01 (a standard deviation of 0.1 at ``h = 0.01``, 0.32
+        at ``h = 1e-3``)
     :param residual_weighting: weight each window's squared martingale residual by the inverse of its variance
         given the window's start state and action, learned alongside by a residual-variance network
         (``policy.residual_variance``, the Gaussian likelihood of the residuals): a weighted least-squares fit with
@@ -205,6 +216,7 @@ class CTDDPG(ContinuousTimeAlgorithm):
         pre_tanh_penalty: float = DEFAULT_PRE_TANH_PENALTY,
         horizon_bootstrap: str = "value",
         exploration_std: float | None = None,
+        exploration_intensity: float | None = None,
         residual_weighting: bool = False,
         residual_variance_floor: float = DEFAULT_RESIDUAL_VARIANCE_FLOOR,
         dt: float | None = None,
@@ -254,6 +266,7 @@ class CTDDPG(ContinuousTimeAlgorithm):
         if not (exploration_std is None or (isinstance(exploration_std, (int, float)) and exploration_std > 0)):
             raise ValueError(f"exploration_std must be a number > 0, or None for the default, got {exploration_std!r}.")
         self.exploration_std = exploration_std
+        self.exploration_intensity = self._check_exploration_intensity(exploration_intensity, action_noise)
         self.later_step_samples = self._check_later_step_samples(later_step_samples, advantage_gradient)
         self.action_noise = self._make_action_noise(action_noise)
         self.centred_test_function = bool(centred_test_function)
@@ -265,6 +278,26 @@ class CTDDPG(ContinuousTimeAlgorithm):
             self.policy_kwargs = {**self.policy_kwargs, "residual_variance": True}
         if _init_setup_model:
             self._setup_model()
+
+    def _check_exploration_intensity(self, exploration_intensity: float | None, action_noise: Any) -> float | None:
+        if exploration_intensity is None:
+            return DEFAULT_EXPLORATION_INTENSITY if action_noise == "white" else None
+        if action_noise != "white":
+            raise ValueError(
+                f"exploration_intensity sets the white noise's intensity and needs action_noise='white', got "
+                f"action_noise={action_noise!r}: pass action_noise='white', or exploration_std for the fixed-std noises."
+            )
+        if not (isinstance(exploration_intensity, (int, float)) and exploration_intensity > 0):
+            raise ValueError(
+                f"exploration_intensity must be a number > 0 (per square root of a second), or None for "
+                f"{DEFAULT_EXPLORATION_INTENSITY}, got {exploration_intensity!r}."
+            )
+        if self.exploration_std is not None:
+            raise ValueError(
+                "action_noise='white' takes its standard deviation from exploration_intensity / sqrt(h): pass "
+                "exploration_intensity alone, not exploration_std as well."
+            )
+        return float(exploration_intensity)
 
     def _check_residual_weighting(self, residual_variance_floor: float, advantage_gradient: str) -> float:
         if not (isinstance(residual_variance_floor, (int, float)) and residual_variance_floor > 0):
@@ -298,10 +331,11 @@ class CTDDPG(ContinuousTimeAlgorithm):
     def _make_action_noise(self, action_noise: ActionNoise | str | None) -> ActionNoise | None:
         if not isinstance(action_noise, str):
             return action_noise
-        if action_noise not in ("default", "ou"):
+        if action_noise not in ("default", "ou", "white"):
             raise ValueError(
                 f"action_noise must be 'default' (i.i.d. Gaussian), 'ou' (Ornstein-Uhlenbeck in physical time), "
-                f"None or an ActionNoise instance, got {action_noise!r}."
+                f"'white' (i.i.d. Gaussian of std exploration_intensity / sqrt(h)), None or an ActionNoise instance, "
+                f"got {action_noise!r}."
             )
         if getattr(self, "action_space", None) is None:
             return None  # loading: the saved noise is restored
@@ -310,17 +344,27 @@ class CTDDPG(ContinuousTimeAlgorithm):
             std = DEFAULT_EXPLORATION_STD if self.exploration_std is None else self.exploration_std
             return NormalActionNoise(0 * ones, std * ones)
         assert self.dt is not None
+        if action_noise == "white":
+            return NormalActionNoise(0 * ones, self._white_noise_std() * ones)
         sigma = OU_SIGMA if self.exploration_std is None else self.exploration_std * np.sqrt(2 * OU_THETA)
         return OrnsteinUhlenbeckActionNoise(mean=0 * ones, sigma=sigma * ones, theta=OU_THETA, dt=self.dt)
 
     def _follow_env_step_size(self) -> None:
         super()._follow_env_step_size()
         assert self.dt is not None
-        # an Ornstein-Uhlenbeck process in physical time steps with the env's h
+        # an Ornstein-Uhlenbeck process in physical time steps with the env's h, a white noise's std follows it
         noise = self.action_noise
-        for process in noise.noises if isinstance(noise, VectorizedActionNoise) else [noise]:
+        processes = [noise.base_noise, *noise.noises] if isinstance(noise, VectorizedActionNoise) else [noise]
+        for process in processes:
             if isinstance(process, OrnsteinUhlenbeckActionNoise):
                 process._dt = self.dt
+            elif isinstance(process, NormalActionNoise) and self.exploration_intensity is not None:
+                process._sigma = np.full_like(process._sigma, self._white_noise_std())
+
+    def _white_noise_std(self) -> float:
+        """``exploration_intensity / sqrt(h)``: the per-step std of ``action_noise="white"`` at the current ``h``."""
+        assert self.exploration_intensity is not None and self.dt is not None
+        return self.exploration_intensity / math.sqrt(self.dt)
 
     def _advantage_rates(self, windows: WindowSamples, start_policy_actions: th.Tensor) -> th.Tensor:
         """

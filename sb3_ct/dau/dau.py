@@ -38,9 +38,10 @@ class DAU(CTDDPG):
     Parameters are CT-DDPG's (see :class:`~sb3_ct.ctddpg.CTDDPG`) without the window options, plus:
 
     :param lr_scaling: ``None`` (default, the paper's baseline) or ``"dt"`` (the original's scaling)
-    :param action_noise: ``"default"`` (Gaussian 0.1, as CT-DDPG), ``"ou"`` (the original's), ``None``
-        or any SB3 ``ActionNoise``
+    :param action_noise: ``"default"`` (Gaussian 0.1, as CT-DDPG), ``"ou"`` (the original's), ``"white"``
+        (Gaussian of std ``exploration_intensity / sqrt(h)``), ``None`` or any SB3 ``ActionNoise``
     :param exploration_std: the noise's standard deviation (see :class:`~sb3_ct.ctddpg.CTDDPG`)
+    :param exploration_intensity: the white noise's intensity (see :class:`~sb3_ct.ctddpg.CTDDPG`)
     """
 
     def __init__(
@@ -67,6 +68,7 @@ class DAU(CTDDPG):
         pre_tanh_penalty: float = DEFAULT_PRE_TANH_PENALTY,
         horizon_bootstrap: str = "value",
         exploration_std: float | None = None,
+        exploration_intensity: float | None = None,
         residual_weighting: bool = False,
         residual_variance_floor: float = DEFAULT_RESIDUAL_VARIANCE_FLOOR,
         dt: float | None = None,
@@ -105,6 +107,7 @@ class DAU(CTDDPG):
             pre_tanh_penalty=pre_tanh_penalty,
             horizon_bootstrap=horizon_bootstrap,
             exploration_std=exploration_std,
+            exploration_intensity=exploration_intensity,
             residual_weighting=residual_weighting,
             residual_variance_floor=residual_variance_floor,
             dt=dt,
