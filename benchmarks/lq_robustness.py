@@ -285,6 +285,14 @@ VARIANTS: dict[str, tuple[type, str, dict[str, Any]]] = {
             exploration_intensity=0.01,
         ),
     ),
+    # twice the intensity, not centred: std 0.2 at h = 1e-2 (there "ctddpg_first_step_exploration_0.2"'s runs), 0.632 at
+    # h = 1e-3, where the one-step residual's state-only part moves the curvature by about c / (h sigma^2), a quarter
+    # of what it does with 0.316
+    "ctddpg_white_0.02": (
+        CTDDPG,
+        "ctddpg",
+        dict(advantage_gradient="first_step", first_step_time=None, action_noise="white", exploration_intensity=0.02),
+    ),
     # the entry's noise (0.1), held for 0.01 s: at h = 1e-2 the entry's draws
     "ctddpg_exploration_held_0.01s": (CTDDPG, "ctddpg", dict(exploration_std=0.1, exploration_hold_time=0.01)),
     "dau": (DAU, "dau", {}),
