@@ -175,7 +175,9 @@ def test_white_noise_exploration_follows_the_step_size(tiny_kwargs, tmp_path):
     assert np.allclose(default._sigma, 0.1)  # 0.01 per square root of a second at h = 0.01
     with pytest.raises(ValueError, match="needs action_noise='white'"):
         CTDDPG("MlpPolicy", env, exploration_intensity=0.01, **tiny_kwargs)
-    with pytest.raises(ValueError, match="not exploration_std as well"):
+    with pytest.raises(ValueError, match="not exploration_std"):
         CTDDPG("MlpPolicy", env, action_noise="white", exploration_intensity=0.01, exploration_std=0.1, **tiny_kwargs)
+    with pytest.raises(ValueError, match="not exploration_std"):  # not silently ignored with the default intensity
+        CTDDPG("MlpPolicy", env, action_noise="white", exploration_std=0.2, **tiny_kwargs)
     with pytest.raises(ValueError, match="exploration_intensity must be a number > 0"):
         CTDDPG("MlpPolicy", env, action_noise="white", exploration_intensity=0.0, **tiny_kwargs)

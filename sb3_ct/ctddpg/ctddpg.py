@@ -280,22 +280,25 @@ class CTDDPG(ContinuousTimeAlgorithm):
             self._setup_model()
 
     def _check_exploration_intensity(self, exploration_intensity: float | None, action_noise: Any) -> float | None:
-        if exploration_intensity is None:
-            return DEFAULT_EXPLORATION_INTENSITY if action_noise == "white" else None
         if action_noise != "white":
+            if exploration_intensity is not None:
+                raise ValueError(
+                    f"exploration_intensity sets the white noise's intensity and needs action_noise='white', got "
+                    f"action_noise={action_noise!r}: pass action_noise='white', or exploration_std for the fixed-std "
+                    "noises."
+                )
+            return None
+        if self.exploration_std is not None:  # it would be ignored
             raise ValueError(
-                f"exploration_intensity sets the white noise's intensity and needs action_noise='white', got "
-                f"action_noise={action_noise!r}: pass action_noise='white', or exploration_std for the fixed-std noises."
+                "action_noise='white' takes its standard deviation from exploration_intensity / sqrt(h): pass "
+                "exploration_intensity (or None for the default), not exploration_std."
             )
+        if exploration_intensity is None:
+            return DEFAULT_EXPLORATION_INTENSITY
         if not (isinstance(exploration_intensity, (int, float)) and exploration_intensity > 0):
             raise ValueError(
                 f"exploration_intensity must be a number > 0 (per square root of a second), or None for "
                 f"{DEFAULT_EXPLORATION_INTENSITY}, got {exploration_intensity!r}."
-            )
-        if self.exploration_std is not None:
-            raise ValueError(
-                "action_noise='white' takes its standard deviation from exploration_intensity / sqrt(h): pass "
-                "exploration_intensity alone, not exploration_std as well."
             )
         return float(exploration_intensity)
 
