@@ -293,6 +293,20 @@ VARIANTS: dict[str, tuple[type, str, dict[str, Any]]] = {
         "ctddpg",
         dict(advantage_gradient="first_step", first_step_time=None, action_noise="white", exploration_intensity=0.02),
     ),
+    # twice the intensity, centred: at h = 1e-2 "ctddpg_first_step_exploration_0.2" (7 of 9 seeds of general_2 within
+    # 0.02, the tightest spread measured there) with the centred test function, at h = 1e-3 the one-step residual
+    # with 0.632, where without the centring the curvature leaked (seed 0: -0.067) and with it 0.316 held
+    "ctddpg_white_0.02_centred": (
+        CTDDPG,
+        "ctddpg",
+        dict(
+            advantage_gradient="first_step",
+            first_step_time=None,
+            centred_test_function=True,
+            action_noise="white",
+            exploration_intensity=0.02,
+        ),
+    ),
     # the entry's noise (0.1), held for 0.01 s: at h = 1e-2 the entry's draws
     "ctddpg_exploration_held_0.01s": (CTDDPG, "ctddpg", dict(exploration_std=0.1, exploration_hold_time=0.01)),
     "dau": (DAU, "dau", {}),
