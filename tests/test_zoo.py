@@ -325,3 +325,28 @@ def test_cli_errors_say_what_to_use_instead(tmp_path):
     result = run("sb3_ct.zoo.train", *args, cwd=tmp_path)
     assert result.returncode != 0 and "'sigm' (did you mean 'sigma'?)" in result.stderr
     assert "forward_reward_weight" in result.stderr  # the task's own keywords are listed
+
+
+def test_command_line_action_noise_replaces_the_entrys_noise_type(tmp_path):
+    # the entry asks for noise_type normal / noise_std 0.1; rl_zoo3 alone would build that over action_noise
+    white = [*FAST[:-2], "action_noise:'white'", "exploration_intensity:0.02", "--eval-freq", "-1"]
+    args = ["--algo", "ctddpg", "--env", ENV, "-n", "60", "-f", "logs", "--env-kwargs", "h:0.001", *white]
+    result = run("sb3_ct.zoo.train", *args, cwd=tmp_path)
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert "action_noise='white' from the command line replaces the entry's noise_type='normal'" in result.stdout
+    run_dir = tmp_path / "logs" / "ctddpg" / "sb3_ct-ModelAgnosticLQ-v0_1"
+    model = CTDDPG.load(run_dir / "sb3_ct-ModelAgnosticLQ-v0.zip")
+    # the white noise's std at h = 1e-3, not the entry's 0.1
+    np.testing.assert_allclose(model.action_noise._sigma, 0.02 / math.sqrt(0.001), rtol=1e-6)
+    saved = dict(yaml.unsafe_load((run_dir / "sb3_ct-ModelAgnosticLQ-v0" / "config.yml").read_text()))
+    assert saved["action_noise"] == "white" and "noise_type" not in saved
+    # both on the command line, or both in an entry: an error that says what to do
+    both = [*FAST[:-2], "action_noise:'white'", "noise_type:'normal'", "--eval-freq", "-1"]
+    result = run("sb3_ct.zoo.train", "--algo", "ctddpg", "--env", ENV, "-n", "60", *both, cwd=tmp_path)
+    assert result.returncode != 0 and "are both set on the command line" in result.stderr
+    assert "noise_type:None" in result.stderr
+    config = tmp_path / "both.yml"
+    entry = {"n_timesteps": 60, "policy": "MlpPolicy", "action_noise": "white", "noise_type": "normal", "noise_std": 0.1}
+    config.write_text(yaml.safe_dump({ENV: entry}))
+    result = run("sb3_ct.zoo.train", "--algo", "ctddpg", "--env", ENV, "-conf", str(config), cwd=tmp_path)
+    assert result.returncode != 0 and f"are both set in the entry of {config}" in result.stderr

@@ -13,6 +13,8 @@ puts it in rl_zoo3's train module). Over rl_zoo3's it
   at the chosen ``h``, where rl_zoo3 knows only ``n_timesteps``;
 - turns an entry's ``gamma`` for SB3's algorithms, which is per step at the task's own ``h``, into the per-step
   ``gamma`` of the ``h`` chosen with ``--env-kwargs h:...``;
+- lets an ``action_noise`` given with ``-params`` replace the entry's ``noise_type`` / ``noise_std`` (rl_zoo3
+  would build the entry's noise over it, silently), and refuses both in one place;
 - refuses, before anything is built, entries with keys the algorithm does not take, config files without an
   entry for the env, and action spaces the package's algorithms cannot use;
 - tunes on a database storage with Optuna's heartbeat, so that the trial of a worker that died is failed
@@ -195,6 +197,7 @@ class ContinuousTimeExperimentManager(ExperimentManager):
                 f"--storage and --study-name without --trial-id: training with the hyperparameters of {self.config}, "
                 f"not a trial's. {best_trial_hint(load_study(self.storage, self.study_name))}"
             )
+        self._resolve_action_noise(hyperparams)
         if "n_seconds" in hyperparams:
             if "n_seconds" in (self.custom_hyperparams or {}):  # -params n_seconds:... replaces the entry's budget
                 hyperparams.pop("n_timesteps", None)
@@ -207,6 +210,31 @@ class ContinuousTimeExperimentManager(ExperimentManager):
             check_hyperparameters(self.algo, hyperparams, str(self.config))
         saved_hyperparams = OrderedDict([(key, hyperparams[key]) for key in sorted(hyperparams.keys())])
         return hyperparams, saved_hyperparams
+
+    def _resolve_action_noise(self, hyperparams: dict[str, Any]) -> None:
+        """
+        ``action_noise`` and ``noise_type`` in one set of hyperparameters: rl_zoo3 builds ``noise_type``'s noise over
+        whatever ``action_noise`` says, so ``-params action_noise:"'white'"`` on an entry with ``noise_type`` would
+        train with the entry's noise, silently. An ``action_noise`` from the command line replaces the entry's
+        ``noise_type`` / ``noise_std`` (said so); both in the entry, or both on the command line, are an error.
+        """
+        if hyperparams.get("action_noise") is None or hyperparams.get("noise_type") is None:
+            return
+        command_line = self.custom_hyperparams or {}
+        if "action_noise" in command_line and "noise_type" not in command_line:
+            print(
+                f"action_noise={hyperparams['action_noise']!r} from the command line replaces the entry's "
+                f"noise_type={hyperparams['noise_type']!r} (noise_std={hyperparams.get('noise_std')!r})"
+            )
+            hyperparams.pop("noise_type")
+            hyperparams.pop("noise_std", None)
+            return
+        where = "on the command line" if "noise_type" in command_line else f"in the entry of {self.config}"
+        raise ValueError(
+            f"action_noise={hyperparams['action_noise']!r} and noise_type={hyperparams['noise_type']!r} are both set "
+            f"{where}, and rl_zoo3 would train with noise_type's noise: keep one of them (-params noise_type:None "
+            "drops the entry's noise_type)."
+        )
 
     def _training_env_kwargs(self, hyperparams: dict[str, Any]) -> dict[str, Any]:
         """The training env's kwargs: the entry's merged with ``--env-kwargs``, or ``--env-kwargs`` alone."""
