@@ -17,7 +17,7 @@ from torch import nn
 
 from sb3_ct import CTDDPG, CTSPG, DAU
 from sb3_ct.envs import ENV_IDS
-from sb3_ct.zoo.experiment_manager import keep_entry_policy_kwargs
+from sb3_ct.zoo.experiment_manager import keep_entry_policy_kwargs, replace_entry_noise
 from sb3_ct.zoo.hyperparams_opt import convert_ct_params
 from sb3_ct.zoo.registration import (
     ZOO_CONFIGS,
@@ -350,3 +350,21 @@ def test_command_line_action_noise_replaces_the_entrys_noise_type(tmp_path):
     config.write_text(yaml.safe_dump({ENV: entry}))
     result = run("sb3_ct.zoo.train", "--algo", "ctddpg", "--env", ENV, "-conf", str(config), cwd=tmp_path)
     assert result.returncode != 0 and f"are both set in the entry of {config}" in result.stderr
+
+
+def test_a_replacing_noise_takes_the_entrys_noise_settings_with_it():
+    white_entry = {"action_noise": "white", "exploration_intensity": 0.02, "centred_test_function": True, "tau": 0.005}
+    # a trial's Gaussian noise: the intensity belongs to the white noise, the centring works with any Gaussian
+    hyperparams = dict(white_entry)
+    removed = replace_entry_noise(hyperparams, "default")
+    assert removed == {"exploration_intensity": 0.02}
+    assert hyperparams == {"action_noise": "default", "centred_test_function": True, "tau": 0.005}
+    # no noise: nothing to centre on either
+    hyperparams = dict(white_entry)
+    assert replace_entry_noise(hyperparams, None) == {"exploration_intensity": 0.02, "centred_test_function": True}
+    assert hyperparams == {"action_noise": None, "tau": 0.005}
+    # keys given with the new noise stay
+    hyperparams = {"noise_type": "normal", "noise_std": 0.1, "exploration_intensity": 0.05}
+    removed = replace_entry_noise(hyperparams, "white", keep=("exploration_intensity",))
+    assert removed == {"noise_type": "normal", "noise_std": 0.1}
+    assert hyperparams == {"exploration_intensity": 0.05, "action_noise": "white"}

@@ -28,6 +28,7 @@ from __future__ import annotations
 import ast
 import os
 from collections import OrderedDict
+from collections.abc import Container
 from pathlib import Path
 from typing import Any
 
@@ -75,6 +76,28 @@ def keep_entry_policy_kwargs(entry: dict[str, Any], sampled: dict[str, Any]) -> 
     else:
         merged = {**base, **update}
     return {**sampled, "policy_kwargs": merged}
+
+
+def replace_entry_noise(hyperparams: dict[str, Any], action_noise: Any, keep: Container[str] = ()) -> dict[str, Any]:
+    """
+    Put ``action_noise`` (a trial's, or the command line's) in place of the entry's exploration noise, in place:
+    the entry's ``noise_type`` / ``noise_std`` go (rl_zoo3 would build their noise over ``action_noise``), its
+    ``exploration_intensity`` unless the new noise is ``"white"`` (the only one that takes it), and without any
+    noise its ``centred_test_function`` (which centres the test function on the noise's law).
+
+    :param hyperparams: the entry's hyperparameters
+    :param action_noise: the new ``action_noise`` (a string the algorithm takes, an SB3 ``ActionNoise`` or ``None``)
+    :param keep: keys not to remove (set on the command line with the new noise)
+    :return: the removed keys and their values
+    """
+    dropped = ["noise_type", "noise_std"]
+    if not (isinstance(action_noise, str) and action_noise == "white"):
+        dropped.append("exploration_intensity")
+    if action_noise is None:
+        dropped.append("centred_test_function")
+    removed = {key: hyperparams.pop(key) for key in dropped if key in hyperparams and key not in keep}
+    hyperparams["action_noise"] = action_noise
+    return removed
 
 
 class TrialIntegralReturnEvalCallback(IntegralReturnEvalCallback):
@@ -215,19 +238,17 @@ class ContinuousTimeExperimentManager(ExperimentManager):
         """
         ``action_noise`` and ``noise_type`` in one set of hyperparameters: rl_zoo3 builds ``noise_type``'s noise over
         whatever ``action_noise`` says, so ``-params action_noise:"'white'"`` on an entry with ``noise_type`` would
-        train with the entry's noise, silently. An ``action_noise`` from the command line replaces the entry's
-        ``noise_type`` / ``noise_std`` (said so); both in the entry, or both on the command line, are an error.
+        train with the entry's noise, silently. An ``action_noise`` from the command line replaces the entry's noise
+        (:func:`replace_entry_noise`, said so); both in the entry, or both on the command line, are an error.
         """
-        if hyperparams.get("action_noise") is None or hyperparams.get("noise_type") is None:
-            return
         command_line = self.custom_hyperparams or {}
-        if "action_noise" in command_line and "noise_type" not in command_line:
-            print(
-                f"action_noise={hyperparams['action_noise']!r} from the command line replaces the entry's "
-                f"noise_type={hyperparams['noise_type']!r} (noise_std={hyperparams.get('noise_std')!r})"
-            )
-            hyperparams.pop("noise_type")
-            hyperparams.pop("noise_std", None)
+        if "action_noise" in command_line and command_line.get("noise_type") is None:
+            removed = replace_entry_noise(hyperparams, command_line["action_noise"], keep=command_line)
+            if removed:
+                replaced = ", ".join(f"{key}={value!r}" for key, value in removed.items())
+                print(f"action_noise={command_line['action_noise']!r} from the command line replaces the entry's {replaced}")
+            return
+        if hyperparams.get("action_noise") is None or hyperparams.get("noise_type") is None:
             return
         where = "on the command line" if "noise_type" in command_line else f"in the entry of {self.config}"
         raise ValueError(
@@ -251,9 +272,12 @@ class ContinuousTimeExperimentManager(ExperimentManager):
         trial, hint = find_trial(self.storage, self.study_name, trial_id)
         converted = HYPERPARAMS_CONVERTER[self.algo](trial.params)
         if "action_noise" in converted:
-            # the trial ran without noise: the entry's noise_type must not bring it back
-            hyperparams.pop("noise_type", None)
-            hyperparams.pop("noise_std", None)
+            # the trial ran without noise: the entry's noise must not bring it back
+            replace_entry_noise(hyperparams, converted["action_noise"])
+        elif "noise_type" in converted:
+            # rl_zoo3 builds the trial's noise_type; the entry's own action_noise and its settings go
+            replace_entry_noise(hyperparams, None, keep=("centred_test_function",))
+            del hyperparams["action_noise"]
         state = trial.state.name.lower()
         score = "" if trial.value is None else f", score {trial.value:.6g}"
         print(f"Retraining with trial {trial_id} of study {self.study_name!r} ({state}{score}): {converted}. {hint}")
@@ -365,6 +389,8 @@ class ContinuousTimeExperimentManager(ExperimentManager):
             "policy": kwargs.get("policy"),  # the samplers leave out the width of fixed-form policies
         }
         sampled = HYPERPARAMS_SAMPLER[self.algo](trial, self.n_actions, self.n_envs, additional_args)
+        if "action_noise" in sampled:  # the trial's noise in place of the entry's, and of its settings
+            replace_entry_noise(kwargs, sampled["action_noise"])
         kwargs.update(keep_entry_policy_kwargs(kwargs, sampled))
         trial.set_user_attr("hyperparameters", {key: repr(value) for key, value in sorted(sampled.items())})
         trial.set_user_attr("worker", WORKER)  # who ran it, in a shared study
