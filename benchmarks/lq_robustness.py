@@ -440,6 +440,18 @@ class GapAlongTraining(BaseCallback):
         return True
 
 
+def variant_hyperparams(config: str, env_id: str, h: float, settings: dict[str, Any]) -> dict[str, Any]:
+    """
+    The entry with a variant's settings over it. A variant that sets its own exploration (``action_noise`` or
+    ``exploration_std``) replaces the entry's noise whole: with the ``sb3_ct/LQ-v0`` entry's white noise,
+    ``exploration_std=0.2`` is i.i.d. Gaussian noise of 0.2 (the entry's ``exploration_intensity`` goes).
+    """
+    entry = zoo_entry(config, env_id, h)
+    if "action_noise" in settings or "exploration_std" in settings:
+        entry = {key: value for key, value in entry.items() if key not in ("action_noise", "exploration_intensity")}
+    return {**entry, **settings}
+
+
 def zoo_entry(config: str, env_id: str, h: float) -> dict[str, Any]:
     """The entry's hyperparameters as the algorithm takes them, its budget in env steps at ``h``."""
     entries = yaml.safe_load(default_config(config).read_text())
@@ -514,7 +526,7 @@ def run(
 ) -> tuple[dict[str, Any], list[dict[str, Any]]]:
     env_id, coefficients = PROBLEMS[problem_name]
     algorithm, config, settings = VARIANTS[variant]
-    hyperparams = {**zoo_entry(config, env_id, h), **settings}
+    hyperparams = variant_hyperparams(config, env_id, h, settings)
     entry_timesteps = hyperparams.pop("n_timesteps")
     total = int(entry_timesteps if n_timesteps is None else n_timesteps)
     n_envs = int(hyperparams.pop("n_envs"))
@@ -605,7 +617,7 @@ def main() -> None:
                 for seed in args.seeds:
                     env_id, _ = PROBLEMS[problem_name]
                     _, config, settings = VARIANTS[variant]
-                    total = args.n_timesteps or int({**zoo_entry(config, env_id, h), **settings}["n_timesteps"])
+                    total = args.n_timesteps or int(variant_hyperparams(config, env_id, h, settings)["n_timesteps"])
                     key = (problem_name, h, variant, seed, total)
                     if any((r["problem"], r["h"], r["variant"], r["seed"], r["n_timesteps"]) == key for r in rows):
                         continue

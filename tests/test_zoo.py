@@ -340,6 +340,13 @@ def test_command_line_action_noise_replaces_the_entrys_noise_type(tmp_path):
     np.testing.assert_allclose(model.action_noise._sigma, 0.02 / math.sqrt(0.001), rtol=1e-6)
     saved = dict(yaml.unsafe_load((run_dir / "sb3_ct-ModelAgnosticLQ-v0" / "config.yml").read_text()))
     assert saved["action_noise"] == "white" and "noise_type" not in saved
+    # no noise on the white-noise entry of sb3_ct/LQ-v0: its intensity and its centring go with the noise
+    lq = ["--algo", "ctddpg", "--env", "sb3_ct/LQ-v0", "-n", "60", "-f", "lq", *FAST[:-2], "action_noise:None"]
+    result = run("sb3_ct.zoo.train", *lq, "--eval-freq", "-1", cwd=tmp_path)
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert "exploration_intensity=0.02, centred_test_function=True" in result.stdout
+    model = CTDDPG.load(tmp_path / "lq" / "ctddpg" / "sb3_ct-LQ-v0_1" / "sb3_ct-LQ-v0.zip")
+    assert model.action_noise is None and not model.centred_test_function
     # both on the command line, or both in an entry: an error that says what to do
     both = [*FAST[:-2], "action_noise:'white'", "noise_type:'normal'", "--eval-freq", "-1"]
     result = run("sb3_ct.zoo.train", "--algo", "ctddpg", "--env", ENV, "-n", "60", *both, cwd=tmp_path)

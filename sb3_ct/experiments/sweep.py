@@ -28,7 +28,7 @@ with ``advantage_gradient="tail"`` (``ctddpg_tail_centred`` also with ``centred_
 (where the entry has a window in seconds, as Pendulum's ``window_time=(0.02, 0.1)``), ``ctddpg_later_1`` and
 ``ctddpg_later_2`` with ``later_step_samples`` of 1 and 2 (2 is Pendulum's entry), ``ctddpg_all_later_steps`` with
 every later step of the window evaluated (``None``, CT-DDPG's default), ``ctddpg_first_step`` with
-``advantage_gradient="first_step"`` and ``first_step_time=0.01`` (``sb3_ct/LQ-v0``'s entry).
+``advantage_gradient="first_step"`` and ``first_step_time=0.01`` (``sb3_ct/LQ-v0``'s entry until 2026-12-20).
 ``--only FIELD=VALUES`` runs a part of a sweep (a later run of the whole sweep skips what that part
 wrote), and ``--resume-from TABLE`` counts the cells of a saved ``results.csv`` as done. Each cell
 (task, h, sigma, algorithm, seed) trains with the hyperparameters of ``zoo_configs/<algo>.yml`` for its
@@ -117,7 +117,8 @@ VARIANTS: dict[str, tuple[str, Callable[[SweepSpec], dict[str, Any]]]] = {
     "ctddpg_later_1": ("ctddpg", lambda spec: {"later_step_samples": 1}),
     "ctddpg_later_2": ("ctddpg", lambda spec: {"later_step_samples": 2}),
     "ctddpg_all_later_steps": ("ctddpg", lambda spec: {"later_step_samples": None}),
-    # the advantage against its window's first 0.01 s, the value against the whole window (sb3_ct/LQ-v0's entry)
+    # the advantage against its window's first 0.01 s, the value against the whole window (sb3_ct/LQ-v0's entry
+    # until 2026-12-20)
     "ctddpg_first_step": ("ctddpg", lambda spec: {"advantage_gradient": "first_step", "first_step_time": 0.01}),
 }
 SWEEP_KEYS = {

@@ -130,17 +130,18 @@ sb3_ct/LQ-v0:
   discount_rate: 0.0  # the LQ problems' J* is undiscounted (beta = 0)
   terminal_weight: 1.0
   window_length: [2, 10]
-  # the advantage fitted to the residual of its window's first 0.01 s, the value to the whole window's: one step at
-  # h = 1e-2, where general_2 came within 0.02 of J* on 6 of 9 seeds (-0.020 / -0.046 / -0.007 / -0.016 / -0.005 /
-  # -0.013 / -0.008 / -0.026 / -0.023 for seeds 0-8, mean -0.018; "window_start" 3 of 9: -0.018 / -0.015 / -0.030 /
-  # -0.033 / -0.031 / -0.120 / -0.045 / -0.020 / -0.105, mean -0.046) and general_1 on 3 of 3 (-0.002 / -0.002 /
-  # -0.003; "window_start" -0.002 / -0.004 / -0.006); at h = 1e-3 ten steps, as
-  # long as the longest window, so "window_start" bit for bit there, where a first step of one step diverged
-  # (docs/results.md#first-step-of-fixed-duration)
+  # the advantage fitted to the residual of its window's first step alone, the value to the whole window's, with
+  # exploration by a white noise of 0.02 per sqrt(s) (i.i.d. draws of std 0.02 / sqrt(h): 0.2 at h = 1e-2, 0.63 at
+  # 1e-3; one step's residual informs the advantage's action slope in proportion to h sigma^2, the same at every h
+  # with it) and the test function centred on that noise (without it the curvature leaked 10-20x at h = 1e-3).
+  # Gap to J* within 0.02: general_2 at h = 1e-3 on 5 of 5 seeds (mean -0.009; the entry before, a first step of
+  # 0.01 s with i.i.d. noise of 0.1, 2 of 5, mean -0.043), at h = 1e-2 on 5 of 9 (mean -0.025; the entry before
+  # 6 of 9, mean -0.018: a little worse there, where the centring costs); general_1 on 4 of 4 (seeds 0 / 1, both h;
+  # -0.001 to -0.004). 14 of 18 runs within, the entry before 12 (docs/results.md#white-noise-0.02)
   advantage_gradient: 'first_step'
-  first_step_time: 0.01
-  noise_type: 'normal'
-  noise_std: 0.1
+  action_noise: 'white'
+  exploration_intensity: 0.02
+  centred_test_function: true
   # time observed as the remaining fraction 1 - t/T alone, not with the paper's sinusoid as well: general_2's gap to
   # J* -0.053 -> -0.022 (mean of 3 seeds, every seed closer), general_1's -0.012 -> -0.008 (docs/results.md);
   # merged with --env-kwargs (the problem's coefficients), which win key by key
