@@ -108,7 +108,20 @@ def anneal_last_third(progress_remaining: float) -> float:
     return 1e-3 * min(1.0, 0.1 + 0.9 * 3 * progress_remaining)
 
 
-# algorithm, zoo file, settings over the zoo entry (n_timesteps: the budget, in place of the entry's)
+def one_step_white_noise(intensity: float, centred: bool) -> dict[str, Any]:
+    """The one-step first step with the package's white-noise exploration, its test function centred or not."""
+    return dict(
+        advantage_gradient="first_step",
+        first_step_time=None,
+        centred_test_function=centred,
+        action_noise="white",
+        exploration_intensity=intensity,
+    )
+
+
+# algorithm, zoo file, settings over the zoo entry as it is now (n_timesteps: the budget, in place of the entry's).
+# A variant's comment describes it against the entry of its time: since the sb3_ct/LQ-v0 entry took the centred
+# white noise (2026-12-20), a variant that sets its own noise and not centred_test_function is centred too
 VARIANTS: dict[str, tuple[type, str, dict[str, Any]]] = {
     "ctddpg": (CTDDPG, "ctddpg", {}),
     # sb3_ct/LQ-v0's entry before 2026-12-20: the advantage against the whole window's residual
@@ -262,7 +275,7 @@ VARIANTS: dict[str, tuple[type, str, dict[str, Any]]] = {
     "ctddpg_one_step_exploration_0.316": (
         CTDDPG,
         "ctddpg",
-        dict(advantage_gradient="first_step", first_step_time=None, exploration_std=0.316),
+        dict(advantage_gradient="first_step", first_step_time=None, exploration_std=0.316, centred_test_function=False),
     ),
     # the same with the test function centred on the exploration noise: with it the one-step first step ended with
     # the advantage 14-21x as concave in the action as the truth at h = 1e-3 (general_2 seeds 0 / 1), the leak of the
@@ -274,39 +287,16 @@ VARIANTS: dict[str, tuple[type, str, dict[str, Any]]] = {
     ),
     # the same with the package's white-noise exploration: std 0.01 / sqrt(h), the entry's 0.1 at h = 1e-2 (so there
     # the entry with the centred test function), 0.316 at h = 1e-3
-    "ctddpg_white_centred": (
-        CTDDPG,
-        "ctddpg",
-        dict(
-            advantage_gradient="first_step",
-            first_step_time=None,
-            centred_test_function=True,
-            action_noise="white",
-            exploration_intensity=0.01,
-        ),
-    ),
+    "ctddpg_white_centred": (CTDDPG, "ctddpg", one_step_white_noise(0.01, centred=True)),
     # twice the intensity, not centred: std 0.2 at h = 1e-2 (there "ctddpg_first_step_exploration_0.2"'s runs), 0.632 at
     # h = 1e-3, where the one-step residual's state-only part moves the curvature by about c / (h sigma^2), a quarter
     # of what it does with 0.316
-    "ctddpg_white_0.02": (
-        CTDDPG,
-        "ctddpg",
-        dict(advantage_gradient="first_step", first_step_time=None, action_noise="white", exploration_intensity=0.02),
-    ),
+    "ctddpg_white_0.02": (CTDDPG, "ctddpg", one_step_white_noise(0.02, centred=False)),
     # twice the intensity, centred: at h = 1e-2 "ctddpg_first_step_exploration_0.2" (7 of 9 seeds of general_2 within
     # 0.02, the tightest spread measured there) with the centred test function, at h = 1e-3 the one-step residual
     # with 0.632, where without the centring the curvature leaked (seed 0: -0.067) and with it 0.316 held
-    "ctddpg_white_0.02_centred": (
-        CTDDPG,
-        "ctddpg",
-        dict(
-            advantage_gradient="first_step",
-            first_step_time=None,
-            centred_test_function=True,
-            action_noise="white",
-            exploration_intensity=0.02,
-        ),
-    ),
+    # (the sb3_ct/LQ-v0 entry since, bit for bit)
+    "ctddpg_white_0.02_centred": (CTDDPG, "ctddpg", one_step_white_noise(0.02, centred=True)),
     # the entry's noise (0.1), held for 0.01 s: at h = 1e-2 the entry's draws
     "ctddpg_exploration_held_0.01s": (CTDDPG, "ctddpg", dict(exploration_std=0.1, exploration_hold_time=0.01)),
     "dau": (DAU, "dau", {}),
