@@ -45,6 +45,7 @@ from sb3_ct.common.off_policy import steps_of_duration
 from sb3_ct.envs import LQVecEnv
 from sb3_ct.envs.lq import MODEL_AGNOSTIC, LQProblem
 from sb3_ct.envs.wrappers import TimeFeatureKind
+from sb3_ct.zoo.experiment_manager import replace_entry_noise
 from sb3_ct.zoo.registration import budget_in_steps, default_config, parse_policy_kwargs
 
 # (env ID of the zoo entry, problem coefficients); the optimal gain goes from -1.06 to -3.41 (general_1)
@@ -432,13 +433,14 @@ class GapAlongTraining(BaseCallback):
 
 def variant_hyperparams(config: str, env_id: str, h: float, settings: dict[str, Any]) -> dict[str, Any]:
     """
-    The entry with a variant's settings over it. A variant that sets its own exploration (``action_noise`` or
-    ``exploration_std``) replaces the entry's noise whole: with the ``sb3_ct/LQ-v0`` entry's white noise,
+    The entry with a variant's settings over it. A variant that sets its own exploration (``action_noise``, or
+    ``exploration_std`` for the package's default Gaussian) replaces the entry's noise as the train command does
+    (:func:`~sb3_ct.zoo.experiment_manager.replace_entry_noise`): with the ``sb3_ct/LQ-v0`` entry's white noise,
     ``exploration_std=0.2`` is i.i.d. Gaussian noise of 0.2 (the entry's ``exploration_intensity`` goes).
     """
     entry = zoo_entry(config, env_id, h)
     if "action_noise" in settings or "exploration_std" in settings:
-        entry = {key: value for key, value in entry.items() if key not in ("action_noise", "exploration_intensity")}
+        replace_entry_noise(entry, settings.get("action_noise", "default"))
     return {**entry, **settings}
 
 
