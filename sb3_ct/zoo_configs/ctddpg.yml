@@ -136,8 +136,8 @@ sb3_ct/LQ-v0:
   # with it) and the test function centred on that noise (without it the curvature leaked 10-20x at h = 1e-3).
   # Gap to J* within 0.02: general_2 at h = 1e-3 on 5 of 5 seeds (mean -0.009; the entry before, a first step of
   # 0.01 s with i.i.d. noise of 0.1, 2 of 5, mean -0.043), at h = 1e-2 on 5 of 9 (mean -0.025; the entry before
-  # 6 of 9, mean -0.018: a little worse there, where the centring costs); general_1 on 4 of 4 (seeds 0 / 1, both h;
-  # -0.001 to -0.004). 14 of 18 runs within, the entry before 12 (docs/results.md#white-noise-0.02)
+  # 6 of 9, mean -0.018: a little worse there, where the centring costs); general_1 on 6 of 6 (seeds 0-2, both h;
+  # -0.001 to -0.006). 16 of 20 runs within, the entry before 14 (docs/results.md#white-noise-0.02)
   advantage_gradient: 'first_step'
   action_noise: 'white'
   exploration_intensity: 0.02
