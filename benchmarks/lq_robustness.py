@@ -69,33 +69,6 @@ class OnlineTailBaseline(CTDDPG):
         return self.critic.value(states)
 
 
-class ManyPairCentring(CTDDPG):
-    """
-    A prototype: the centred test function's mean over the exploration noise estimated with ``centring_pairs``
-    antithetic pairs ``mu(x) +- e_j`` in place of one. With one pair the estimate of the even part, ``e^2`` for
-    the curvature, has the variance of the data's own ``|a - mu|^2``, so the centred test function carries about
-    ``4 sigma^4`` where the uncentred one carries ``3 sigma^4`` (``2 sigma^4 (1 + 1 / K)`` with ``K`` pairs).
-
-    :param centring_pairs: antithetic pairs per row, ``K >= 1``
-    """
-
-    def __init__(self, *args: Any, centring_pairs: int = 1, **kwargs: Any):
-        self.centring_pairs = int(centring_pairs)
-        super().__init__(*args, **kwargs)
-
-    def _recentred_advantage_rates(self, obs: th.Tensor, actions: th.Tensor, policy_actions: th.Tensor) -> th.Tensor:
-        if not (self.centred_test_function and th.is_grad_enabled()):
-            return super()._recentred_advantage_rates(obs, actions, policy_actions)
-        pairs = self.centring_pairs
-        noise = self._exploration_std() * th.randn((pairs, *policy_actions.shape), device=policy_actions.device)
-        rows = [actions, policy_actions]
-        rows += [th.clamp(policy_actions + noise[j], -1.0, 1.0) for j in range(pairs)]
-        rows += [th.clamp(policy_actions - noise[j], -1.0, 1.0) for j in range(pairs)]
-        qbar = self.critic.advantage_rate(th.cat([obs] * len(rows)), th.cat(rows)).split(len(obs))
-        noise_mean = th.stack(qbar[2:]).mean(dim=0)
-        return (qbar[0] - qbar[1].detach() - noise_mean + noise_mean.detach()).reshape(len(obs))
-
-
 # the LQ entries' networks with the advantage_form="quadratic" head
 QUADRATIC_ADVANTAGE: dict[str, Any] = dict(net_arch=[32, 32], activation_fn=nn.SiLU, advantage_form="quadratic")
 
@@ -325,8 +298,9 @@ VARIANTS: dict[str, tuple[type, str, dict[str, Any]]] = {
     # with 0.632, where without the centring the curvature leaked (seed 0: -0.067) and with it 0.316 held
     # (the sb3_ct/LQ-v0 entry since, bit for bit)
     "ctddpg_white_0.02_centred": (CTDDPG, "ctddpg", one_step_white_noise(0.02, centred=True)),
-    # the entry (2026-12-20) with the centring's mean over 8 antithetic pairs of the noise (ManyPairCentring)
-    "ctddpg_centring_pairs_8": (ManyPairCentring, "ctddpg", dict(centring_pairs=8)),
+    # the entry (2026-12-20) with the centring's noise mean over 8 antithetic pairs (centring_pairs): one pair's
+    # estimate of the even part makes the centred test function noisier than the uncentred one
+    "ctddpg_centring_pairs_8": (CTDDPG, "ctddpg", dict(centring_pairs=8)),
     # the entry's noise (0.1), held for 0.01 s: at h = 1e-2 the entry's draws
     "ctddpg_exploration_held_0.01s": (CTDDPG, "ctddpg", dict(exploration_std=0.1, exploration_hold_time=0.01)),
     "dau": (DAU, "dau", {}),

@@ -153,6 +153,12 @@ class CTDDPG(ContinuousTimeAlgorithm):
         value network's error, the target's lag) no longer moves ``q``'s curvature in the action, which it
         does through ``|a - mu|^2`` (about the noise's variance at every exploratory action). Needs Gaussian
         or Ornstein-Uhlenbeck exploration (the pair is drawn from its stationary law); see docs/ctddpg.md
+    :param centring_pairs: with ``centred_test_function``, how many antithetic pairs ``mu(x) +- e_j`` estimate the
+        test function's mean over the noise. One pair's estimate of its even part (``e^2`` for a quadratic ``q``'s
+        curvature) is as noisy as the data's own ``|a - mu|^2``, so the centred test function carries more
+        variance than the uncentred one (``4 sigma^4`` against ``3 sigma^4`` on the curvature); ``K`` pairs carry
+        ``2 sigma^4 (1 + 1 / K)``. Each pair costs two more rows of the advantage network per step that carries
+        a gradient
     :param critic_warmup_steps: gradient steps that train the critic alone before the actor's first
         step. Until the advantage network's action slope is fitted it is noise, and an actor that
         follows it can drive its tanh into saturation, where it stays (see docs/results.md)
@@ -211,6 +217,7 @@ class CTDDPG(ContinuousTimeAlgorithm):
         first_step_time: float | None = None,
         later_step_samples: int | None = None,
         centred_test_function: bool = False,
+        centring_pairs: int = 1,
         critic_warmup_steps: int = DEFAULT_CRITIC_WARMUP_STEPS,
         policy_delay: int = 1,
         pre_tanh_penalty: float = DEFAULT_PRE_TANH_PENALTY,
@@ -272,6 +279,7 @@ class CTDDPG(ContinuousTimeAlgorithm):
         self.centred_test_function = bool(centred_test_function)
         if self.centred_test_function and getattr(self, "action_space", None) is not None:
             self._exploration_std()  # a clear error now rather than at the first gradient step
+        self.centring_pairs = self._check_centring_pairs(centring_pairs)
         self.residual_weighting = bool(residual_weighting)
         self.residual_variance_floor = self._check_residual_weighting(residual_variance_floor, advantage_gradient)
         if self.residual_weighting:
@@ -316,6 +324,18 @@ class CTDDPG(ContinuousTimeAlgorithm):
                 "residual_weighting=False."
             )
         return float(residual_variance_floor)
+
+    def _check_centring_pairs(self, centring_pairs: int) -> int:
+        if not (
+            isinstance(centring_pairs, (int, np.integer)) and not isinstance(centring_pairs, bool) and centring_pairs >= 1
+        ):
+            raise ValueError(f"centring_pairs must be an integer >= 1, got {centring_pairs!r}.")
+        if centring_pairs > 1 and not self.centred_test_function:
+            raise ValueError(
+                f"centring_pairs={centring_pairs} sets how the centred test function's noise mean is estimated and "
+                "needs centred_test_function=True: pass it, or leave centring_pairs at 1."
+            )
+        return int(centring_pairs)
 
     @staticmethod
     def _check_later_step_samples(later_step_samples: int | None, advantage_gradient: str) -> int | None:
@@ -428,19 +448,21 @@ class CTDDPG(ContinuousTimeAlgorithm):
         ``qbar(x, a) - qbar(x, mu(x))`` for ``(N, ...)`` rows, every evaluation in one batched pass.
 
         With ``centred_test_function`` (and gradients on) the value is the same and its gradient in ``psi`` is
-        ``d qbar(x, a) - (d qbar(x, mu + e) + d qbar(x, mu - e)) / 2``, ``e`` a draw of the exploration noise.
+        ``d qbar(x, a) - mean_j (d qbar(x, mu + e_j) + d qbar(x, mu - e_j)) / 2``, ``e_j`` ``centring_pairs``
+        draws of the exploration noise.
         """
         centred = self.centred_test_function and th.is_grad_enabled()
         rows = [actions, policy_actions]
         if centred:
-            noise = self._exploration_std() * th.randn_like(policy_actions)
-            rows += [th.clamp(policy_actions + noise, -1.0, 1.0), th.clamp(policy_actions - noise, -1.0, 1.0)]
+            noise = self._exploration_std() * th.randn((self.centring_pairs, *policy_actions.shape), device=self.device)
+            rows += [th.clamp(policy_actions + draw, -1.0, 1.0) for draw in noise]
+            rows += [th.clamp(policy_actions - draw, -1.0, 1.0) for draw in noise]
         qbar = self.critic.advantage_rate(th.cat([obs] * len(rows)), th.cat(rows)).split(len(obs))
         if not centred:
             return (qbar[0] - qbar[1]).reshape(len(obs))
         # the test function's mean over the exploration at x taken out: a state-only error in the residual
         # then has no mean effect on psi (eq. 4.1's re-centring at mu(x) keeps the value)
-        noise_mean = 0.5 * (qbar[2] + qbar[3])
+        noise_mean = th.stack(qbar[2:]).mean(dim=0)
         return (qbar[0] - qbar[1].detach() - noise_mean + noise_mean.detach()).reshape(len(obs))
 
     def _exploration_std(self) -> th.Tensor:
