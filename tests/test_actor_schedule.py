@@ -212,6 +212,46 @@ def test_centred_test_function_keeps_the_rates_and_takes_the_noise_mean_out_of_t
     assert centred_gradient.norm() < 0.3 * gradient.norm()
 
 
+def test_centring_pairs_estimate_the_noise_mean_closer_and_keep_the_rates(tiny_kwargs):
+    model = CTDDPG(
+        "MlpPolicy", lq_env(), centred_test_function=True, exploration_std=0.5, critic_warmup_steps=0, **tiny_kwargs
+    )
+    model.learn(200)
+    th.manual_seed(0)
+    obs = model.replay_buffer.sample_windows(256, 1).observations[:, 0]
+    with th.no_grad():
+        mu = model.actor(obs)
+    actions = th.clamp(mu + 0.5 * th.randn_like(mu), -1.0, 1.0)
+
+    def rates_and_gradient(pairs: int, seed: int) -> tuple[th.Tensor, th.Tensor]:
+        model.centring_pairs = pairs
+        th.manual_seed(seed)
+        rates = model._recentred_advantage_rates(obs, actions, mu)
+        grads = th.autograd.grad(rates.sum(), list(model.critic.advantage.parameters()))
+        return rates.detach(), th.cat([grad.flatten() for grad in grads])
+
+    # the test function's noise mean, estimated with many pairs: what K pairs estimate with an error ~ 1 / sqrt(K)
+    reference_rates, reference = rates_and_gradient(512, seed=100)
+    errors = {pairs: [] for pairs in (1, 8)}
+    for pairs in errors:
+        for seed in range(4):
+            rates, gradient = rates_and_gradient(pairs, seed)
+            th.testing.assert_close(rates, reference_rates)  # the rates' values do not depend on the draws
+            errors[pairs].append((gradient - reference).norm().item())
+    assert np.mean(errors[8]) < 0.6 * np.mean(errors[1])  # about 1 / sqrt(8) = 0.35 expected
+
+
+@pytest.mark.parametrize("pairs", [0, 2.5, True])
+def test_centring_pairs_must_be_a_positive_integer(tiny_kwargs, pairs):
+    with pytest.raises(ValueError, match="centring_pairs must be an integer >= 1"):
+        CTDDPG("MlpPolicy", lq_env(), centred_test_function=True, centring_pairs=pairs, **tiny_kwargs)
+
+
+def test_centring_pairs_need_the_centred_test_function(tiny_kwargs):
+    with pytest.raises(ValueError, match="needs centred_test_function=True"):
+        CTDDPG("MlpPolicy", lq_env(), centring_pairs=4, **tiny_kwargs)
+
+
 def test_centred_test_function_needs_a_noise_law(tiny_kwargs):
     with pytest.raises(ValueError, match="centred_test_function"):
         CTDDPG("MlpPolicy", lq_env(), centred_test_function=True, action_noise=None, **tiny_kwargs)

@@ -360,15 +360,16 @@ def test_command_line_action_noise_replaces_the_entrys_noise_type(tmp_path):
 
 
 def test_a_replacing_noise_takes_the_entrys_noise_settings_with_it():
-    white_entry = {"action_noise": "white", "exploration_intensity": 0.02, "centred_test_function": True, "tau": 0.005}
+    centring = {"centred_test_function": True, "centring_pairs": 8}
+    white_entry = {"action_noise": "white", "exploration_intensity": 0.02, **centring, "tau": 0.005}
     # a trial's Gaussian noise: the intensity belongs to the white noise, the centring works with any Gaussian
     hyperparams = dict(white_entry)
     removed = replace_entry_noise(hyperparams, "default")
     assert removed == {"exploration_intensity": 0.02}
-    assert hyperparams == {"action_noise": "default", "centred_test_function": True, "tau": 0.005}
+    assert hyperparams == {"action_noise": "default", **centring, "tau": 0.005}
     # no noise: nothing to centre on either
     hyperparams = dict(white_entry)
-    assert replace_entry_noise(hyperparams, None) == {"exploration_intensity": 0.02, "centred_test_function": True}
+    assert replace_entry_noise(hyperparams, None) == {"exploration_intensity": 0.02, **centring}
     assert hyperparams == {"action_noise": None, "tau": 0.005}
     # keys given with the new noise stay
     hyperparams = {"noise_type": "normal", "noise_std": 0.1, "exploration_intensity": 0.05}
