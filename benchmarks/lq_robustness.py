@@ -157,6 +157,14 @@ VARIANTS: dict[str, tuple[type, str, dict[str, Any]]] = {
     "ctddpg_buffer_half": (CTDDPG, "ctddpg", dict(buffer_time=450)),
     # sb3_ct/LQ-v0's entry before 2026-12-17: SB3's buffer of 1M transitions, which kept every one of the run
     "ctddpg_full_buffer": (CTDDPG, "ctddpg", dict(buffer_time=None)),
+    # the same over the entry of 2026-12-20 (the centred white noise; its rows are named apart from the older ones):
+    # at h = 1e-2 the white noise's one-step residual carries a tenth of the information per second that it does at
+    # h = 1e-3, and the 300 s buffer keeps a third of it
+    "ctddpg_white_0.02_centred_full_buffer": (CTDDPG, "ctddpg", dict(buffer_time=None)),
+    # a buffer of the run's 90k transitions at h = 1e-2 in transitions, not seconds: with the white noise every
+    # transition informs the advantage's slope as much at every h, so it holds the same information at every h
+    # (90 s of experience at h = 1e-3)
+    "ctddpg_buffer_90k": (CTDDPG, "ctddpg", dict(buffer_time=None, buffer_size=90_000)),
     # the paper's full gradient: every step's test function, biased where the diffusion depends on the action
     "ctddpg_window": (CTDDPG, "ctddpg", dict(advantage_gradient="window")),
     "ctddpg_payoff": (CTDDPG, "ctddpg", dict(horizon_bootstrap="payoff")),
