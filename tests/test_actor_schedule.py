@@ -186,17 +186,24 @@ def test_tail_terms_compare_their_targets_with_the_target_value_network(tiny_kwa
         assert not th.isclose(tail_loss, tail_loss_with(model.critic.value))
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2])
-def test_centred_test_function_keeps_the_rates_and_takes_the_noise_mean_out_of_their_gradient(tiny_kwargs, seed):
+def centred_model_and_batch(tiny_kwargs, n_rows: int, seed: int):
+    """A briefly trained CT-DDPG with the centred test function (noise std 0.5), and ``n_rows`` of its buffer's
+    states with the policy's actions ``mu`` and actions drawn from the current policy's behaviour law."""
     model = CTDDPG(
         "MlpPolicy", lq_env(), centred_test_function=True, exploration_std=0.5, critic_warmup_steps=0, **tiny_kwargs
     )
     model.learn(200)
     th.manual_seed(seed)
-    obs = model.replay_buffer.sample_windows(8192, 1).observations[:, 0]
+    obs = model.replay_buffer.sample_windows(n_rows, 1).observations[:, 0]
     with th.no_grad():
         mu = model.actor(obs)
-    actions = th.clamp(mu + 0.5 * th.randn_like(mu), -1.0, 1.0)  # the behaviour law of the current policy
+    actions = th.clamp(mu + 0.5 * th.randn_like(mu), -1.0, 1.0)
+    return model, obs, mu, actions
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_centred_test_function_keeps_the_rates_and_takes_the_noise_mean_out_of_their_gradient(tiny_kwargs, seed):
+    model, obs, mu, actions = centred_model_and_batch(tiny_kwargs, 8192, seed)
 
     def rates_and_mean_gradient(centred: bool) -> tuple[th.Tensor, th.Tensor]:
         model.centred_test_function = centred
@@ -213,15 +220,7 @@ def test_centred_test_function_keeps_the_rates_and_takes_the_noise_mean_out_of_t
 
 
 def test_centring_pairs_estimate_the_noise_mean_closer_and_keep_the_rates(tiny_kwargs):
-    model = CTDDPG(
-        "MlpPolicy", lq_env(), centred_test_function=True, exploration_std=0.5, critic_warmup_steps=0, **tiny_kwargs
-    )
-    model.learn(200)
-    th.manual_seed(0)
-    obs = model.replay_buffer.sample_windows(256, 1).observations[:, 0]
-    with th.no_grad():
-        mu = model.actor(obs)
-    actions = th.clamp(mu + 0.5 * th.randn_like(mu), -1.0, 1.0)
+    model, obs, mu, actions = centred_model_and_batch(tiny_kwargs, 256, seed=0)
 
     def rates_and_gradient(pairs: int, seed: int) -> tuple[th.Tensor, th.Tensor]:
         model.centring_pairs = pairs
