@@ -165,6 +165,10 @@ VARIANTS: dict[str, tuple[type, str, dict[str, Any]]] = {
     # transition informs the advantage's slope as much at every h, so it holds the same information at every h
     # (90 s of experience at h = 1e-3)
     "ctddpg_buffer_90k": (CTDDPG, "ctddpg", dict(buffer_time=None, buffer_size=90_000)),
+    # 300k transitions: every one of the run at h = 1e-2 (its 90k; bit for bit ctddpg_white_0.02_centred_full_buffer
+    # there), the entry's last 300 s at h = 1e-3 (the same 300k; bit for bit the entry of 2026-12-20 there), the
+    # better of the two measured at each h
+    "ctddpg_buffer_300k": (CTDDPG, "ctddpg", dict(buffer_time=None, buffer_size=300_000)),
     # the paper's full gradient: every step's test function, biased where the diffusion depends on the action
     "ctddpg_window": (CTDDPG, "ctddpg", dict(advantage_gradient="window")),
     "ctddpg_payoff": (CTDDPG, "ctddpg", dict(horizon_bootstrap="payoff")),
