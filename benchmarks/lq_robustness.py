@@ -169,6 +169,13 @@ VARIANTS: dict[str, tuple[type, str, dict[str, Any]]] = {
     # there), the entry's last 300 s at h = 1e-3 (the same 300k; bit for bit the entry of 2026-12-20 there), the
     # better of the two measured at each h
     "ctddpg_buffer_300k": (CTDDPG, "ctddpg", dict(buffer_time=None, buffer_size=300_000)),
+    # the same, predictions from a moving average of the actor's weights over about 10k gradient steps (a fifth of
+    # the run): with the buffer of the whole run, the gap along training wanders by +-0.015 at h = 1e-2
+    "ctddpg_buffer_300k_average_1e-4": (
+        CTDDPG,
+        "ctddpg",
+        dict(buffer_time=None, buffer_size=300_000, actor_average_rate=1e-4),
+    ),
     # the paper's full gradient: every step's test function, biased where the diffusion depends on the action
     "ctddpg_window": (CTDDPG, "ctddpg", dict(advantage_gradient="window")),
     "ctddpg_payoff": (CTDDPG, "ctddpg", dict(horizon_bootstrap="payoff")),

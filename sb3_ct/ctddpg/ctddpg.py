@@ -109,6 +109,14 @@ class CTDDPG(ContinuousTimeAlgorithm):
         batch's median variance: a window weighs at most ``1 + 1 / floor`` times the median window (the
         windows of nearly no noise would otherwise take the batch, and the fit's steps would be as noisy as a
         batch of a few windows)
+    :param actor_average_rate: keep an exponential moving average of the actor's weights (``policy.actor_average``)
+        that deterministic predictions use (``predict(deterministic=True)``: evaluation, deployment), Polyak-averaged
+        at this rate per gradient step (as ``tau`` for the target value network; folded in once per ``train`` call
+        as ``1 - (1 - rate)^k`` for its ``k`` steps); rollouts and the actor's own updates keep the live actor.
+        ``None`` (default): predictions use the live actor. The average spans about ``1 / rate`` gradient steps: it
+        smooths the actor's late wander around the critic's argmax, and trails a policy that is still moving, so
+        choose it a small part of the run (``sb3_ct/LQ-v0``'s entry in ``zoo_configs/`` uses 1e-4, a fifth of its
+        45k gradient steps; docs/results.md#actor-average)
     :param replay_buffer_class: :class:`SequenceReplayBuffer` (default) or a subclass
     :param replay_buffer_kwargs: Keyword arguments to pass to the replay buffer on creation
     :param window_length: number of transitions ``L`` per window: an int, or a ``(low, high)`` pair
@@ -226,6 +234,7 @@ class CTDDPG(ContinuousTimeAlgorithm):
         exploration_intensity: float | None = None,
         residual_weighting: bool = False,
         residual_variance_floor: float = DEFAULT_RESIDUAL_VARIANCE_FLOOR,
+        actor_average_rate: float | None = None,
         dt: float | None = None,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
@@ -284,6 +293,9 @@ class CTDDPG(ContinuousTimeAlgorithm):
         self.residual_variance_floor = self._check_residual_weighting(residual_variance_floor, advantage_gradient)
         if self.residual_weighting:
             self.policy_kwargs = {**self.policy_kwargs, "residual_variance": True}
+        self.actor_average_rate = self._check_actor_average_rate(actor_average_rate)
+        if self.actor_average_rate is not None:
+            self.policy_kwargs = {**self.policy_kwargs, "actor_average": True}
         if _init_setup_model:
             self._setup_model()
 
@@ -324,6 +336,17 @@ class CTDDPG(ContinuousTimeAlgorithm):
                 "residual_weighting=False."
             )
         return float(residual_variance_floor)
+
+    @staticmethod
+    def _check_actor_average_rate(actor_average_rate: float | None) -> float | None:
+        if actor_average_rate is None:
+            return None
+        if not (isinstance(actor_average_rate, (int, float)) and 0 < actor_average_rate <= 1):
+            raise ValueError(
+                "actor_average_rate is the Polyak rate per gradient step of the actor's moving average and must be in "
+                f"(0, 1] (1e-4 spans about 10,000 gradient steps), or None for no average, got {actor_average_rate!r}."
+            )
+        return float(actor_average_rate)
 
     def _check_centring_pairs(self, centring_pairs: int) -> int:
         if not (
@@ -590,7 +613,18 @@ class CTDDPG(ContinuousTimeAlgorithm):
             logs["critic_loss"].append(critic_loss.item())  # the loss minimized, the advantage's extra loss included
             logs["window_length"].append(window_length)
 
+        self._update_actor_average(gradient_steps)
         self._record_train_logs(logs)
+
+    def _update_actor_average(self, gradient_steps: int) -> None:
+        """Fold the actor after this call's ``k`` gradient steps into its average: ``k`` Polyak steps in one."""
+        average = self.policy.actor_average
+        if average is None or gradient_steps <= 0:
+            return
+        assert self.actor_average_rate is not None
+        weight = 1.0 - (1.0 - self.actor_average_rate) ** gradient_steps
+        with th.no_grad():
+            th._foreach_lerp_(list(average.parameters()), list(self.actor.parameters()), weight)
 
     def _residual_weights(self, log_variances: th.Tensor, logs: dict[str, list[float]]) -> th.Tensor:
         """The windows' inverse-variance weights from the residual-variance network's output, without gradient."""

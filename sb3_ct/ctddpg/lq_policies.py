@@ -125,6 +125,8 @@ class LinearQuadraticPolicy(CTDDPGPolicy):
     :param residual_variance: also build the residual-variance network (an MLP of the observation and the action;
         the algorithm sets it for ``residual_weighting=True``)
     :param residual_variance_net_arch: its hidden layer sizes (default ``[64, 64]``)
+    :param actor_average: also keep a moving average of the actor (the algorithm sets it for
+        ``actor_average_rate``)
     """
 
     actor: LinearFeedbackActor  # type: ignore[assignment]
@@ -140,6 +142,7 @@ class LinearQuadraticPolicy(CTDDPGPolicy):
         optimizer_kwargs: dict[str, Any] | None = None,
         residual_variance: bool = False,
         residual_variance_net_arch: list[int] | None = None,
+        actor_average: bool = False,
     ):
         if action_space.shape != (1,):
             raise ValueError(f"LinearQuadraticPolicy is for 1-D LQ problems, got the action space {action_space}.")
@@ -159,6 +162,7 @@ class LinearQuadraticPolicy(CTDDPGPolicy):
             optimizer_kwargs=optimizer_kwargs,
             residual_variance=residual_variance,
             residual_variance_net_arch=residual_variance_net_arch,
+            actor_average=actor_average,
         )
 
     def make_actor(self) -> LinearFeedbackActor:  # type: ignore[override]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 from typing import Any, Literal
 
 import torch as th
@@ -130,12 +131,15 @@ class CTDDPGPolicy(BasePolicy):
         (:class:`~sb3_ct.common.policies.ResidualVarianceNetwork`, with its own optimizer): the algorithm sets it
         for ``residual_weighting=True``
     :param residual_variance_net_arch: hidden layer sizes of the residual-variance network (default ``[64, 64]``)
+    :param actor_average: also keep ``actor_average``, a moving average of the actor's weights (never trained
+        directly) that deterministic predictions use: the algorithm sets it for ``actor_average_rate``
     """
 
     actor: Actor
     critic: AdvantageValueCritic
     value_target: ValueNetwork
     residual_variance: ResidualVarianceNetwork | None
+    actor_average: Actor | None
 
     def __init__(
         self,
@@ -152,11 +156,13 @@ class CTDDPGPolicy(BasePolicy):
         advantage_form: Literal["mlp", "quadratic"] = "mlp",
         residual_variance: bool = False,
         residual_variance_net_arch: list[int] | None = None,
+        actor_average: bool = False,
     ):
         if advantage_form not in ADVANTAGE_FORMS:
             raise ValueError(f"advantage_form must be one of {ADVANTAGE_FORMS}, got {advantage_form!r}.")
         self.advantage_form = advantage_form
         self.use_residual_variance = bool(residual_variance)
+        self.use_actor_average = bool(actor_average)
         self.residual_variance_net_arch = [64, 64] if residual_variance_net_arch is None else list(residual_variance_net_arch)
         super().__init__(
             observation_space,
@@ -187,6 +193,12 @@ class CTDDPGPolicy(BasePolicy):
 
     def _build(self, lr_schedule: Schedule) -> None:
         self.actor = self.make_actor()
+        self.actor_average = None
+        if self.use_actor_average:
+            # a copy, not a second make_actor(): the same start, and no draws that would change the other nets' init
+            self.actor_average = copy.deepcopy(self.actor)
+            self.actor_average.eval()
+            self.actor_average.requires_grad_(False)
         lr = lr_schedule(1)
         self.actor.optimizer = make_optimizer(self.optimizer_class, self.actor.parameters(), lr, self.optimizer_kwargs)
         self.critic = AdvantageValueCritic(self.make_advantage(), self.make_value())
@@ -217,6 +229,7 @@ class CTDDPGPolicy(BasePolicy):
                 advantage_form=self.advantage_form,
                 residual_variance=self.use_residual_variance,
                 residual_variance_net_arch=self.residual_variance_net_arch,
+                actor_average=self.use_actor_average,
             )
         )
         return data
@@ -244,7 +257,11 @@ class CTDDPGPolicy(BasePolicy):
         return self._predict(observation, deterministic=deterministic)
 
     def _predict(self, observation: PyTorchObs, deterministic: bool = False) -> th.Tensor:
-        # The policy is deterministic: exploration noise is added by the algorithm.
+        # The policy is deterministic: exploration noise is added by the algorithm. Rollouts (SB3 collects them
+        # with deterministic=False) follow the live actor, whose data the critic's centring and the actor's
+        # step assume; a deterministic action (evaluation, deployment) is the average's where it is kept
+        if deterministic and self.actor_average is not None:
+            return self.actor_average(observation)
         return self.actor(observation)
 
     def set_training_mode(self, mode: bool) -> None:
