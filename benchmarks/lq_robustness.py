@@ -143,38 +143,36 @@ VARIANTS: dict[str, tuple[type, str, dict[str, Any]]] = {
     # 1M keeps every transition of the 90k): the critic fits the data near the current policy, not every policy since the
     # start. With sb3_ct/LQ-v0's buffer_time: 300 (since 2026-12-17) the entry runs exactly these at h = 1e-2 and 1e-3
     "ctddpg_buffer_30k": (CTDDPG, "ctddpg", dict(buffer_time=None, buffer_size=30_000)),
-    "ctddpg_buffer_300k": (CTDDPG, "ctddpg", dict(buffer_time=None, buffer_size=300_000)),  # the same 300 s at h = 1e-3
+    # the same 300 s at h = 1e-3; at h = 1e-2 every transition of the run (its 90k), bit for bit
+    # ctddpg_white_0.02_centred_full_buffer over the entry of 2026-12-20 there
+    "ctddpg_buffer_300k": (CTDDPG, "ctddpg", dict(buffer_time=None, buffer_size=300_000)),
     # every transition kept (SB3's 1M) with half of each batch's window starts from the newest 30k (the 300 s buffer's
     # data, at h = 1e-2): with the 300 s buffer alone the advantage's curvature at the policy's action eroded once
     # the old data were gone (general_2, from 60k steps); with the full buffer it did not, but that did worse in other cells
     "ctddpg_recent_half": (
         CTDDPG,
         "ctddpg",
-        dict(buffer_time=None, replay_buffer_kwargs=dict(recent_size=30_000, recent_fraction=0.5)),
+        dict(buffer_time=None, buffer_size=1_000_000, replay_buffer_kwargs=dict(recent_size=30_000, recent_fraction=0.5)),
     ),
     # the last half of the run (450 s of the 900): the entry's 300 s buffer eroded general_2's curvature about 30k steps
     # after it was full at h = 1e-2, every transition kept did worse at h = 1e-3
     "ctddpg_buffer_half": (CTDDPG, "ctddpg", dict(buffer_time=450)),
     # sb3_ct/LQ-v0's entry before 2026-12-17: SB3's buffer of 1M transitions, which kept every one of the run
-    "ctddpg_full_buffer": (CTDDPG, "ctddpg", dict(buffer_time=None)),
+    "ctddpg_full_buffer": (CTDDPG, "ctddpg", dict(buffer_time=None, buffer_size=1_000_000)),
     # the same over the entry of 2026-12-20 (the centred white noise; its rows are named apart from the older ones):
     # at h = 1e-2 the white noise's one-step residual carries a tenth of the information per second that it does at
     # h = 1e-3, and the 300 s buffer keeps a third of it
-    "ctddpg_white_0.02_centred_full_buffer": (CTDDPG, "ctddpg", dict(buffer_time=None)),
+    "ctddpg_white_0.02_centred_full_buffer": (CTDDPG, "ctddpg", dict(buffer_time=None, buffer_size=1_000_000)),
     # a buffer of the run's 90k transitions at h = 1e-2 in transitions, not seconds: with the white noise every
     # transition informs the advantage's slope as much at every h, so it holds the same information at every h
     # (90 s of experience at h = 1e-3)
     "ctddpg_buffer_90k": (CTDDPG, "ctddpg", dict(buffer_time=None, buffer_size=90_000)),
-    # 300k transitions: every one of the run at h = 1e-2 (its 90k; bit for bit ctddpg_white_0.02_centred_full_buffer
-    # there), the entry's last 300 s at h = 1e-3 (the same 300k; bit for bit the entry of 2026-12-20 there), the
-    # better of the two measured at each h
-    "ctddpg_buffer_300k": (CTDDPG, "ctddpg", dict(buffer_time=None, buffer_size=300_000)),
-    # the same, predictions from a moving average of the actor's weights over about 10k gradient steps (a fifth of
-    # the run): with the buffer of the whole run, the gap along training wanders by +-0.015 at h = 1e-2
-    "ctddpg_buffer_300k_average_1e-4": (
+    # ctddpg_buffer_300k, its predictions from a moving average of the actor's weights over about 3k gradient steps
+    # (7 % of the run): with every transition kept the gap along training wanders by +-0.015 at h = 1e-2
+    "ctddpg_buffer_300k_average_3e-4": (
         CTDDPG,
         "ctddpg",
-        dict(buffer_time=None, buffer_size=300_000, actor_average_rate=1e-4),
+        dict(buffer_time=None, buffer_size=300_000, actor_average_rate=3e-4),
     ),
     # the paper's full gradient: every step's test function, biased where the diffusion depends on the action
     "ctddpg_window": (CTDDPG, "ctddpg", dict(advantage_gradient="window")),
