@@ -106,13 +106,13 @@ sb3_ct/LQ-v0:
   # of the model-agnostic entry: general_1 within 0.02 of J* on 3 of 3 seeds with 90k, 1 of 3 with 30k
   n_seconds: 900
   train_time: 0.01
-  # a replay buffer of the last 300 s of experience (a third of the run; 30k transitions at h = 1e-2, 300k at
-  # 1e-3) in place of SB3's 1M, which kept every transition: the critic fits the data of recent policies.
-  # Gap to J*, seeds 0 / 1 / 2: general_1 h = 1e-2 -0.012 / -0.006 / -0.006 -> -0.002 / -0.004 / -0.006,
-  # h = 1e-3 -0.007 / -0.048 / -0.016 -> -0.004 / -0.006 / -0.003; general_2 h = 1e-3 -0.002 / -0.043 / -0.077
-  # -> -0.036 / -0.015 / -0.007; but general_2 h = 1e-2 (seeds 0-4) -0.027 / -0.023 / -0.016 / -0.011 / -0.010
-  # -> -0.018 / -0.015 / -0.030 / -0.033 / -0.031, worse (docs/results.md)
-  buffer_time: 300
+  # a replay buffer of 300k transitions over the 8 envs in place of SB3's 1M: every transition of the run at
+  # h = 1e-2 (its 90k), the last 300 s at h = 1e-3 (a third of the run). With the white noise below a transition
+  # informs the advantage's action slope as much at every h, so per second h = 1e-2 has a tenth of the information
+  # and keeping all of it helped there: general_2's gap to J* within 0.02 on 6 of 9 seeds, mean -0.013 (the last
+  # 300 s: 5 of 9, -0.025); at h = 1e-3 keeping every transition missed on 1 of 4 seeds (-0.033), the last 300 s on
+  # none of 5 (docs/results.md#actor-average)
+  buffer_size: 300000
   policy: 'MlpPolicy'
   n_envs: 8
   learning_rate: !!float 1e-3
@@ -142,6 +142,11 @@ sb3_ct/LQ-v0:
   action_noise: 'white'
   exploration_intensity: 0.02
   centred_test_function: true
+  # deterministic predictions (evaluation, deployment) from a moving average of the actor's weights over about 3k of
+  # the run's 45k gradient steps (rollouts and training keep the live actor): late in a run the actor wanders around
+  # the critic's argmax (general_2 at h = 1e-2: -0.003 to -0.033 along training). RESULTS
+  # (docs/results.md#actor-average). Over about 10k steps (1e-4) the average trailed the still-improving h = 1e-3 runs
+  actor_average_rate: !!float 3e-4
   # time observed as the remaining fraction 1 - t/T alone, not with the paper's sinusoid as well: general_2's gap to
   # J* -0.053 -> -0.022 (mean of 3 seeds, every seed closer), general_1's -0.012 -> -0.008 (docs/results.md);
   # merged with --env-kwargs (the problem's coefficients), which win key by key
