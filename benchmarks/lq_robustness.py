@@ -143,9 +143,7 @@ VARIANTS: dict[str, tuple[type, str, dict[str, Any]]] = {
     # 1M keeps every transition of the 90k): the critic fits the data near the current policy, not every policy since the
     # start. With sb3_ct/LQ-v0's buffer_time: 300 (since 2026-12-17) the entry runs exactly these at h = 1e-2 and 1e-3
     "ctddpg_buffer_30k": (CTDDPG, "ctddpg", dict(buffer_time=None, buffer_size=30_000)),
-    # the same 300 s at h = 1e-3; at h = 1e-2 every transition of the run (its 90k), bit for bit
-    # ctddpg_white_0.02_centred_full_buffer over the entry of 2026-12-20 there
-    "ctddpg_buffer_300k": (CTDDPG, "ctddpg", dict(buffer_time=None, buffer_size=300_000)),
+    "ctddpg_buffer_300k": (CTDDPG, "ctddpg", dict(buffer_time=None, buffer_size=300_000)),  # the same 300 s at h = 1e-3
     # every transition kept (SB3's 1M) with half of each batch's window starts from the newest 30k (the 300 s buffer's
     # data, at h = 1e-2): with the 300 s buffer alone the advantage's curvature at the policy's action eroded once
     # the old data were gone (general_2, from 60k steps); with the full buffer it did not, but that did worse in other cells
@@ -162,18 +160,19 @@ VARIANTS: dict[str, tuple[type, str, dict[str, Any]]] = {
     # the same over the entry of 2026-12-20 (the centred white noise; its rows are named apart from the older ones):
     # at h = 1e-2 the white noise's one-step residual carries a tenth of the information per second that it does at
     # h = 1e-3, and the 300 s buffer keeps a third of it
-    "ctddpg_white_0.02_centred_full_buffer": (CTDDPG, "ctddpg", dict(buffer_time=None, buffer_size=1_000_000)),
+    "ctddpg_white_0.02_centred_full_buffer": (
+        CTDDPG,
+        "ctddpg",
+        dict(buffer_time=None, buffer_size=1_000_000, actor_average_rate=None),
+    ),
     # a buffer of the run's 90k transitions at h = 1e-2 in transitions, not seconds: with the white noise every
     # transition informs the advantage's slope as much at every h, so it holds the same information at every h
     # (90 s of experience at h = 1e-3)
     "ctddpg_buffer_90k": (CTDDPG, "ctddpg", dict(buffer_time=None, buffer_size=90_000)),
-    # ctddpg_buffer_300k, its predictions from a moving average of the actor's weights over about 3k gradient steps
-    # (7 % of the run): with every transition kept the gap along training wanders by +-0.015 at h = 1e-2
-    "ctddpg_buffer_300k_average_3e-4": (
-        CTDDPG,
-        "ctddpg",
-        dict(buffer_time=None, buffer_size=300_000, actor_average_rate=3e-4),
-    ),
+    # the entry of 2026-12-21 without its actor average (its predictions from the live actor): the entry of 2026-12-20
+    # with a buffer of 300k transitions, every one of the run at h = 1e-2, the last 300 s at h = 1e-3; its rows were run
+    # with --average-rates, whose 3e-4 column is the entry's
+    "ctddpg_white_0.02_centred_buffer_300k": (CTDDPG, "ctddpg", dict(actor_average_rate=None)),
     # the paper's full gradient: every step's test function, biased where the diffusion depends on the action
     "ctddpg_window": (CTDDPG, "ctddpg", dict(advantage_gradient="window")),
     "ctddpg_payoff": (CTDDPG, "ctddpg", dict(horizon_bootstrap="payoff")),
@@ -417,6 +416,12 @@ class GapAlongTraining(BaseCallback):
         self._next = eval_every
 
     def _on_training_start(self) -> None:
+        if self.average_rates and getattr(self.model.policy, "actor_average", None) is not None:
+            # the averages are scored by loading them into the live actor, which the package's average would bypass
+            raise ValueError(
+                "--average-rates averages the live actor, but this variant's predictions already come from the "
+                "package's actor average: run a variant with actor_average_rate=None (ctddpg_white_0.02_centred_buffer_300k)."
+            )
         # no averages, no per-step work: the actor's weights are read only when there is an average to fold them into
         self.averages = ActorAverages(self.model, self.average_rates) if self.average_rates else None
 
