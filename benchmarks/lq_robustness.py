@@ -141,7 +141,7 @@ VARIANTS: dict[str, tuple[type, str, dict[str, Any]]] = {
     "ctddpg_centred": (CTDDPG, "ctddpg", dict(centred_test_function=True)),
     # a replay buffer of the last third of the run at h = 1e-2 (30k transitions over the 8 envs, 300 s of experience; SB3's
     # 1M keeps every transition of the 90k): the critic fits the data near the current policy, not every policy since the
-    # start. With sb3_ct/LQ-v0's buffer_time: 300 (since 2026-12-17) the entry runs exactly these at h = 1e-2 and 1e-3
+    # start. With sb3_ct/LQ-v0's buffer_time: 300 (2026-12-17 to 12-21) the entry ran exactly these at h = 1e-2 and 1e-3
     "ctddpg_buffer_30k": (CTDDPG, "ctddpg", dict(buffer_time=None, buffer_size=30_000)),
     "ctddpg_buffer_300k": (CTDDPG, "ctddpg", dict(buffer_time=None, buffer_size=300_000)),  # the same 300 s at h = 1e-3
     # every transition kept (SB3's 1M) with half of each batch's window starts from the newest 30k (the 300 s buffer's
