@@ -115,8 +115,9 @@ class CTDDPG(ContinuousTimeAlgorithm):
         as ``1 - (1 - rate)^k`` for its ``k`` steps); rollouts and the actor's own updates keep the live actor.
         ``None`` (default): predictions use the live actor. The average spans about ``1 / rate`` gradient steps: it
         smooths the actor's late wander around the critic's argmax, and trails a policy that is still moving, so
-        choose it a small part of the run (``sb3_ct/LQ-v0``'s entry in ``zoo_configs/`` uses 1e-4, a fifth of its
-        45k gradient steps; docs/results.md#actor-average)
+        choose it a small part of the run (``sb3_ct/LQ-v0``'s entry in ``zoo_configs/`` uses 3e-4, about 3k of its
+        45k gradient steps; docs/results.md#actor-average). It starts from the initial actor, so a run much shorter
+        than ``1 / rate`` gradient steps predicts with a policy close to the untrained one
     :param replay_buffer_class: :class:`SequenceReplayBuffer` (default) or a subclass
     :param replay_buffer_kwargs: Keyword arguments to pass to the replay buffer on creation
     :param window_length: number of transitions ``L`` per window: an int, or a ``(low, high)`` pair
