@@ -609,14 +609,19 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
         squared = residuals**2 if weights is None else weights * residuals**2
         return squared.mean(), terminal_loss, residuals.detach()
 
-    def _update_value_target(self, value_net: th.nn.Module, value_target: th.nn.Module) -> None:
+    @staticmethod
+    def _polyak_update(average: th.nn.Module, source: th.nn.Module, weight: float) -> None:
         """
-        Polyak averaging of the target value network, ``theta' <- (1 - tau) theta' + tau theta``: SB3's
-        ``polyak_update`` as one fused ``lerp`` over all parameters (an eighth of its cost for a ``[64, 64]``
-        network, which matters at one gradient step per few env steps).
+        ``average <- (1 - weight) average + weight source`` over all parameters: SB3's ``polyak_update`` as one
+        fused ``lerp`` (an eighth of its cost for a ``[64, 64]`` network, which matters at one gradient step per
+        few env steps).
         """
         with th.no_grad():
-            th._foreach_lerp_(list(value_target.parameters()), list(value_net.parameters()), self.tau)
+            th._foreach_lerp_(list(average.parameters()), list(source.parameters()), weight)
+
+    def _update_value_target(self, value_net: th.nn.Module, value_target: th.nn.Module) -> None:
+        """Polyak averaging of the target value network, ``theta' <- (1 - tau) theta' + tau theta``."""
+        self._polyak_update(value_target, value_net, self.tau)
 
     def _check_finite(self, loss: th.Tensor, name: str) -> None:
         """Stop training on a non-finite loss, before it reaches the networks' weights."""

@@ -623,9 +623,7 @@ class CTDDPG(ContinuousTimeAlgorithm):
         if average is None or gradient_steps <= 0:
             return
         assert self.actor_average_rate is not None
-        weight = 1.0 - (1.0 - self.actor_average_rate) ** gradient_steps
-        with th.no_grad():
-            th._foreach_lerp_(list(average.parameters()), list(self.actor.parameters()), weight)
+        self._polyak_update(average, self.actor, 1.0 - (1.0 - self.actor_average_rate) ** gradient_steps)
 
     def _residual_weights(self, log_variances: th.Tensor, logs: dict[str, list[float]]) -> th.Tensor:
         """The windows' inverse-variance weights from the residual-variance network's output, without gradient."""
