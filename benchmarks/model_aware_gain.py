@@ -17,7 +17,9 @@ simulated side by side (16 by default; 64 at the same vector steps gives four ti
 ``--batch-size`` the windows per gradient step, ``--gradient-steps`` the gradient steps per vector step,
 ``--action-bound`` the env's action box (the noise scales with it), ``--env-seed`` the paths' own seed (initial
 states and Brownian increments; default: the run's seed), ``--tau`` the target value network's soft update (1: none),
-``--residual-weighting`` CT-DDPG's inverse-variance weights of the residuals (with ``--residual-variance-floor``).
+``--residual-weighting`` CT-DDPG's inverse-variance weights of the residuals (with ``--residual-variance-floor``),
+``--average-rates`` logs the gain of the actor's moving average at each rate per gradient step (columns
+``average_gain_<rate>``: what ``CTDDPG(actor_average_rate=rate)`` would predict with, kept beside training).
 """
 
 from __future__ import annotations
@@ -42,15 +44,34 @@ N_PATHS = 16  # lq_section51.py's paths; --n-paths changes it
 
 
 class GainLog(BaseCallback):
-    def __init__(self, every: int, seed: int, h: float, n_paths: int, settings: dict):
+    """
+    The actor's gain and the critic's parameters every ``every`` vector steps; with ``average_rates`` also the gain
+    of each exponential moving average of the actor (``average_gain_<rate>``), kept as ``CTDDPG(actor_average_rate=
+    rate)`` keeps its average (the gain is the actor's only weight), beside training without changing it.
+    """
+
+    def __init__(
+        self, every: int, seed: int, h: float, n_paths: int, settings: dict, average_rates: list[float] | None = None
+    ):
         super().__init__()
         self.every, self.seed, self.h, self.n_paths, self.settings = every, seed, h, n_paths, settings
         self.rows: list[dict] = []
+        self.average_gains: dict[float, float | None] = {rate: None for rate in average_rates or []}
+        self._n_updates = 0
+
+    def _update_averages(self, gain: float) -> None:
+        steps = self.model._n_updates - self._n_updates
+        self._n_updates = self.model._n_updates
+        for rate, average in self.average_gains.items():
+            # k gradient steps at rate r weigh the current gain 1 - (1 - r)^k; the average starts at the initial gain
+            self.average_gains[rate] = gain if average is None else average + (1 - (1 - rate) ** steps) * (gain - average)
 
     def _on_step(self) -> bool:
+        policy = cast(LinearQuadraticPolicy, self.model.policy)
+        gain = policy.actor.gain.item()
+        if self.average_gains:
+            self._update_averages(gain)
         if self.n_calls % self.every == 0:
-            policy = cast(LinearQuadraticPolicy, self.model.policy)
-            gain = policy.actor.gain.item()
             advantage, value = policy.quadratic_critic()
             # the critic's own parameters show whether the actor waits on the advantage's scale (greedy gain near
             # the actor's while the scale is too large) or follows a wrong slope (greedy gain away from 2.5)
@@ -62,8 +83,17 @@ class GainLog(BaseCallback):
                 value_time_slope=value.theta[1].item(),
             )
             episodes = self.n_calls * self.n_paths * self.h  # T = 1
+            averages = {f"average_gain_{rate:g}": average for rate, average in self.average_gains.items()}
             self.rows.append(
-                dict(seed=self.seed, vector_steps=self.n_calls, episodes=episodes, gain=gain, **critic, **self.settings)
+                dict(
+                    seed=self.seed,
+                    vector_steps=self.n_calls,
+                    episodes=episodes,
+                    gain=gain,
+                    **averages,
+                    **critic,
+                    **self.settings,
+                )
             )
             print(
                 f"seed {self.seed}: {episodes:6.0f} episodes, gain {gain:7.3f}, critic's gain {critic['critic_gain']:7.3f},"
@@ -126,7 +156,7 @@ def run(seed: int, args: argparse.Namespace) -> list[dict]:
         action_bound=args.action_bound,
         env_seed=env_seed,
     )
-    log = GainLog(args.log_every, seed, args.h, args.n_paths, settings)
+    log = GainLog(args.log_every, seed, args.h, args.n_paths, settings, args.average_rates)
     model.learn(args.vector_steps * args.n_paths, callback=log)
     return log.rows
 
@@ -190,6 +220,13 @@ def make_parser() -> argparse.ArgumentParser:
         default=None,
         help="seed of the paths' initial states and Brownian increments (default: the run's seed); the run's seed "
         "still sets the networks' initialization, the exploration noise and the batches",
+    )
+    parser.add_argument(
+        "--average-rates",
+        nargs="+",
+        type=float,
+        default=None,
+        help="also log the gain of moving averages of the actor at these rates per gradient step (actor_average_rate)",
     )
     parser.add_argument("--output", type=Path, default=None)
     return parser
