@@ -20,6 +20,8 @@ states and Brownian increments; default: the run's seed), ``--tau`` the target v
 ``--residual-weighting`` CT-DDPG's inverse-variance weights of the residuals (with ``--residual-variance-floor``),
 ``--average-rates`` logs the gain of the actor's moving average at each rate per gradient step (columns
 ``average_gain_<rate>``: what ``CTDDPG(actor_average_rate=rate)`` would predict with, kept beside training).
+Each row also holds ``data_gain``, the gain the maximum-likelihood estimate from the transitions collected so far gives
+(``GainLog.data_gain``): what an efficient estimator would have learned from the run's own data.
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ import math
 from pathlib import Path
 from typing import cast
 
+import numpy as np
 import pandas as pd
 import torch as th
 from stable_baselines3.common.callbacks import BaseCallback
@@ -58,6 +61,34 @@ class GainLog(BaseCallback):
         self.rows: list[dict] = []
         self.average_gains: dict[float, float | None] = {rate: None for rate in average_rates or []}
         self._n_updates = 0
+        self._increment_ratio_sum, self._transitions = 0.0, 0
+
+    def _update_data_estimate(self) -> None:
+        """Add this step's transitions to the data's maximum-likelihood estimate of the gain (see ``data_gain``)."""
+        actions = self.locals["actions"].reshape(-1).astype(np.float64)
+        before = cast(np.ndarray, self.model._last_obs)[:, 0].astype(np.float64)  # SB3 updates it after the callback
+        after = self.locals["new_obs"][:, 0].astype(np.float64)
+        for i, done in enumerate(self.locals["dones"]):
+            if done:
+                after[i] = self.locals["infos"][i]["terminal_observation"][0]
+        # dx / a = B h + D sqrt(h) xi exactly; actions near 0 only amplify the observations' float32 rounding
+        kept = np.abs(actions) > 1e-6
+        self._increment_ratio_sum += float(np.sum((after - before)[kept] / actions[kept]))
+        self._transitions += int(kept.sum())
+
+    def data_gain(self) -> float:
+        """
+        The gain ``B / D^2`` with ``B`` estimated by maximum likelihood from every transition so far (``D`` known:
+        at small ``h`` the paths' quadratic variation gives it almost exactly): on this problem ``dx / a = B h + D
+        sqrt(h) xi``, so the estimate is the mean of ``dx / (a h)`` and its error is ``D`` times the mean of the
+        paths' Brownian draws over ``sqrt(h)``. What an efficient estimator learns from the same data (sd ``1 / (D
+        sqrt(seconds))``, the Cramér-Rao floor of ``benchmarks/model_aware_gain_floor.py``): the run's gain minus
+        it is the fit's own error.
+        """
+        if self._transitions == 0:
+            return math.nan
+        drift = self._increment_ratio_sum / (self._transitions * self.h)
+        return drift / MODEL_AWARE["D"] ** 2
 
     def _update_averages(self, gain: float) -> None:
         steps = self.model._n_updates - self._n_updates
@@ -71,6 +102,7 @@ class GainLog(BaseCallback):
         gain = policy.actor.gain.item()
         if self.average_gains:
             self._update_averages(gain)
+        self._update_data_estimate()
         if self.n_calls % self.every == 0:
             advantage, value = policy.quadratic_critic()
             # the critic's own parameters show whether the actor waits on the advantage's scale (greedy gain near
@@ -90,6 +122,7 @@ class GainLog(BaseCallback):
                     vector_steps=self.n_calls,
                     episodes=episodes,
                     gain=gain,
+                    data_gain=self.data_gain(),
                     **averages,
                     **critic,
                     **self.settings,
