@@ -1,10 +1,11 @@
-"""benchmarks/model_aware_gain.py: the gain log counts each path's episodes for any number of paths."""
+"""benchmarks/model_aware_gain.py: the gain log counts each path's episodes, the data's own gain and the actor's averages."""
 
 from __future__ import annotations
 
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
@@ -37,3 +38,67 @@ def test_rows_count_episodes_of_every_path(n_paths: int) -> None:
     assert rows[-1]["episodes"] == pytest.approx(3 * n_paths)
     assert rows[-1]["n_paths"] == n_paths
     assert all(abs(row["gain"]) < 10 for row in rows)
+
+
+def _short_run_args(*extra: str) -> list[str]:
+    return [
+        "--h",
+        "1e-2",
+        "--n-paths",
+        "4",
+        "--vector-steps",
+        "300",
+        "--log-every",
+        "150",
+        "--window-length",
+        "1",
+        "--advantage-gradient",
+        "window_start",
+        *extra,
+    ]
+
+
+def test_data_gain_is_the_maximum_likelihood_gain_of_the_paths_draws() -> None:
+    """dx / a = B h + D sqrt(h) xi: the data's gain is 2.5 + mean(xi) / (D sqrt(h)) over the paths' own draws."""
+    args = model_aware_gain.make_parser().parse_args(_short_run_args("--env-seed", "3"))
+    args.final_learning_rate = args.learning_rate
+    rows = model_aware_gain.run(0, args)
+    # LQVecEnv's stream: the initial states, then one draw per path and step, new initial states after each episode
+    rng = np.random.default_rng(3)
+    draws = []
+    for _ in range(3):  # 300 steps at h = 0.01: three episodes of 100 steps
+        rng.uniform(size=4)
+        draws.append(rng.standard_normal((100, 4)))
+    xi = np.concatenate(draws)
+    for row, steps in zip(rows, (150, 300), strict=True):
+        expected = 2.5 + xi[:steps].mean() / (0.2 * np.sqrt(1e-2))
+        assert row["data_gain"] == pytest.approx(expected, abs=1e-3)
+    # the estimate is the data's, not the policy's: far from the learned gain this early
+    assert abs(rows[-1]["data_gain"] - rows[-1]["gain"]) > 0.5
+
+
+def test_average_gain_is_the_actor_average_of_ctddpg(monkeypatch: pytest.MonkeyPatch) -> None:
+    """--average-rates keeps the gain's average as CTDDPG(actor_average_rate=r) keeps the actor's."""
+    rate = 0.01
+    models = []
+
+    class AveragedCTDDPG(model_aware_gain.CTDDPG):  # type: ignore[misc, valid-type]
+        def __init__(self, *args, **kwargs) -> None:
+            # the actor from the first update, so that it moves within the short run
+            super().__init__(*args, actor_average_rate=rate, critic_warmup_steps=0, **kwargs)
+            models.append(self)
+
+    monkeypatch.setattr(model_aware_gain, "CTDDPG", AveragedCTDDPG)
+    args = model_aware_gain.make_parser().parse_args(
+        _short_run_args("--average-rates", str(rate), "1", "--gradient-steps", "3")
+    )
+    args.final_learning_rate = args.learning_rate
+    rows = model_aware_gain.run(0, args)
+    (model,) = models
+    # a row is logged during the last step's rollout, before that step's train call folds in its one update
+    last = rows[-1][f"average_gain_{rate:g}"]
+    final_gain = model.actor.gain.item()
+    weight = 1 - (1 - rate) ** 3  # the last train call's three updates in one fold
+    assert model.policy.actor_average.gain.item() == pytest.approx(last + weight * (final_gain - last), abs=1e-6)
+    assert rows[-1]["average_gain_1"] == pytest.approx(rows[-1]["gain"])
+    assert abs(last - rows[-1]["gain"]) > 1e-3  # an average, not the live gain
