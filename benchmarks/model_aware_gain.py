@@ -18,7 +18,8 @@ simulated side by side (16 by default; 64 at the same vector steps gives four ti
 ``--action-bound`` the env's action box (the noise scales with it), ``--env-seed`` the paths' own seed (initial
 states and Brownian increments; default: the run's seed), ``--tau`` the target value network's soft update (1: none),
 ``--residual-weighting`` CT-DDPG's inverse-variance weights of the residuals (with ``--residual-variance-floor``),
-``--average-rates`` logs the gain of the actor's moving average at each rate per gradient step (columns
+``--centred-test-function`` (with ``--centring-pairs``) centres the advantage's test function on the exploration
+noise, ``--average-rates`` logs the gain of the actor's moving average at each rate per gradient step (columns
 ``average_gain_<rate>``: what ``CTDDPG(actor_average_rate=rate)`` would predict with, kept beside training).
 Each row also holds ``data_gain``, the gain the maximum-likelihood estimate from the transitions collected so far gives
 (``GainLog.data_gain``): what an efficient estimator would have learned from the run's own data.
@@ -166,6 +167,8 @@ def run(seed: int, args: argparse.Namespace) -> list[dict]:
         tau=args.tau,
         residual_weighting=args.residual_weighting,
         residual_variance_floor=args.residual_variance_floor,
+        centred_test_function=args.centred_test_function,
+        centring_pairs=args.centring_pairs,
         seed=seed,
     )
     # SB3 seeds the env with the model's seed on construction: the paths' own seed goes in after it
@@ -186,6 +189,8 @@ def run(seed: int, args: argparse.Namespace) -> list[dict]:
         tau=args.tau,
         residual_weighting=args.residual_weighting,
         residual_variance_floor=args.residual_variance_floor,
+        centred_test_function=args.centred_test_function,
+        centring_pairs=args.centring_pairs,
         action_bound=args.action_bound,
         env_seed=env_seed,
     )
@@ -241,6 +246,12 @@ def make_parser() -> argparse.ArgumentParser:
         help="weight the residuals by their inverse variance, learned (CT-DDPG's residual_weighting)",
     )
     parser.add_argument("--residual-variance-floor", type=float, default=DEFAULT_RESIDUAL_VARIANCE_FLOOR)
+    parser.add_argument(
+        "--centred-test-function",
+        action="store_true",
+        help="centre the advantage's test function on the exploration noise (CT-DDPG's centred_test_function)",
+    )
+    parser.add_argument("--centring-pairs", type=int, default=1, help="antithetic pairs of the centring (centring_pairs)")
     parser.add_argument(
         "--action-bound",
         type=float,
