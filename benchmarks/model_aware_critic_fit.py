@@ -60,21 +60,32 @@ def make_model(env: LQVecEnv, transitions: int, weighted: bool, exploration_std:
     )
 
 
-def start_at_truth(policy: LinearQuadraticPolicy) -> None:
-    """The critic's true parameters: ``q = -0.04 exp(-0.25 tau) (a + 2.5 (x - w))^2``, ``V = -exp(-0.25 tau) (x - w)^2``."""
+def start_at(policy: LinearQuadraticPolicy, gain: float = TRUE_GAIN, time_slope: float = TRUE_VALUE_TIME_SLOPE) -> None:
+    """
+    The critic's parameters of the family's member ``q = -0.04 exp(s tau) (a + K (x - w))^2``, ``V = -exp(s tau)
+    (x - w)^2`` with gain ``K`` and time slope ``s``; the defaults are the truth (2.5, -0.25). The actor is left
+    where it is (it does not step): the gain a critic prefers does not depend on the policy it evaluates here.
+    """
     advantage, value = policy.quadratic_critic()
     with th.no_grad():
-        advantage.log_scale.copy_(th.tensor([math.log(MODEL_AWARE["D"] ** 2), TRUE_VALUE_TIME_SLOPE]))
-        advantage.gain.fill_(TRUE_GAIN)
-        value.theta.copy_(th.tensor([0.0, TRUE_VALUE_TIME_SLOPE, 0.0]))
+        advantage.log_scale.copy_(th.tensor([math.log(MODEL_AWARE["D"] ** 2), time_slope]))
+        advantage.gain.fill_(gain)
+        value.theta.copy_(th.tensor([0.0, time_slope, 0.0]))
         policy.value_target.load_state_dict(policy.critic.value.state_dict())
 
 
-def fit(model: CTDDPG, fit_steps: int, batch_size: int) -> list[float]:
-    """The critic's gradient steps on the model's buffer, the rate decayed over them; the gain every 500 steps."""
+def fit(
+    model: CTDDPG,
+    fit_steps: int,
+    batch_size: int,
+    start_gain: float = TRUE_GAIN,
+    start_time_slope: float = TRUE_VALUE_TIME_SLOPE,
+) -> list[float]:
+    """The critic's gradient steps on the model's buffer from the given start, the rate decayed over them; the gain
+    every 500 steps."""
     policy = model.policy
     assert isinstance(policy, LinearQuadraticPolicy)
-    start_at_truth(policy)
+    start_at(policy, start_gain, start_time_slope)
     trace = []
     chunks = max(1, fit_steps // TRACE_EVERY)
     for chunk in range(chunks):
@@ -85,20 +96,21 @@ def fit(model: CTDDPG, fit_steps: int, batch_size: int) -> list[float]:
 
 
 def replicate(index: int, args: argparse.Namespace) -> list[dict]:
-    """One data set and the unweighted and weighted fits on it."""
+    """One data set and the fits of ``args.fits`` (unweighted, weighted) on it."""
     steps = round(args.episodes_per_path / args.h)
     rows, data = [], None
-    for weighted in (False, True):
-        env = LQVecEnv(num_envs=PATHS, h=args.h, seed=index, action_bound=5.0, **MODEL_AWARE)
-        model = make_model(env, steps * PATHS, weighted, args.exploration_std, seed=args.seed + index)
+    for weighted in (fit_name == "weighted" for fit_name in args.fits):
+        env = LQVecEnv(num_envs=args.paths, h=args.h, seed=index, action_bound=5.0, **MODEL_AWARE)
+        model = make_model(env, steps * args.paths, weighted, args.exploration_std, seed=args.seed + index)
         if data is None:
-            env.seed(args.seed + 1000 + index)  # SB3 seeds the env with the model's seed on construction
-            model.learn(steps * PATHS)
+            # SB3 seeds the env with the model's seed on construction
+            env.seed(args.seed + 1000 + index if args.env_seed is None else args.env_seed + index)
+            model.learn(steps * args.paths)
             data = model.replay_buffer
         else:
             model.replay_buffer = data  # the same data set for both fits
             model._setup_learn(0)  # the logger that train() writes to, as learn() would set it up
-        trace = fit(model, args.fit_steps, args.batch_size)
+        trace = fit(model, args.fit_steps, args.batch_size, args.start_gain, args.start_value_time_slope)
         policy = model.policy
         assert isinstance(policy, LinearQuadraticPolicy)
         rows.append(
@@ -106,7 +118,10 @@ def replicate(index: int, args: argparse.Namespace) -> list[dict]:
                 replicate=index,
                 h=args.h,
                 episodes_per_path=args.episodes_per_path,
-                seconds=args.episodes_per_path * PATHS,
+                seconds=args.episodes_per_path * args.paths,
+                paths=args.paths,
+                start_gain=args.start_gain,
+                start_value_time_slope=args.start_value_time_slope,
                 residual_weighting=weighted,
                 gain=trace[-1],
                 value_time_slope=policy.quadratic_critic()[1].theta[1].item(),
@@ -130,6 +145,22 @@ def make_parser() -> argparse.ArgumentParser:
     parser.add_argument("--fit-steps", type=int, default=4000)
     parser.add_argument("--batch-size", type=int, default=8192)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--paths", type=int, default=PATHS, help="paths simulated side by side")
+    parser.add_argument(
+        "--env-seed",
+        type=int,
+        default=None,
+        help="seed of replicate 0's paths (replicate i: + i); default 1000 + --seed. With model_aware_gain.py's "
+        "--n-paths and --env-seed the same, the data hold that run's Brownian draws",
+    )
+    parser.add_argument("--fits", nargs="+", choices=["unweighted", "weighted"], default=["unweighted", "weighted"])
+    parser.add_argument("--start-gain", type=float, default=TRUE_GAIN, help="the critic's gain at the fit's start")
+    parser.add_argument(
+        "--start-value-time-slope",
+        type=float,
+        default=TRUE_VALUE_TIME_SLOPE,
+        help="the value's (and the advantage scale's) time slope at the start (truth -0.25)",
+    )
     parser.add_argument("--output", type=Path, default=None)
     return parser
 

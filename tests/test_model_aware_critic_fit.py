@@ -1,4 +1,4 @@
-"""benchmarks/model_aware_critic_fit.py: CT-DDPG's critic fitted on fixed data collected at the true gain."""
+"""benchmarks/model_aware_critic_fit.py: CT-DDPG's critic fitted on fixed data collected at the true gain, from a start."""
 
 from __future__ import annotations
 
@@ -35,3 +35,17 @@ def test_data_are_collected_without_a_gradient_step() -> None:
     assert isinstance(policy, critic_fit.LinearQuadraticPolicy)
     assert policy.actor.gain.item() == pytest.approx(critic_fit.TRUE_GAIN, abs=1e-6)  # float32 of 2.5
     assert model.replay_buffer.size() == 200  # every transition kept (per env)
+
+
+def test_the_fit_starts_where_it_is_told_on_the_same_data() -> None:
+    """--start-gain moves the fit's start, not its data: the same seeds give the same data set."""
+    common = ["--episodes-per-path", "4", "--paths", "4", "--fits", "weighted", "--fit-steps", "500", "--batch-size", "256"]
+    gains = {}
+    for start in (critic_fit.TRUE_GAIN, 1.5):
+        args = critic_fit.make_parser().parse_args([*common, "--env-seed", "7", "--start-gain", str(start)])
+        (row,) = critic_fit.replicate(0, args)
+        assert row["residual_weighting"] and row["paths"] == 4 and row["seconds"] == 16
+        gains[start] = row["gain"]
+    # 500 steps leave each fit near its start: the start, not the data, sets where a short fit ends
+    assert abs(gains[1.5] - 1.5) < abs(gains[1.5] - critic_fit.TRUE_GAIN)
+    assert abs(gains[critic_fit.TRUE_GAIN] - critic_fit.TRUE_GAIN) < 0.5
