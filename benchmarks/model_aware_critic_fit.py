@@ -11,7 +11,10 @@ Each replicate collects a data set with the policy held at the true gain 2.5 (``
 ``residual_weighting=True``: one-step windows, ``"window_start"``, no target network (``tau = 1``), the actor frozen
 at 2.5, batches of ``--batch-size`` windows for ``--fit-steps`` gradient steps with the learning rate decayed
 linearly from 3e-3 to 1e-5. The critic starts at the true parameters, and the fit is run long enough to leave them:
-the ``gain_trace`` column (the critic's gain every 500 steps) shows it settle at the data's own fixed point. Compare
+the ``gain_trace`` column (the critic's gain every 500 steps) shows it settle at the data's own fixed point.
+``--start-gain`` and ``--start-value-time-slope`` start it elsewhere in the family (does the fit come back to
+the data's fixed point?), ``--paths`` and ``--env-seed`` choose the data (the same as ``model_aware_gain.py``'s
+``--n-paths`` and ``--env-seed`` give that run's Brownian draws), ``--fits`` which fits to run. Compare
 the sd over replicates with ``benchmarks/model_aware_gain_floor.py``'s one-step fixed point (the same estimator
 solved exactly in a linear family) and with the learning runs of ``benchmarks/model_aware_gain.py``.
 """
