@@ -105,9 +105,9 @@ def replicate(index: int, args: argparse.Namespace) -> list[dict]:
     for weighted in (fit_name == "weighted" for fit_name in args.fits):
         env = LQVecEnv(num_envs=args.paths, h=args.h, seed=index, action_bound=5.0, **MODEL_AWARE)
         model = make_model(env, steps * args.paths, weighted, args.exploration_std, seed=args.seed + index)
+        env_seed = args.seed + 1000 + index if args.env_seed is None else args.env_seed + index
         if data is None:
-            # SB3 seeds the env with the model's seed on construction
-            env.seed(args.seed + 1000 + index if args.env_seed is None else args.env_seed + index)
+            env.seed(env_seed)  # SB3 seeds the env with the model's seed on construction
             model.learn(steps * args.paths)
             data = model.replay_buffer
         else:
@@ -119,6 +119,8 @@ def replicate(index: int, args: argparse.Namespace) -> list[dict]:
         rows.append(
             dict(
                 replicate=index,
+                seed=args.seed + index,
+                env_seed=env_seed,
                 h=args.h,
                 episodes_per_path=args.episodes_per_path,
                 seconds=args.episodes_per_path * args.paths,
@@ -176,7 +178,8 @@ def main() -> None:
         gains = group["gain"].to_numpy()
         within = np.mean(np.abs(gains - TRUE_GAIN) <= 0.05 * TRUE_GAIN)
         fit_name = "weighted" if weighted else "unweighted"
-        print(f"{fit_name}: mean {gains.mean():.3f}, sd {gains.std(ddof=1):.3f}, within 5 % {within:.0%}")
+        spread = f"sd {gains.std(ddof=1):.3f}" if len(gains) > 1 else "one replicate"
+        print(f"{fit_name}: mean {gains.mean():.3f}, {spread}, within 5 % {within:.0%}")
     if args.output is not None:
         args.output.parent.mkdir(parents=True, exist_ok=True)
         table.to_csv(args.output, index=False)
