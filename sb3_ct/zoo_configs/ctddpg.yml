@@ -146,7 +146,7 @@ sb3_ct/LQ-v0:
   # the run's 45k gradient steps (rollouts and training keep the live actor): late in a run the actor wanders around
   # the critic's argmax (general_2 at h = 1e-2: -0.003 to -0.033 along training). With it and the buffer above every
   # run made is within 0.02 of J*: general_2 9 of 9 at h = 1e-2 (mean -0.006; the live actor 6 of 9, -0.013) and
-  # 5 of 5 at h = 1e-3, general_1 3 of 3 and 2 of 2; the entry before 15 of the same 19 (docs/results.md#actor-average).
+  # 5 of 5 at h = 1e-3, general_1 3 of 3 and 3 of 3; the entry before 16 of the same 20 (docs/results.md#actor-average).
   # Over about 10k steps (1e-4) the average trailed the still-improving h = 1e-3 runs. It belongs to this budget:
   # with a run of a few thousand steps it still holds the initial actor (use a faster rate or none)
   actor_average_rate: !!float 3e-4
