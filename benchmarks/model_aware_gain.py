@@ -69,9 +69,8 @@ class GainLog(BaseCallback):
         actions = self.locals["actions"].reshape(-1).astype(np.float64)
         before = cast(np.ndarray, self.model._last_obs)[:, 0].astype(np.float64)  # SB3 updates it after the callback
         after = self.locals["new_obs"][:, 0].astype(np.float64)
-        for i, done in enumerate(self.locals["dones"]):
-            if done:
-                after[i] = self.locals["infos"][i]["terminal_observation"][0]
+        for i in np.flatnonzero(self.locals["dones"]):  # every path ends together, once per 1 / h steps
+            after[i] = self.locals["infos"][i]["terminal_observation"][0]
         # dx / a = B h + D sqrt(h) xi exactly; actions near 0 only amplify the observations' float32 rounding
         kept = np.abs(actions) > 1e-6
         self._increment_ratio_sum += float(np.sum((after - before)[kept] / actions[kept]))
