@@ -48,12 +48,15 @@ from sb3_ct.envs.wrappers import TimeFeatureKind
 from sb3_ct.zoo.experiment_manager import replace_entry_noise
 from sb3_ct.zoo.registration import budget_in_steps, default_config, parse_policy_kwargs
 
-# (env ID of the zoo entry, problem coefficients); the optimal gain goes from -1.06 to -3.41 (general_1)
-# and from -2.69 to -1.92 (general_2) over [0, T]
+# (env ID of the zoo entry, problem coefficients); the optimal gain goes from -1.06 to -3.41 (general_1),
+# from -2.69 to -1.92 (general_2) and from 1.89 to 3.6 (general_3) over [0, T]
 PROBLEMS: dict[str, tuple[str, dict[str, float]]] = {
     "model_agnostic": ("sb3_ct/ModelAgnosticLQ-v0", dict(MODEL_AGNOSTIC, beta=0.0)),
     "general_1": ("sb3_ct/LQ-v0", dict(A=-0.5, B=1.0, C=0.2, D=0.3, Q=1.0, R=0.5, S=0.2, G=2.0, w=0.5, beta=0.5)),
     "general_2": ("sb3_ct/LQ-v0", dict(A=0.5, B=0.5, C=0.3, D=0.2, Q=0.5, R=0.2, S=-0.1, G=1.0, w=-0.5, beta=0.0)),
+    # chosen on 2026-12-21 after the entry was fixed, as a check on a problem it was not tuned on: the action's
+    # drift negative, an unstable state drift, a negative target
+    "general_3": ("sb3_ct/LQ-v0", dict(A=0.3, B=-0.8, C=-0.2, D=0.25, Q=0.8, R=0.3, S=-0.15, G=1.5, w=-0.3, beta=0.2)),
 }
 # The LQ entries' networks and batch before SiLU (and, for sb3_ct/LQ-v0, batches of 1024)
 RELU_ENTRY: dict[str, Any] = dict(policy_kwargs=dict(net_arch=[32, 32]), batch_size=256)

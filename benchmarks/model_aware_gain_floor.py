@@ -87,13 +87,16 @@ class OneStepFixedPoint:
     ``dV(x) / dtheta`` and ``d(q h) / dpsi``: the semi-gradient fixed point CT-DDPG's loss has at ``L = 1``. With
     ``weight_floor``, each residual is weighted by ``1 / ((x - w)^2 a^2 + floor)``, the inverse of its variance up to
     the floor (its noise is the value's diffusion ``dV/dx D a dW``, ``dV/dx`` proportional to ``x - w``): weights that
-    depend on the start state and action keep the fixed point at the truth.
+    depend on the start state and action keep the fixed point at the truth. With ``weights_at_policy_action`` the
+    weight is that variance at the policy's action ``mu`` in place of the action taken: a function of the state
+    alone, uncorrelated with the exploration draw.
     """
 
     n_value = 5
 
-    def __init__(self, replicates: int, weight_floor: float | None):
+    def __init__(self, replicates: int, weight_floor: float | None, weights_at_policy_action: bool = False):
         self.weight_floor = weight_floor
+        self.weights_at_policy_action = weights_at_policy_action
         n = self.n_value + 4
         self.matrix = np.zeros((replicates, n, n))
         self.vector = np.zeros((replicates, n))
@@ -119,7 +122,8 @@ class OneStepFixedPoint:
         tests = np.concatenate([start, advantage], axis=-1)
         regressors = np.concatenate([start - bootstrap, advantage], axis=-1)
         if self.weight_floor is not None:
-            tests = tests / ((x - W) ** 2 * action**2 + self.weight_floor)[..., None]
+            weighted_action = policy_action if self.weights_at_policy_action else action
+            tests = tests / ((x - W) ** 2 * weighted_action**2 + self.weight_floor)[..., None]
         self.matrix += np.einsum("rpi,rpj->rij", tests, regressors)
         self.vector += np.einsum("rpi,rp->ri", tests, payoff)
 
@@ -137,11 +141,13 @@ def simulated_gains(
     action_bound: float,
     weight_floor: float,
     behaviour_gains: tuple[float, ...] = (TRUE_GAIN,),
+    weights_at_policy_action: bool = False,
 ) -> dict[int, dict[str, np.ndarray]]:
     """
     Each estimator's gain on each of ``replicates`` data sets, after each number of ``episodes``. The paths act
     around ``k (w - x)``, ``k`` cycling through ``behaviour_gains`` over the paths (the data of older policies in
-    a replay buffer); the one-step fits evaluate the policy ``2.5 (w - x)``.
+    a replay buffer); the one-step fits evaluate the policy ``2.5 (w - x)``. With ``weights_at_policy_action``
+    also the weighted fit with its weights at the policy's action (``one_step_weighted_at_policy_action``).
     """
     steps_per_episode = round(PROBLEM.T / h)
     path_gains = np.resize(np.asarray(behaviour_gains, dtype=float), PATHS)
@@ -150,6 +156,10 @@ def simulated_gains(
         one_step=OneStepFixedPoint(replicates, weight_floor=None),
         one_step_weighted=OneStepFixedPoint(replicates, weight_floor=weight_floor),
     )
+    if weights_at_policy_action:
+        estimators["one_step_weighted_at_policy_action"] = OneStepFixedPoint(
+            replicates, weight_floor=weight_floor, weights_at_policy_action=True
+        )
     gains = {}
     for episode in range(1, max(episodes) + 1):
         x = rng.uniform(PROBLEM.x_low, PROBLEM.x_high, (replicates, PATHS))
@@ -186,6 +196,7 @@ def simulate(args: argparse.Namespace) -> pd.DataFrame:
         args.action_bound,
         args.weight_floor,
         tuple(args.behaviour_gains),
+        args.weights_at_policy_action,
     )
     rows = []
     for episodes, by_estimator in all_gains.items():
@@ -229,6 +240,11 @@ def main() -> None:
         nargs="+",
         default=[TRUE_GAIN],
         help="gains the paths act with, cycled over the 16 paths (default: the true 2.5; older policies' data: 0.5 1.5 2.5)",
+    )
+    parser.add_argument(
+        "--weights-at-policy-action",
+        action="store_true",
+        help="also the weighted fit with the variance read at the policy's action (weights uncorrelated with the noise)",
     )
     parser.add_argument("--replicates", type=int, default=200)
     parser.add_argument("--seed", type=int, default=0)

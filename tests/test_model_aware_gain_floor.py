@@ -45,3 +45,17 @@ def test_the_weighted_fit_stays_on_the_truth_with_the_data_of_older_policies():
     weighted = gains[episodes]["one_step_weighted"]
     assert abs(weighted.mean() - TRUE_GAIN) < 4 * weighted.std(ddof=1) / np.sqrt(replicates)
     assert weighted.std(ddof=1) < 1.5 * cramer_rao_sd(episodes * PATHS * 1.0)
+
+
+def test_weights_read_at_the_policy_action_keep_the_fixed_point_and_lose_most_of_the_weighting():
+    # state-only weights (the variance at mu(x), not at the action taken): still consistent, but about halfway
+    # between the weighted fit's sd and the unweighted one's (0.24 against 0.13 and 0.33 at 2,048 s of h = 1e-2;
+    # on these 512 s, 0.47 against 0.28 and 0.81)
+    replicates, episodes = 48, 32
+    gains = simulated_gains(
+        np.random.default_rng(1), replicates, [episodes], 1e-2, 2.0, 5.0, 0.05, weights_at_policy_action=True
+    )[episodes]
+    at_policy, weighted = gains["one_step_weighted_at_policy_action"], gains["one_step_weighted"]
+    assert abs(at_policy.mean() - TRUE_GAIN) < 4 * at_policy.std(ddof=1) / np.sqrt(replicates)
+    assert at_policy.std(ddof=1) > 1.3 * weighted.std(ddof=1)
+    assert at_policy.std(ddof=1) < gains["one_step"].std(ddof=1)
