@@ -35,16 +35,39 @@ from typing import cast
 import numpy as np
 import pandas as pd
 import torch as th
-from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.utils import LinearSchedule
 
 from sb3_ct import CTDDPG
+from sb3_ct.common.optimizers import NaturalAdam
 from sb3_ct.ctddpg.ctddpg import DEFAULT_EXPLORATION_STD, DEFAULT_RESIDUAL_VARIANCE_FLOOR, OU_SIGMA, OU_THETA
 from sb3_ct.ctddpg.lq_policies import LinearQuadraticPolicy
 from sb3_ct.envs import LQVecEnv
 from sb3_ct.envs.lq import MODEL_AWARE, LQProblem
 
 N_PATHS = 16  # lq_section51.py's paths; --n-paths changes it
+OPTIMIZERS: dict[str, type[th.optim.Optimizer]] = dict(adam=th.optim.Adam, natural_adam=NaturalAdam)
+
+
+class CriticOptimizerSwitch(BaseCallback):
+    """
+    From vector step ``at`` on, the critic trains with ``NaturalAdam`` in place of the policy's optimizer (its
+    moments start afresh, at the rate the schedule has reached): Adam's speed far from the fixed point, the full
+    matrix's near it.
+    """
+
+    def __init__(self, at: int, n_paths: int, optimizer_kwargs: dict):
+        super().__init__()
+        self.at_timestep, self.optimizer_kwargs = at * n_paths, optimizer_kwargs
+        self.switched = False
+
+    def _on_step(self) -> bool:
+        if not self.switched and self.num_timesteps >= self.at_timestep:
+            critic = self.model.critic
+            rate = critic.optimizer.param_groups[0]["lr"]
+            critic.optimizer = NaturalAdam(critic.parameters(), lr=rate, **self.optimizer_kwargs)
+            self.switched = True
+        return True
 
 
 class GainLog(BaseCallback):
@@ -146,6 +169,7 @@ def effective_exploration_std(args: argparse.Namespace) -> float:
 def run(seed: int, args: argparse.Namespace) -> list[dict]:
     problem = LQProblem(**MODEL_AWARE)
     env_seed = seed if args.env_seed is None else args.env_seed
+    optimizer_kwargs = {} if args.damping is None else dict(damping=args.damping)
     env = LQVecEnv(num_envs=args.n_paths, h=args.h, seed=seed, action_bound=args.action_bound, **MODEL_AWARE)
     model = CTDDPG(
         LinearQuadraticPolicy,
@@ -159,7 +183,11 @@ def run(seed: int, args: argparse.Namespace) -> list[dict]:
         learning_starts=100 * args.n_paths,
         action_noise=args.action_noise,
         exploration_std=args.exploration_std,
-        policy_kwargs=dict(target=MODEL_AWARE["w"]),
+        policy_kwargs=dict(
+            target=MODEL_AWARE["w"],
+            optimizer_class=OPTIMIZERS[args.optimizer] if args.natural_adam_from is None else th.optim.Adam,
+            optimizer_kwargs=optimizer_kwargs if args.natural_adam_from is None else {},
+        ),
         buffer_size=args.buffer_size,
         batch_size=args.batch_size,
         gradient_steps=args.gradient_steps,
@@ -190,11 +218,17 @@ def run(seed: int, args: argparse.Namespace) -> list[dict]:
         residual_variance_floor=args.residual_variance_floor,
         centred_test_function=args.centred_test_function,
         centring_pairs=args.centring_pairs,
+        optimizer=args.optimizer,
+        damping=args.damping,
+        natural_adam_from=args.natural_adam_from,
         action_bound=args.action_bound,
         env_seed=env_seed,
     )
     log = GainLog(args.log_every, seed, args.h, args.n_paths, settings, args.average_rates)
-    model.learn(args.vector_steps * args.n_paths, callback=log)
+    callbacks: list[BaseCallback] = [log]
+    if args.natural_adam_from is not None:
+        callbacks.append(CriticOptimizerSwitch(args.natural_adam_from, args.n_paths, optimizer_kwargs))
+    model.learn(args.vector_steps * args.n_paths, callback=CallbackList(callbacks))
     return log.rows
 
 
@@ -251,6 +285,20 @@ def make_parser() -> argparse.ArgumentParser:
         help="centre the advantage's test function on the exploration noise (CT-DDPG's centred_test_function)",
     )
     parser.add_argument("--centring-pairs", type=int, default=1, help="antithetic pairs of the centring (centring_pairs)")
+    parser.add_argument(
+        "--optimizer",
+        default="adam",
+        choices=list(OPTIMIZERS),
+        help="the networks' optimizer (policy_kwargs optimizer_class); natural_adam preconditions the critic's few "
+        "parameters by the inverse of its gradients' second-moment matrix",
+    )
+    parser.add_argument(
+        "--natural-adam-from",
+        type=int,
+        default=None,
+        help="the critic switches from Adam to NaturalAdam at this vector step (the other networks keep Adam)",
+    )
+    parser.add_argument("--damping", type=float, default=None, help="natural_adam's damping (default: NaturalAdam's, 1e-3)")
     parser.add_argument(
         "--action-bound",
         type=float,

@@ -1,0 +1,132 @@
+"""
+Optimizers for the critics of few parameters (``LinearQuadraticPolicy``), passed as SB3's
+``policy_kwargs=dict(optimizer_class=...)``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterable
+from typing import Any
+
+import torch as th
+
+
+class NaturalAdam(th.optim.Optimizer):
+    """
+    Adam with a full-matrix second moment whose inverse preconditions the step: for a parameter group of ``d``
+    parameters it keeps ``m``, the moving average of the gradient ``g``, and ``F``, that of ``g g^T`` (both
+    bias-corrected), and steps ``-lr sqrt(tr(F) / d) F^{-1} m`` (``F`` damped, see ``damping``).
+
+    Where the gradient is mostly noise, ``F`` is about the noise's covariance, which for a least-squares fit is
+    proportional to the loss's curvature: ``F^{-1}`` then undoes the curvature and every direction of the loss
+    relaxes at the same rate, as with Fisher scoring. Adam divides by the square root of ``F``'s diagonal, so a
+    direction along which the curvature is small against the noise moves in proportion to ``sqrt`` of its
+    curvature (the full-matrix square root, rotation-invariant, no better): on the model-aware LQ problem the
+    critic's gain and its value's time slope form such a direction, and from 0.18 off its data's fixed point
+    Adam had come back 0.08 in 8,000 steps (docs/results.md#natural-gradient). The factor ``sqrt(tr(F) / d)``
+    makes ``lr`` a step in the parameters' units, as Adam's: for a single parameter, or an isotropic ``F``, the
+    step is Adam's ``m / sqrt(v)`` shrunk by ``1 + damping``. The price is noise: along that direction the step's
+    noise grows as its pull does, so a decaying learning rate (or an average of the iterates) is what brings the
+    parameters to rest.
+
+    ``F`` is a ``d x d`` matrix and each step solves it (an eigendecomposition, ``O(d^3)``): groups of more than
+    ``max_dense_parameters`` parameters get Adam's diagonal update instead (the ``MlpPolicy`` networks, a
+    residual-variance network).
+
+    :param params: the parameters, or parameter groups, to train
+    :param lr: the learning rate
+    :param betas: the moving averages' coefficients of the gradient and of its outer product (Adam's)
+    :param eps: added to ``sqrt`` of the eigenvalues of ``F`` (to Adam's ``sqrt(v)`` on the diagonal path)
+    :param max_dense_parameters: the largest group (in parameters) preconditioned by the full matrix
+    :param damping: ``F + damping (tr(F) / d) I`` is inverted (Tikhonov damping, as natural-gradient methods damp
+        their curvature): a direction whose second moment is a small fraction of the mean moves at most about
+        ``1 / (2 sqrt(damping))`` times Adam's step, where undamped a gradient that turns into such a direction
+        (early in training, far from any fixed point) throws the parameters off
+    """
+
+    def __init__(
+        self,
+        params: Iterable[th.Tensor] | Iterable[dict[str, Any]],
+        lr: float = 1e-3,
+        betas: tuple[float, float] = (0.9, 0.999),
+        eps: float = 1e-8,
+        max_dense_parameters: int = 64,
+        damping: float = 1e-3,
+    ):
+        if not lr > 0:
+            raise ValueError(f"NaturalAdam's learning rate must be > 0, got {lr!r}.")
+        if not all(0.0 <= beta < 1.0 for beta in betas):
+            raise ValueError(f"NaturalAdam's betas must lie in [0, 1), got {betas!r}.")
+        if not (isinstance(max_dense_parameters, int) and max_dense_parameters >= 1):
+            raise ValueError(
+                f"max_dense_parameters must be an integer >= 1 (the largest group given the full matrix), got "
+                f"{max_dense_parameters!r}."
+            )
+        if not damping > 0:
+            raise ValueError(
+                f"damping must be > 0 (added to F as a fraction of its mean eigenvalue; 1e-3 bounds a step at about 16 "
+                f"of Adam's), got {damping!r}."
+            )
+        super().__init__(params, dict(lr=lr, betas=betas, eps=eps, max_dense_parameters=max_dense_parameters, damping=damping))
+
+    @th.no_grad()
+    def step(self, closure: Callable[[], float] | None = None) -> float | None:  # type: ignore[override]
+        loss = None
+        if closure is not None:
+            with th.enable_grad():
+                loss = closure()
+        for group in self.param_groups:
+            params = [param for param in group["params"] if param.grad is not None]
+            if not params:
+                continue
+            if sum(param.numel() for param in params) > group["max_dense_parameters"]:
+                for param in params:
+                    self._diagonal_step(param, group)
+            else:
+                self._dense_step(params, group)
+        return loss
+
+    def _moments(self, state: dict[str, Any], gradient: th.Tensor, outer: th.Tensor, group: dict[str, Any]):
+        """Update the moving averages in ``state`` and return them bias-corrected."""
+        beta1, beta2 = group["betas"]
+        state["step"] += 1
+        state["exp_avg"].mul_(beta1).add_(gradient, alpha=1 - beta1)
+        state["exp_avg_sq"].mul_(beta2).add_(outer, alpha=1 - beta2)
+        step = state["step"]
+        return state["exp_avg"] / (1 - beta1**step), state["exp_avg_sq"] / (1 - beta2**step)
+
+    def _dense_step(self, params: list[th.Tensor], group: dict[str, Any]) -> None:
+        gradient = th.cat([param.grad.reshape(-1) for param in params])  # type: ignore[union-attr]
+        # the group's moments live in its first parameter's state (torch saves state per parameter)
+        state = self.state[params[0]]
+        if not state:
+            state["step"] = 0
+            state["exp_avg"] = th.zeros_like(gradient)
+            state["exp_avg_sq"] = th.zeros(len(gradient), len(gradient), dtype=gradient.dtype, device=gradient.device)
+        mean, second = self._moments(state, gradient, th.outer(gradient, gradient), group)
+        second = second.double()
+        eigenvalues, eigenvectors = th.linalg.eigh(second)
+        mean_eigenvalue = max(second.trace().item(), 0.0) / len(gradient)
+        # F + damping tr(F) / d I: the step along a direction no larger than 1 / (2 sqrt(damping)) Adam-sized steps
+        eigenvalues = eigenvalues.clamp_min(0.0) + group["damping"] * mean_eigenvalue
+        # sqrt(tr F / d) F^{-1} m, with eps added to sqrt of each eigenvalue as Adam adds it to sqrt(v)
+        scale = math.sqrt(mean_eigenvalue)
+        inverse = 1.0 / (eigenvalues.sqrt() * (eigenvalues.sqrt() + group["eps"]))
+        update = scale * (eigenvectors @ (inverse * (eigenvectors.T @ mean.double())))
+        offset = 0
+        for param in params:
+            size = param.numel()
+            param.add_(update[offset : offset + size].reshape(param.shape).to(param.dtype), alpha=-group["lr"])
+            offset += size
+
+    def _diagonal_step(self, param: th.Tensor, group: dict[str, Any]) -> None:
+        gradient = param.grad
+        assert gradient is not None
+        state = self.state[param]
+        if not state:
+            state["step"] = 0
+            state["exp_avg"] = th.zeros_like(param)
+            state["exp_avg_sq"] = th.zeros_like(param)
+        mean, second = self._moments(state, gradient, gradient * gradient, group)
+        param.addcdiv_(mean, second.sqrt().add_(group["eps"]), value=-group["lr"])
