@@ -13,8 +13,9 @@ at 2.5, batches of ``--batch-size`` windows for ``--fit-steps`` gradient steps w
 linearly from 3e-3 to 1e-5. The critic starts at the true parameters, and the fit is run long enough to leave them:
 the ``gain_trace`` column (the critic's gain every 500 steps) shows it settle at the data's own fixed point.
 ``--start-gain`` and ``--start-value-time-slope`` start it elsewhere in the family (does the fit come back to
-the data's fixed point?), ``--paths`` and ``--env-seed`` choose the data (the same as ``model_aware_gain.py``'s
-``--n-paths`` and ``--env-seed`` give that run's Brownian draws), ``--fits`` which fits to run. Compare
+the data's fixed point?), ``--optimizer natural_adam`` fits the critic with ``NaturalAdam`` in place of Adam,
+``--paths`` and ``--env-seed`` choose the data (the same as ``model_aware_gain.py``'s ``--n-paths`` and
+``--env-seed`` give that run's Brownian draws), ``--fits`` which fits to run. Compare
 the sd over replicates with ``benchmarks/model_aware_gain_floor.py``'s one-step fixed point (the same estimator
 solved exactly in a linear family) and with the learning runs of ``benchmarks/model_aware_gain.py``.
 """
@@ -31,6 +32,7 @@ import torch as th
 from stable_baselines3.common.utils import LinearSchedule
 
 from sb3_ct import CTDDPG
+from sb3_ct.common.optimizers import NaturalAdam
 from sb3_ct.ctddpg.lq_policies import LinearQuadraticPolicy
 from sb3_ct.envs import LQVecEnv
 from sb3_ct.envs.lq import MODEL_AWARE
@@ -113,6 +115,9 @@ def replicate(index: int, args: argparse.Namespace) -> list[dict]:
         else:
             model.replay_buffer = data  # the same data set for both fits
             model._setup_learn(0)  # the logger that train() writes to, as learn() would set it up
+        if args.optimizer == "natural_adam":
+            # the critic alone, after the data are in: the fit starts near its fixed point, where NaturalAdam helps
+            model.critic.optimizer = NaturalAdam(model.critic.parameters(), lr=3e-3, damping=args.damping)
         trace = fit(model, args.fit_steps, args.batch_size, args.start_gain, args.start_value_time_slope)
         policy = model.policy
         assert isinstance(policy, LinearQuadraticPolicy)
@@ -134,6 +139,8 @@ def replicate(index: int, args: argparse.Namespace) -> list[dict]:
                 exploration_std=args.exploration_std,
                 fit_steps=args.fit_steps,
                 batch_size=args.batch_size,
+                optimizer=args.optimizer,
+                damping=args.damping if args.optimizer == "natural_adam" else None,
             )
         )
         fit_name = "weighted" if weighted else "unweighted"
@@ -166,6 +173,13 @@ def make_parser() -> argparse.ArgumentParser:
         default=TRUE_VALUE_TIME_SLOPE,
         help="the value's (and the advantage scale's) time slope at the start (truth -0.25)",
     )
+    parser.add_argument(
+        "--optimizer",
+        choices=["adam", "natural_adam"],
+        default="adam",
+        help="the critic's optimizer during the fit (NaturalAdam: sb3_ct.common.optimizers)",
+    )
+    parser.add_argument("--damping", type=float, default=1e-4, help="NaturalAdam's damping")
     parser.add_argument("--output", type=Path, default=None)
     return parser
 

@@ -63,7 +63,7 @@ class CriticOptimizerSwitch(BaseCallback):
 
     def _on_step(self) -> bool:
         if not self.switched and self.num_timesteps >= self.at_timestep:
-            critic = self.model.critic
+            critic = cast(CTDDPG, self.model).critic
             rate = critic.optimizer.param_groups[0]["lr"]
             critic.optimizer = NaturalAdam(critic.parameters(), lr=rate, **self.optimizer_kwargs)
             self.switched = True
@@ -298,7 +298,7 @@ def make_parser() -> argparse.ArgumentParser:
         default=None,
         help="the critic switches from Adam to NaturalAdam at this vector step (the other networks keep Adam)",
     )
-    parser.add_argument("--damping", type=float, default=None, help="natural_adam's damping (default: NaturalAdam's, 1e-3)")
+    parser.add_argument("--damping", type=float, default=None, help="natural_adam's damping (default: NaturalAdam's, 1e-4)")
     parser.add_argument(
         "--action-bound",
         type=float,

@@ -49,3 +49,18 @@ def test_the_fit_starts_where_it_is_told_on_the_same_data() -> None:
     # 500 steps leave each fit near its start: the start, not the data, sets where a short fit ends
     assert abs(gains[1.5] - 1.5) < abs(gains[1.5] - critic_fit.TRUE_GAIN)
     assert abs(gains[critic_fit.TRUE_GAIN] - critic_fit.TRUE_GAIN) < 0.5
+
+
+def test_natural_adam_fits_the_critic_alone_on_the_same_data() -> None:
+    """--optimizer natural_adam swaps the critic's optimizer after collection: the same data, another fit."""
+    common = ["--episodes-per-path", "4", "--paths", "4", "--fits", "weighted", "--fit-steps", "500", "--batch-size", "256"]
+    rows = {}
+    for optimizer in ("adam", "natural_adam"):
+        args = critic_fit.make_parser().parse_args(
+            [*common, "--env-seed", "7", "--start-gain", "2.0", "--optimizer", optimizer]
+        )
+        (rows[optimizer],) = critic_fit.replicate(0, args)
+    assert rows["natural_adam"]["optimizer"] == "natural_adam" and rows["natural_adam"]["damping"] == 1e-4
+    assert rows["adam"]["damping"] is None
+    assert rows["natural_adam"]["gain"] != pytest.approx(rows["adam"]["gain"], abs=1e-4)
+    assert abs(rows["natural_adam"]["gain"] - critic_fit.TRUE_GAIN) < 1.5

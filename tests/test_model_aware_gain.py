@@ -88,3 +88,29 @@ def test_average_gain_is_the_actor_average_of_ctddpg(monkeypatch: pytest.MonkeyP
     assert model.policy.actor_average.gain.item() == pytest.approx(last + weight * (final_gain - last), abs=1e-6)
     assert rows[-1]["average_gain_1"] == pytest.approx(rows[-1]["gain"])
     assert abs(last - rows[-1]["gain"]) > 1e-3  # an average, not the live gain
+
+
+def test_natural_adam_from_switches_the_critic_alone_at_that_step(monkeypatch: pytest.MonkeyPatch) -> None:
+    """--natural-adam-from N: Adam for the critic before vector step N, NaturalAdam (fresh moments) from it on."""
+    models = []
+
+    class RecordedCTDDPG(model_aware_gain.CTDDPG):  # type: ignore[misc, valid-type]
+        def __init__(self, *args, **kwargs) -> None:
+            super().__init__(*args, **kwargs)
+            models.append(self)
+
+    monkeypatch.setattr(model_aware_gain, "CTDDPG", RecordedCTDDPG)
+    args = model_aware_gain.make_parser().parse_args(
+        _short_run_args("--optimizer", "natural_adam", "--natural-adam-from", "200", "--damping", "1e-4")
+    )
+    args.final_learning_rate = args.learning_rate
+    rows = model_aware_gain.run(0, args)
+    (model,) = models
+    critic_optimizer = model.critic.optimizer
+    assert isinstance(critic_optimizer, model_aware_gain.NaturalAdam)
+    assert critic_optimizer.param_groups[0]["damping"] == 1e-4
+    # one gradient step after each vector step's rollout: steps 200 to 300, the switch in step 200's rollout
+    (state,) = critic_optimizer.state_dict()["state"].values()
+    assert state["step"] == 101
+    assert type(model.actor.optimizer).__name__ == "Adam"  # the actor and the variance network keep Adam
+    assert rows[-1]["natural_adam_from"] == 200 and rows[-1]["damping"] == 1e-4

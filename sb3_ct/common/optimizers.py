@@ -22,13 +22,21 @@ class NaturalAdam(th.optim.Optimizer):
     proportional to the loss's curvature: ``F^{-1}`` then undoes the curvature and every direction of the loss
     relaxes at the same rate, as with Fisher scoring. Adam divides by the square root of ``F``'s diagonal, so a
     direction along which the curvature is small against the noise moves in proportion to ``sqrt`` of its
-    curvature (the full-matrix square root, rotation-invariant, no better): on the model-aware LQ problem the
-    critic's gain and its value's time slope form such a direction, and from 0.18 off its data's fixed point
-    Adam had come back 0.08 in 8,000 steps (docs/results.md#natural-gradient). The factor ``sqrt(tr(F) / d)``
-    makes ``lr`` a step in the parameters' units, as Adam's: for a single parameter, or an isotropic ``F``, the
-    step is Adam's ``m / sqrt(v)`` shrunk by ``1 + damping``. The price is noise: along that direction the step's
-    noise grows as its pull does, so a decaying learning rate (or an average of the iterates) is what brings the
-    parameters to rest.
+    curvature (the full-matrix square root, rotation-invariant, is no better). On the model-aware LQ problem the
+    critic's gain and its value's time slope form such a direction: from 0.18 under its data's fixed point (2.48)
+    the critic of ``LinearQuadraticPolicy`` came back to 2.377 in 8,000 steps with Adam and to 2.453 with this
+    optimizer (``damping=1e-4``), its value's time slope to the true -0.25 (docs/results.md#natural-gradient).
+    The factor ``sqrt(tr(F) / d)`` makes ``lr`` a step in the parameters' units, as Adam's: for a single parameter,
+    or an isotropic ``F``, the step is Adam's ``m / sqrt(v)`` shrunk by ``1 + damping``. The price is noise: along
+    that direction the step's noise grows as its pull does, so a decaying learning rate (or an average of the
+    iterates) is what brings the parameters to rest.
+
+    Far from any fixed point it is the worse optimizer: there the gradient is mostly signal, ``F`` is nearly
+    ``m m^T`` and a gradient that turns into one of its small directions is amplified up to the damping's bound.
+    Started with the critic (a zero critic, the same problem) it drove the advantage's log-scale to -30 within
+    4,000 steps undamped and did not move the gain with ``damping=1e-3``; after 2,000 steps of Adam it learned
+    faster than Adam did. Switch to it once the critic is near its fit (``benchmarks/model_aware_gain.py
+    --natural-adam-from``), or use it where the critic starts there.
 
     ``F`` is a ``d x d`` matrix and each step solves it (an eigendecomposition, ``O(d^3)``): groups of more than
     ``max_dense_parameters`` parameters get Adam's diagonal update instead (the ``MlpPolicy`` networks, a
@@ -41,8 +49,8 @@ class NaturalAdam(th.optim.Optimizer):
     :param max_dense_parameters: the largest group (in parameters) preconditioned by the full matrix
     :param damping: ``F + damping (tr(F) / d) I`` is inverted (Tikhonov damping, as natural-gradient methods damp
         their curvature): a direction whose second moment is a small fraction of the mean moves at most about
-        ``1 / (2 sqrt(damping))`` times Adam's step, where undamped a gradient that turns into such a direction
-        (early in training, far from any fixed point) throws the parameters off
+        ``1 / (2 sqrt(damping))`` times Adam's step (50 at the default). On the model-aware problem's critic 1e-3
+        was too much (2.333 in the comparison above, slower than Adam) and 1e-4 kept the speed-up
     """
 
     def __init__(
@@ -52,7 +60,7 @@ class NaturalAdam(th.optim.Optimizer):
         betas: tuple[float, float] = (0.9, 0.999),
         eps: float = 1e-8,
         max_dense_parameters: int = 64,
-        damping: float = 1e-3,
+        damping: float = 1e-4,
     ):
         if not lr > 0:
             raise ValueError(f"NaturalAdam's learning rate must be > 0, got {lr!r}.")
@@ -65,7 +73,7 @@ class NaturalAdam(th.optim.Optimizer):
             )
         if not damping > 0:
             raise ValueError(
-                f"damping must be > 0 (added to F as a fraction of its mean eigenvalue; 1e-3 bounds a step at about 16 "
+                f"damping must be > 0 (added to F as a fraction of its mean eigenvalue; 1e-4 bounds a step at about 50 "
                 f"of Adam's), got {damping!r}."
             )
         super().__init__(params, dict(lr=lr, betas=betas, eps=eps, max_dense_parameters=max_dense_parameters, damping=damping))
