@@ -24,8 +24,9 @@ class NaturalAdam(th.optim.Optimizer):
     direction along which the curvature is small against the noise moves in proportion to ``sqrt`` of its
     curvature (the full-matrix square root, rotation-invariant, is no better). On the model-aware LQ problem the
     critic's gain and its value's time slope form such a direction: from 0.18 under its data's fixed point (2.48)
-    the critic of ``LinearQuadraticPolicy`` came back to 2.377 in 8,000 steps with Adam and to 2.453 with this
-    optimizer (``damping=1e-4``), its value's time slope to the true -0.25 (docs/results.md#natural-gradient).
+    the critic of ``LinearQuadraticPolicy`` came back to 2.377 in 8,000 steps with Adam and to 2.439 with this
+    optimizer (``damping=1e-4``; within 0.05 of the fixed point after 3,000 steps, where Adam was at 2.33;
+    docs/results.md#natural-gradient).
     The factor ``sqrt(tr(F) / d)`` makes ``lr`` a step in the parameters' units, as Adam's: for a single parameter,
     or an isotropic ``F``, the step is Adam's ``m / sqrt(v)`` shrunk by ``1 + damping``. The price is noise: along
     that direction the step's noise grows as its pull does, so a decaying learning rate (or an average of the
@@ -33,9 +34,9 @@ class NaturalAdam(th.optim.Optimizer):
 
     Far from any fixed point it is the worse optimizer: there the gradient is mostly signal, ``F`` is nearly
     ``m m^T`` and a gradient that turns into one of its small directions is amplified up to the damping's bound.
-    Started with the critic (a zero critic, the same problem) it drove the advantage's log-scale to -30 within
-    4,000 steps undamped and did not move the gain with ``damping=1e-3``; after 2,000 steps of Adam it learned
-    faster than Adam did. Switch to it once the critic is near its fit (``benchmarks/model_aware_gain.py
+    Started with the critic (a zero critic, the same problem) a first version without damping drove the
+    advantage's log-scale to -30 within 4,000 steps, and with ``damping=1e-3`` the gain did not move; after 2,000
+    steps of Adam it learned faster than Adam did. Switch to it once the critic is near its fit (``benchmarks/model_aware_gain.py
     --natural-adam-from``), or use it where the critic starts there.
 
     ``F`` is a ``d x d`` matrix and each step solves it (an eigendecomposition, ``O(d^3)``): groups of more than
@@ -50,7 +51,7 @@ class NaturalAdam(th.optim.Optimizer):
     :param damping: ``F + damping (tr(F) / d) I`` is inverted (Tikhonov damping, as natural-gradient methods damp
         their curvature): a direction whose second moment is a small fraction of the mean moves at most about
         ``1 / (2 sqrt(damping))`` times Adam's step (50 at the default). On the model-aware problem's critic 1e-3
-        was too much (2.333 in the comparison above, slower than Adam) and 1e-4 kept the speed-up
+        was too much (2.333 in the comparison above, slower than Adam) and 1e-4 kept the speed-up (2.439)
     """
 
     def __init__(
