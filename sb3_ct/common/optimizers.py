@@ -36,8 +36,8 @@ class NaturalAdam(th.optim.Optimizer):
     ``m m^T`` and a gradient that turns into one of its small directions is amplified up to the damping's bound.
     Started with the critic (a zero critic, the same problem) a first version without damping drove the
     advantage's log-scale to -30 within 4,000 steps, and with ``damping=1e-3`` the gain did not move; after 2,000
-    steps of Adam it learned faster than Adam did. Switch to it once the critic is near its fit (``benchmarks/model_aware_gain.py
-    --natural-adam-from``), or use it where the critic starts there.
+    steps of Adam it learned faster than Adam did. Switch to it once the critic is near its fit
+    (``benchmarks/model_aware_gain.py --natural-adam-from``), or use it where the critic starts there.
 
     ``F`` is a ``d x d`` matrix and each step solves it (an eigendecomposition, ``O(d^3)``): groups of more than
     ``max_dense_parameters`` parameters get Adam's diagonal update instead (the ``MlpPolicy`` networks, a
