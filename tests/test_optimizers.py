@@ -77,6 +77,16 @@ def test_a_direction_of_small_curvature_relaxes_at_the_rate_of_the_others(seed):
     assert abs(flat_direction_error(NaturalAdam, seed)) < 0.15
 
 
+def test_zero_gradients_leave_the_parameters_where_they_are():
+    # as Adam does (m / (sqrt(v) + eps) = 0); the full matrix's inverse would make it 0 / 0
+    parameter = th.nn.Parameter(th.ones(3))
+    optimizer = NaturalAdam([parameter], lr=1e-2)
+    for _ in range(3):
+        parameter.grad = th.zeros(3)
+        optimizer.step()
+    assert th.equal(parameter.detach(), th.ones(3))
+
+
 def test_its_state_round_trips_through_state_dict():
     parameters = [th.nn.Parameter(th.zeros(2)), th.nn.Parameter(th.zeros(3))]
     optimizer = NaturalAdam(parameters, lr=1e-2)
