@@ -117,7 +117,7 @@ def replicate(index: int, args: argparse.Namespace) -> list[dict]:
             model._setup_learn(0)  # the logger that train() writes to, as learn() would set it up
         if args.optimizer == "natural_adam":
             # the critic alone, after the data are in: the fit starts near its fixed point, where NaturalAdam helps
-            model.critic.optimizer = NaturalAdam(model.critic.parameters(), lr=3e-3, damping=args.damping)
+            model.critic.optimizer = NaturalAdam(model.critic.parameters(), lr=model.lr_schedule(1.0), damping=args.damping)
         trace = fit(model, args.fit_steps, args.batch_size, args.start_gain, args.start_value_time_slope)
         policy = model.policy
         assert isinstance(policy, LinearQuadraticPolicy)

@@ -170,6 +170,8 @@ def run(seed: int, args: argparse.Namespace) -> list[dict]:
     problem = LQProblem(**MODEL_AWARE)
     env_seed = seed if args.env_seed is None else args.env_seed
     optimizer_kwargs = {} if args.damping is None else dict(damping=args.damping)
+    # with --natural-adam-from every network starts with Adam and the callback swaps the critic's optimizer
+    policy_optimizer = OPTIMIZERS[args.optimizer] if args.natural_adam_from is None else th.optim.Adam
     env = LQVecEnv(num_envs=args.n_paths, h=args.h, seed=seed, action_bound=args.action_bound, **MODEL_AWARE)
     model = CTDDPG(
         LinearQuadraticPolicy,
@@ -185,8 +187,8 @@ def run(seed: int, args: argparse.Namespace) -> list[dict]:
         exploration_std=args.exploration_std,
         policy_kwargs=dict(
             target=MODEL_AWARE["w"],
-            optimizer_class=OPTIMIZERS[args.optimizer] if args.natural_adam_from is None else th.optim.Adam,
-            optimizer_kwargs=optimizer_kwargs if args.natural_adam_from is None else {},
+            optimizer_class=policy_optimizer,
+            optimizer_kwargs=optimizer_kwargs if policy_optimizer is NaturalAdam else {},
         ),
         buffer_size=args.buffer_size,
         batch_size=args.batch_size,

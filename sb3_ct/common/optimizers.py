@@ -115,10 +115,10 @@ class NaturalAdam(th.optim.Optimizer):
             state["exp_avg_sq"] = th.zeros(len(gradient), len(gradient), dtype=gradient.dtype, device=gradient.device)
         mean, second = self._moments(state, gradient, th.outer(gradient, gradient), group)
         second = second.double()
-        eigenvalues, eigenvectors = th.linalg.eigh(second)
         mean_eigenvalue = max(second.trace().item(), 0.0) / len(gradient)
         if mean_eigenvalue == 0.0:  # no gradient yet: Adam's m / (sqrt(v) + eps) is 0 too, where F^{-1} m is 0 / 0
             return
+        eigenvalues, eigenvectors = th.linalg.eigh(second)
         # F + damping tr(F) / d I: the step along a direction no larger than 1 / (2 sqrt(damping)) Adam-sized steps
         eigenvalues = eigenvalues.clamp_min(0.0) + group["damping"] * mean_eigenvalue
         # sqrt(tr F / d) F^{-1} m, with eps added to sqrt of each eigenvalue as Adam adds it to sqrt(v)
