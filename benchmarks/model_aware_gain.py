@@ -30,12 +30,12 @@ from __future__ import annotations
 import argparse
 import math
 from pathlib import Path
-from typing import cast
+from typing import Any, cast
 
 import numpy as np
 import pandas as pd
 import torch as th
-from stable_baselines3.common.callbacks import BaseCallback, CallbackList
+from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.utils import LinearSchedule
 
 from sb3_ct import CTDDPG
@@ -46,28 +46,13 @@ from sb3_ct.envs import LQVecEnv
 from sb3_ct.envs.lq import MODEL_AWARE, LQProblem
 
 N_PATHS = 16  # lq_section51.py's paths; --n-paths changes it
+LEARNING_STARTS_VECTOR_STEPS = 100
 OPTIMIZERS: dict[str, type[th.optim.Optimizer]] = dict(adam=th.optim.Adam, natural_adam=NaturalAdam)
 
 
-class CriticOptimizerSwitch(BaseCallback):
-    """
-    From vector step ``at`` on, the critic trains with ``NaturalAdam`` in place of the policy's optimizer (its
-    moments start afresh, at the rate the schedule has reached): Adam's speed far from the fixed point, the full
-    matrix's near it.
-    """
-
-    def __init__(self, at: int, n_paths: int, optimizer_kwargs: dict):
-        super().__init__()
-        self.at_timestep, self.optimizer_kwargs = at * n_paths, optimizer_kwargs
-        self.switched = False
-
-    def _on_step(self) -> bool:
-        if not self.switched and self.num_timesteps >= self.at_timestep:
-            critic = cast(CTDDPG, self.model).critic
-            rate = critic.optimizer.param_groups[0]["lr"]
-            critic.optimizer = NaturalAdam(critic.parameters(), lr=rate, **self.optimizer_kwargs)
-            self.switched = True
-        return True
+def critic_updates_before(vector_step: int, gradient_steps: int) -> int:
+    """The critic's updates before ``vector_step``'s: SB3 trains after each rollout past ``learning_starts``."""
+    return max(0, vector_step - LEARNING_STARTS_VECTOR_STEPS - 1) * gradient_steps
 
 
 class GainLog(BaseCallback):
@@ -169,9 +154,14 @@ def effective_exploration_std(args: argparse.Namespace) -> float:
 def run(seed: int, args: argparse.Namespace) -> list[dict]:
     problem = LQProblem(**MODEL_AWARE)
     env_seed = seed if args.env_seed is None else args.env_seed
-    optimizer_kwargs = {} if args.damping is None else dict(damping=args.damping)
-    # with --natural-adam-from every network starts with Adam and the callback swaps the critic's optimizer
-    policy_optimizer = OPTIMIZERS[args.optimizer] if args.natural_adam_from is None else th.optim.Adam
+    optimizer_kwargs: dict[str, Any] = {} if args.damping is None else dict(damping=args.damping)
+    if args.natural_adam_from is not None:
+        if args.optimizer != "natural_adam":
+            raise ValueError("--natural-adam-from sets NaturalAdam's Adam steps: pass it with --optimizer natural_adam.")
+        # NaturalAdam's first steps are Adam's: the critic's full matrix from that vector step on (the actor's one
+        # parameter and the variance network's many keep Adam's update throughout)
+        optimizer_kwargs["adam_steps"] = critic_updates_before(args.natural_adam_from, args.gradient_steps)
+    policy_optimizer = OPTIMIZERS[args.optimizer]
     env = LQVecEnv(num_envs=args.n_paths, h=args.h, seed=seed, action_bound=args.action_bound, **MODEL_AWARE)
     model = CTDDPG(
         LinearQuadraticPolicy,
@@ -182,7 +172,7 @@ def run(seed: int, args: argparse.Namespace) -> list[dict]:
         later_step_samples=args.later_step_samples,
         discount_rate=problem.beta,
         terminal_weight=1.0,
-        learning_starts=100 * args.n_paths,
+        learning_starts=LEARNING_STARTS_VECTOR_STEPS * args.n_paths,
         action_noise=args.action_noise,
         exploration_std=args.exploration_std,
         policy_kwargs=dict(
@@ -227,10 +217,7 @@ def run(seed: int, args: argparse.Namespace) -> list[dict]:
         env_seed=env_seed,
     )
     log = GainLog(args.log_every, seed, args.h, args.n_paths, settings, args.average_rates)
-    callbacks: list[BaseCallback] = [log]
-    if args.natural_adam_from is not None:
-        callbacks.append(CriticOptimizerSwitch(args.natural_adam_from, args.n_paths, optimizer_kwargs))
-    model.learn(args.vector_steps * args.n_paths, callback=CallbackList(callbacks))
+    model.learn(args.vector_steps * args.n_paths, callback=log)
     return log.rows
 
 
@@ -298,7 +285,8 @@ def make_parser() -> argparse.ArgumentParser:
         "--natural-adam-from",
         type=int,
         default=None,
-        help="the critic switches from Adam to NaturalAdam at this vector step (the other networks keep Adam)",
+        help="with --optimizer natural_adam: its first steps are Adam's (NaturalAdam(adam_steps=...)), the critic's "
+        "full matrix from this vector step on (the actor and the variance network take Adam's steps throughout)",
     )
     parser.add_argument("--damping", type=float, default=None, help="natural_adam's damping (default: NaturalAdam's, 1e-4)")
     parser.add_argument(

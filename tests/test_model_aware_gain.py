@@ -91,7 +91,7 @@ def test_average_gain_is_the_actor_average_of_ctddpg(monkeypatch: pytest.MonkeyP
 
 
 def test_natural_adam_from_switches_the_critic_alone_at_that_step(monkeypatch: pytest.MonkeyPatch) -> None:
-    """--natural-adam-from N: Adam for the critic before vector step N, NaturalAdam (fresh moments) from it on."""
+    """--natural-adam-from N: Adam's steps for the critic before vector step N, the full matrix's (fresh moments) on."""
     models = []
 
     class RecordedCTDDPG(model_aware_gain.CTDDPG):  # type: ignore[misc, valid-type]
@@ -109,8 +109,17 @@ def test_natural_adam_from_switches_the_critic_alone_at_that_step(monkeypatch: p
     critic_optimizer = model.critic.optimizer
     assert isinstance(critic_optimizer, model_aware_gain.NaturalAdam)
     assert critic_optimizer.param_groups[0]["damping"] == 1e-4
-    # one gradient step after each vector step's rollout: steps 200 to 300, the switch in step 200's rollout
+    # one gradient step after each vector step's rollout from step 101 on: Adam's in steps 101 to 199, the full
+    # matrix's in steps 200 to 300
+    assert critic_optimizer.param_groups[0]["adam_steps"] == 99
     (state,) = critic_optimizer.state_dict()["state"].values()
-    assert state["step"] == 101
-    assert type(model.actor.optimizer).__name__ == "Adam"  # the actor and the variance network keep Adam
+    assert state["dense_step"] == 101
+    # the actor's one parameter and the variance network's many take Adam's update throughout
+    assert not any("dense_step" in state for state in model.actor.optimizer.state_dict()["state"].values())
     assert rows[-1]["natural_adam_from"] == 200 and rows[-1]["damping"] == 1e-4
+
+
+def test_natural_adam_from_needs_natural_adam() -> None:
+    args = model_aware_gain.make_parser().parse_args(_short_run_args("--natural-adam-from", "200"))
+    with pytest.raises(ValueError, match="--optimizer natural_adam"):
+        model_aware_gain.run(0, args)

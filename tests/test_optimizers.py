@@ -13,36 +13,59 @@ from sb3_ct.envs import LQVecEnv
 from sb3_ct.envs.lq import MODEL_AWARE
 
 
-def trajectories(dense: bool, size: int, steps: int = 200) -> tuple[th.Tensor, th.Tensor]:
-    """The same noisy gradients fed to NaturalAdam and to torch's Adam from the same start."""
+def trajectories(
+    size: int, steps: int = 200, fused: bool = True, **kwargs
+) -> tuple[th.Tensor, th.Tensor, list[tuple[th.Tensor, th.Tensor]]]:
+    """The same noisy gradients fed to NaturalAdam and to torch's Adam from the same start (and every iterate)."""
     generator = th.Generator().manual_seed(0)
     start = th.randn(size, generator=generator)
     natural, adam = th.nn.Parameter(start.clone()), th.nn.Parameter(start.clone())
-    optimizers = [
-        NaturalAdam([natural], lr=1e-2, max_dense_parameters=size if dense else size - 1),
-        th.optim.Adam([adam], lr=1e-2),
-    ]
+    optimizers = [NaturalAdam([natural], lr=1e-2, fused=fused, **kwargs), th.optim.Adam([adam], lr=1e-2, fused=fused)]
+    iterates = []
     for _ in range(steps):
         gradient = natural.detach() + th.randn(size, generator=generator)
         natural.grad, adam.grad = gradient.clone(), gradient.clone()
         for optimizer in optimizers:
             optimizer.step()
-    return natural.detach(), adam.detach()
+        iterates.append((natural.detach().clone(), adam.detach().clone()))
+    return natural.detach(), adam.detach(), iterates
 
 
-@pytest.mark.parametrize("dense, size", [(True, 1), (False, 50)])
-def test_one_parameter_and_a_large_group_step_as_adam(dense, size):
-    # a single parameter's full matrix is Adam's v; a group above max_dense_parameters takes Adam's diagonal step
-    natural, adam = trajectories(dense, size)
-    # the dense path's damping (1e-3 of F's mean eigenvalue) shrinks a single parameter's step by 1 + 1e-3:
-    # 0.3 % apart after 200 steps
-    assert th.allclose(natural, adam, rtol=5e-3 if dense else 0.0, atol=1e-5)
+@pytest.mark.parametrize("fused", [True, False])
+@pytest.mark.parametrize("size, kwargs", [(1, {}), (50, dict(max_dense_parameters=49))])
+def test_one_parameter_and_a_large_group_step_as_adam_to_the_bit(size, kwargs, fused):
+    # one parameter has no direction to precondition; a group above max_dense_parameters takes Adam's update: both
+    # run torch's own, so a policy's networks of many parameters train exactly as with Adam
+    natural, adam, _ = trajectories(size, fused=fused, **kwargs)
+    assert th.equal(natural, adam)
 
 
 def test_a_dense_group_does_not_step_as_adam():
     # the mutation check of the test above: with several parameters the full matrix changes the step
-    natural, adam = trajectories(True, 4)
+    natural, adam, _ = trajectories(4)
     assert not th.allclose(natural, adam, atol=1e-3)
+
+
+def test_adam_steps_are_adams_and_then_the_full_matrix_starts_afresh():
+    _, _, iterates = trajectories(4, steps=150, adam_steps=100)
+    assert all(th.equal(natural, adam) for natural, adam in iterates[:100])
+    assert not th.allclose(*iterates[-1], atol=1e-3)
+    # afresh: the 101st step is that of a new NaturalAdam from the 100th iterate with the same gradient, not one
+    # carrying Adam's moments
+    generator = th.Generator().manual_seed(0)
+    start = th.randn(4, generator=generator)
+    gradients = []
+    parameter = th.nn.Parameter(start.clone())
+    switching = NaturalAdam([parameter], lr=1e-2, adam_steps=100)
+    for _ in range(101):
+        gradients.append(parameter.detach() + th.randn(4, generator=generator))
+        parameter.grad = gradients[-1].clone()
+        switching.step()
+    fresh = th.nn.Parameter(iterates[99][0].clone())
+    fresh.grad = gradients[-1].clone()
+    NaturalAdam([fresh], lr=1e-2).step()
+    assert th.equal(parameter.detach(), fresh.detach())
+    assert "dense_step" in switching.state[parameter] and "exp_avg_sq" in switching.state[parameter]
 
 
 def flat_direction_error(optimizer_class: type[th.optim.Optimizer], seed: int, steps: int = 500) -> float:
@@ -87,15 +110,16 @@ def test_zero_gradients_leave_the_parameters_where_they_are():
     assert th.equal(parameter.detach(), th.ones(3))
 
 
-def test_its_state_round_trips_through_state_dict():
+@pytest.mark.parametrize("adam_steps", [0, 3, 10])  # the full matrix's state, switched, still Adam's at the save
+def test_its_state_round_trips_through_state_dict(adam_steps):
     parameters = [th.nn.Parameter(th.zeros(2)), th.nn.Parameter(th.zeros(3))]
-    optimizer = NaturalAdam(parameters, lr=1e-2)
+    optimizer = NaturalAdam(parameters, lr=1e-2, adam_steps=adam_steps)
     for step in range(5):
         for parameter in parameters:
             parameter.grad = th.full_like(parameter, float(step + 1)) + th.arange(parameter.numel())
         optimizer.step()
     clones = [th.nn.Parameter(parameter.detach().clone()) for parameter in parameters]
-    restored = NaturalAdam(clones, lr=1e-2)
+    restored = NaturalAdam(clones, lr=1e-2, adam_steps=adam_steps)
     # a copy, as a saved file gives: torch's load_state_dict keeps the given tensors, which the first optimizer's
     # next step would then update in place for both
     restored.load_state_dict(copy.deepcopy(optimizer.state_dict()))
@@ -115,6 +139,8 @@ def test_its_state_round_trips_through_state_dict():
         (dict(betas=(0.9, 1.0)), "betas"),
         (dict(max_dense_parameters=0), "max_dense"),
         (dict(damping=0.0), "damping"),
+        (dict(adam_steps=-1), "adam_steps"),
+        (dict(adam_steps=1.5), "adam_steps"),
     ],
 )
 def test_bad_arguments_are_refused(kwargs, message):

@@ -10,6 +10,10 @@ from collections.abc import Callable, Iterable
 from typing import Any
 
 import torch as th
+from torch.optim.adam import adam
+
+# the devices with a fused Adam kernel (torch's Adam(fused=True), which the policies' make_optimizer picks)
+FUSED_DEVICES = ("cpu", "cuda")
 
 
 class NaturalAdam(th.optim.Optimizer):
@@ -27,31 +31,38 @@ class NaturalAdam(th.optim.Optimizer):
     the critic of ``LinearQuadraticPolicy`` came back to 2.377 in 8,000 steps with Adam and to 2.439 with this
     optimizer (``damping=1e-4``; within 0.05 of the fixed point after 3,000 steps, where Adam was at 2.33;
     docs/results.md#natural-gradient).
-    The factor ``sqrt(tr(F) / d)`` makes ``lr`` a step in the parameters' units, as Adam's: for a single parameter,
-    or an isotropic ``F``, the step is Adam's ``m / sqrt(v)`` shrunk by ``1 + damping``. The price is noise: along
-    that direction the step's noise grows as its pull does, so a decaying learning rate (or an average of the
-    iterates) is what brings the parameters to rest.
+    The factor ``sqrt(tr(F) / d)`` makes ``lr`` a step in the parameters' units, as Adam's: for an isotropic ``F`` the
+    step is Adam's ``m / sqrt(v)`` shrunk by ``1 + damping``; a group of one parameter, which has no direction to
+    precondition, takes Adam's step. The price is noise: along that direction the step's noise grows as its pull
+    does, so a decaying learning rate (or an average of the iterates) is what brings the parameters to rest.
 
     Far from any fixed point it is the worse optimizer: there the gradient is mostly signal, ``F`` is nearly
     ``m m^T`` and a gradient that turns into one of its small directions is amplified up to the damping's bound.
     Started with the critic (a zero critic, the same problem) a first version without damping drove the
     advantage's log-scale to -30 within 4,000 steps, and with ``damping=1e-3`` the gain did not move; after 2,000
-    steps of Adam it learned faster than Adam did. Switch to it once the critic is near its fit
-    (``benchmarks/model_aware_gain.py --natural-adam-from``), or use it where the critic starts there.
+    steps of Adam it learned faster than Adam did. ``adam_steps`` does that: each group takes Adam's steps (torch's
+    own update, the same numbers as ``th.optim.Adam``) until it has taken that many, then the full matrix's with
+    moments started afresh.
 
     ``F`` is a ``d x d`` matrix and each step solves it (an eigendecomposition, ``O(d^3)``): groups of more than
-    ``max_dense_parameters`` parameters get Adam's diagonal update instead (the ``MlpPolicy`` networks, a
+    ``max_dense_parameters`` parameters get Adam's update instead (the ``MlpPolicy`` networks, a
     residual-variance network).
 
     :param params: the parameters, or parameter groups, to train
     :param lr: the learning rate
     :param betas: the moving averages' coefficients of the gradient and of its outer product (Adam's)
-    :param eps: added to ``sqrt`` of the eigenvalues of ``F`` (to Adam's ``sqrt(v)`` on the diagonal path)
+    :param eps: added to ``sqrt`` of the eigenvalues of ``F`` (to ``sqrt(v)`` in Adam's update)
     :param max_dense_parameters: the largest group (in parameters) preconditioned by the full matrix
     :param damping: ``F + damping (tr(F) / d) I`` is inverted (Tikhonov damping, as natural-gradient methods damp
         their curvature): a direction whose second moment is a small fraction of the mean moves at most about
         ``1 / (2 sqrt(damping))`` times Adam's step (50 at the default). On the model-aware problem's critic 1e-3
         was too much (2.333 in the comparison above, slower than Adam) and 1e-4 kept the speed-up (2.439)
+    :param adam_steps: the steps each group takes with Adam's update before the full matrix's (0: from the first).
+        On the model-aware problem with 128 paths, 3,899 (the critic's updates in its first 4,000 vector steps)
+        ended 6 of 6 seeds within 5 % of the true gain (docs/results.md#natural-gradient)
+    :param fused: Adam's updates run torch's fused kernel, as ``th.optim.Adam(fused=True)`` does (the policies'
+        default, see ``make_optimizer``); ``None``: where every parameter is a floating-point tensor on a device
+        with that kernel
     """
 
     def __init__(
@@ -62,6 +73,8 @@ class NaturalAdam(th.optim.Optimizer):
         eps: float = 1e-8,
         max_dense_parameters: int = 64,
         damping: float = 1e-4,
+        adam_steps: int = 0,
+        fused: bool | None = None,
     ):
         if not lr > 0:
             raise ValueError(f"NaturalAdam's learning rate must be > 0, got {lr!r}.")
@@ -77,7 +90,20 @@ class NaturalAdam(th.optim.Optimizer):
                 f"damping must be > 0 (added to F as a fraction of its mean eigenvalue; 1e-4 bounds a step at about 50 "
                 f"of Adam's), got {damping!r}."
             )
-        super().__init__(params, dict(lr=lr, betas=betas, eps=eps, max_dense_parameters=max_dense_parameters, damping=damping))
+        if not (isinstance(adam_steps, int) and adam_steps >= 0):
+            raise ValueError(
+                f"adam_steps must be an integer >= 0 (the steps taken with Adam's update first), got {adam_steps!r}."
+            )
+        defaults = dict(
+            lr=lr,
+            betas=betas,
+            eps=eps,
+            max_dense_parameters=max_dense_parameters,
+            damping=damping,
+            adam_steps=adam_steps,
+            fused=fused,
+        )
+        super().__init__(params, defaults)
 
     @th.no_grad()
     def step(self, closure: Callable[[], float] | None = None) -> float | None:  # type: ignore[override]
@@ -89,20 +115,30 @@ class NaturalAdam(th.optim.Optimizer):
             params = [param for param in group["params"] if param.grad is not None]
             if not params:
                 continue
-            if sum(param.numel() for param in params) > group["max_dense_parameters"]:
-                for param in params:
-                    self._diagonal_step(param, group)
-            else:
+            if 1 < sum(param.numel() for param in params) <= group["max_dense_parameters"] and self._dense_due(params, group):
                 self._dense_step(params, group)
+            else:
+                self._adam_step(params, group)
         return loss
+
+    def _dense_due(self, params: list[th.Tensor], group: dict[str, Any]) -> bool:
+        """Whether the group's step is the full matrix's; after ``adam_steps`` of Adam, Adam's state is dropped."""
+        first = self.state[params[0]]
+        if "dense_step" in first:
+            return True
+        if int(first.get("step", 0)) < group["adam_steps"]:
+            return False
+        for param in params:
+            self.state.pop(param, None)
+        return True
 
     def _moments(self, state: dict[str, Any], gradient: th.Tensor, outer: th.Tensor, group: dict[str, Any]):
         """Update the moving averages in ``state`` and return them bias-corrected."""
         beta1, beta2 = group["betas"]
-        state["step"] += 1
+        state["dense_step"] += 1
         state["exp_avg"].mul_(beta1).add_(gradient, alpha=1 - beta1)
         state["exp_avg_sq"].mul_(beta2).add_(outer, alpha=1 - beta2)
-        step = state["step"]
+        step = state["dense_step"]
         return state["exp_avg"] / (1 - beta1**step), state["exp_avg_sq"] / (1 - beta2**step)
 
     def _dense_step(self, params: list[th.Tensor], group: dict[str, Any]) -> None:
@@ -110,7 +146,7 @@ class NaturalAdam(th.optim.Optimizer):
         # the group's moments live in its first parameter's state (torch saves state per parameter)
         state = self.state[params[0]]
         if not state:
-            state["step"] = 0
+            state["dense_step"] = 0
             state["exp_avg"] = th.zeros_like(gradient)
             state["exp_avg_sq"] = th.zeros(len(gradient), len(gradient), dtype=gradient.dtype, device=gradient.device)
         mean, second = self._moments(state, gradient, th.outer(gradient, gradient), group)
@@ -131,13 +167,36 @@ class NaturalAdam(th.optim.Optimizer):
             param.add_(update[offset : offset + size].reshape(param.shape).to(param.dtype), alpha=-group["lr"])
             offset += size
 
-    def _diagonal_step(self, param: th.Tensor, group: dict[str, Any]) -> None:
-        gradient = param.grad
-        assert gradient is not None
-        state = self.state[param]
-        if not state:
-            state["step"] = 0
-            state["exp_avg"] = th.zeros_like(param)
-            state["exp_avg_sq"] = th.zeros_like(param)
-        mean, second = self._moments(state, gradient, gradient * gradient, group)
-        param.addcdiv_(mean, second.sqrt().add_(group["eps"]), value=-group["lr"])
+    def _adam_step(self, params: list[th.Tensor], group: dict[str, Any]) -> None:
+        """torch's Adam update (its functional form, with Adam's state layout), so that it is Adam's to the bit."""
+        fused = group["fused"]
+        if fused is None:
+            fused = all(param.is_floating_point() and param.device.type in FUSED_DEVICES for param in params)
+        steps = []
+        for param in params:
+            state = self.state[param]
+            if not state:
+                # where th.optim.Adam keeps its step count: on the parameter's device for the fused kernel
+                device = param.device if fused else th.device("cpu")
+                state["step"] = th.zeros((), dtype=th.float32, device=device)
+                state["exp_avg"] = th.zeros_like(param, memory_format=th.preserve_format)
+                state["exp_avg_sq"] = th.zeros_like(param, memory_format=th.preserve_format)
+            steps.append(state["step"])
+        beta1, beta2 = group["betas"]
+        adam(
+            params,
+            [param.grad for param in params],  # type: ignore[misc]
+            [self.state[param]["exp_avg"] for param in params],
+            [self.state[param]["exp_avg_sq"] for param in params],
+            [],
+            steps,
+            foreach=None,  # th.optim.Adam's choice: the single-tensor loop on CPU, unless fused
+            fused=fused,
+            amsgrad=False,
+            beta1=beta1,
+            beta2=beta2,
+            lr=group["lr"],
+            weight_decay=0.0,
+            eps=group["eps"],
+            maximize=False,
+        )
