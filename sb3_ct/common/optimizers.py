@@ -59,7 +59,7 @@ class NaturalAdam(th.optim.Optimizer):
         was too much (2.333 in the comparison above, slower than Adam) and 1e-4 kept the speed-up (2.439)
     :param adam_steps: the steps each group takes with Adam's update before the full matrix's (0: from the first).
         On the model-aware problem with 128 paths, 3,899 (the critic's updates in its first 4,000 vector steps)
-        ended 6 of 6 seeds within 5 % of the true gain (docs/results.md#natural-gradient)
+        ended 9 of 10 seeds within 5 % of the true gain (docs/results.md#natural-gradient)
     :param fused: Adam's updates run torch's fused kernel, as ``th.optim.Adam(fused=True)`` does (the policies'
         default, see ``make_optimizer``); ``None``: where every parameter is a floating-point tensor on a device
         with that kernel
