@@ -56,7 +56,8 @@ def postgres_url():
     initdb, pg_ctl = _postgres_binary("initdb"), _postgres_binary("pg_ctl")
     if initdb is None or pg_ctl is None:
         _skip_or_fail(
-            f"PostgreSQL's initdb and pg_ctl are not installed: apt-get install -y postgresql, or set {POSTGRES_URL_VARIABLE}"
+            "PostgreSQL's initdb and pg_ctl are not installed: apt-get install -y postgresql, "
+            f"or set {POSTGRES_URL_VARIABLE}"
         )
     as_user: list[str] = []
     base = Path(tempfile.mkdtemp(prefix="sb3ct-postgres-"))

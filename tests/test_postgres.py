@@ -61,7 +61,9 @@ def test_two_tuning_workers_share_one_postgres_study_and_the_best_trial_retrains
     assert saved["learning_rate"] == study.best_trial.params["learning_rate"]
 
 
-def test_two_sweep_workers_on_postgres_run_every_cell_once_and_a_third_process_reads_the_table(postgres_storage, tmp_path):
+def test_two_sweep_workers_on_postgres_run_every_cell_once_and_a_third_process_reads_the_table(
+    postgres_storage, tmp_path
+):
     path = write_sweep(tmp_path)
     outputs = [tmp_path / "machine_a", tmp_path / "machine_b"]
     run_workers(path, postgres_storage, outputs)
