@@ -61,8 +61,8 @@ class NaturalAdam(th.optim.Optimizer):
         On the model-aware problem with 128 paths, 3,899 (the critic's updates in its first 4,000 vector steps)
         ended 9 of 10 seeds within 5 % of the true gain (docs/results.md#natural-gradient)
     :param fused: Adam's updates run torch's fused kernel, as ``th.optim.Adam(fused=True)`` does (the policies'
-        default, see ``make_optimizer``); ``None``: where every parameter is a floating-point tensor on a device
-        with that kernel
+        default, see ``make_optimizer``); ``None``: where every parameter of the group is a floating-point tensor on
+        a device with that kernel (decided at the group's first Adam step)
     """
 
     def __init__(
@@ -169,9 +169,9 @@ class NaturalAdam(th.optim.Optimizer):
 
     def _adam_step(self, params: list[th.Tensor], group: dict[str, Any]) -> None:
         """torch's Adam update (its functional form, with Adam's state layout), so that it is Adam's to the bit."""
+        if group["fused"] is None:  # decided once per group, at its first Adam step, not at every step
+            group["fused"] = all(param.is_floating_point() and param.device.type in FUSED_DEVICES for param in group["params"])
         fused = group["fused"]
-        if fused is None:
-            fused = all(param.is_floating_point() and param.device.type in FUSED_DEVICES for param in params)
         steps = []
         for param in params:
             state = self.state[param]
