@@ -7,7 +7,9 @@ import pytest
 import torch as th
 
 from sb3_ct import CTDDPG
-from sb3_ct.common.optimizers import NaturalAdam
+from sb3_ct.common import optimizers
+from sb3_ct.common.optimizers import NaturalAdam, fused_adam_supported
+from sb3_ct.common.policies import make_optimizer
 from sb3_ct.ctddpg.lq_policies import LinearQuadraticPolicy
 from sb3_ct.envs import LQVecEnv
 from sb3_ct.envs.lq import MODEL_AWARE
@@ -38,6 +40,22 @@ def test_one_parameter_and_a_large_group_step_as_adam_to_the_bit(size, kwargs, f
     # run torch's own, so a policy's networks of many parameters train exactly as with Adam
     natural, adam, _ = trajectories(size, fused=fused, **kwargs)
     assert th.equal(natural, adam)
+
+
+def test_fused_adam_only_where_torch_lists_the_device(monkeypatch):
+    # torch checks a fused optimizer's device only at its first step: a device without the kernel (here the CPU,
+    # struck off torch's list) must get the unfused update from the policies' make_optimizer and from NaturalAdam
+    net = th.nn.Linear(3, 1)
+    assert fused_adam_supported(net.parameters())
+    assert not fused_adam_supported([th.zeros(2, dtype=th.int64)])
+    monkeypatch.setattr(optimizers, "_get_fused_kernels_supported_devices", lambda: ["cuda"])
+    assert not fused_adam_supported(net.parameters())
+    adam = make_optimizer(th.optim.Adam, net.parameters(), 1e-2, {})
+    natural = NaturalAdam(net.parameters(), lr=1e-2, adam_steps=1)
+    (net(th.randn(8, 3)) ** 2).mean().backward()
+    adam.step()
+    natural.step()
+    assert not adam.defaults["fused"] and natural.param_groups[0]["fused"] is False
 
 
 def test_a_dense_group_does_not_step_as_adam():

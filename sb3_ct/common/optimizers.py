@@ -1,6 +1,6 @@
 """
 Optimizers for the critics of few parameters (``LinearQuadraticPolicy``), passed as SB3's
-``policy_kwargs=dict(optimizer_class=...)``.
+``policy_kwargs=dict(optimizer_class=...)``, and the rule for where torch's fused Adam kernel runs.
 """
 
 from __future__ import annotations
@@ -11,9 +11,19 @@ from typing import Any
 
 import torch as th
 from torch.optim.adam import adam
+from torch.utils._foreach_utils import _get_fused_kernels_supported_devices
 
-# the devices with a fused Adam kernel (torch's Adam(fused=True), which the policies' make_optimizer picks)
-FUSED_DEVICES = ("cpu", "cuda")
+
+def fused_adam_supported(params: Iterable[th.Tensor]) -> bool:
+    """
+    Whether torch's fused Adam kernel (``th.optim.Adam(fused=True)``) runs on these parameters: each a floating-point
+    tensor on a device that this torch release lists for its fused optimizers. torch applies the same rule, at
+    construction in older releases and only at the first step in newer ones, so it is checked here, before either.
+
+    :param params: the parameters to train
+    """
+    devices = _get_fused_kernels_supported_devices()
+    return all(param.is_floating_point() and param.device.type in devices for param in params)
 
 
 class NaturalAdam(th.optim.Optimizer):
@@ -170,7 +180,7 @@ class NaturalAdam(th.optim.Optimizer):
     def _adam_step(self, params: list[th.Tensor], group: dict[str, Any]) -> None:
         """torch's Adam update (its functional form, with Adam's state layout), so that it is Adam's to the bit."""
         if group["fused"] is None:  # decided once per group, at its first Adam step, not at every step
-            group["fused"] = all(param.is_floating_point() and param.device.type in FUSED_DEVICES for param in group["params"])
+            group["fused"] = fused_adam_supported(group["params"])
         fused = group["fused"]
         steps = []
         for param in params:

@@ -13,6 +13,8 @@ from stable_baselines3.common.preprocessing import get_action_dim
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, create_mlp
 from torch import nn
 
+from sb3_ct.common.optimizers import fused_adam_supported
+
 NET_ARCH_KEYS = ("pi", "qf", "vf")
 
 
@@ -49,11 +51,9 @@ def make_optimizer(
     :param optimizer_kwargs: the user's keyword arguments (``policy_kwargs["optimizer_kwargs"]``), not modified
     """
     trained = list(parameters)
-    if optimizer_class in (th.optim.Adam, th.optim.AdamW) and not {"fused", "foreach"} & set(optimizer_kwargs):
-        try:
-            return optimizer_class(trained, lr=lr, fused=True, **optimizer_kwargs)  # type: ignore[call-arg]
-        except RuntimeError:  # no fused kernel for these parameters' device or dtype
-            pass
+    chosen = {"fused", "foreach"} & set(optimizer_kwargs)
+    if optimizer_class in (th.optim.Adam, th.optim.AdamW) and not chosen and fused_adam_supported(trained):
+        return optimizer_class(trained, lr=lr, fused=True, **optimizer_kwargs)  # type: ignore[call-arg]
     return optimizer_class(trained, lr=lr, **optimizer_kwargs)  # type: ignore[call-arg]
 
 
