@@ -41,6 +41,13 @@ TRUE_GAIN = MODEL_AWARE["B"] / MODEL_AWARE["D"] ** 2
 TRUE_VALUE_TIME_SLOPE = -(MODEL_AWARE["B"] ** 2) / MODEL_AWARE["D"] ** 2
 PATHS = 16
 TRACE_EVERY = 500
+FIT_LEARNING_RATES = (3e-3, 1e-5)  # the fit's rate, decayed linearly from the first to the second
+
+
+def natural_adam_for_the_critic(model: CTDDPG, damping: float) -> NaturalAdam:
+    """``NaturalAdam`` for the critic's parameters, its full matrix from the first step: a fit that starts near its
+    fixed point (far from any fit it cannot start a critic, see ``NaturalAdam``'s ``adam_steps``)."""
+    return NaturalAdam(model.critic.parameters(), lr=model.lr_schedule(1.0), damping=damping)
 
 
 def make_model(env: LQVecEnv, transitions: int, weighted: bool, exploration_std: float, seed: int) -> CTDDPG:
@@ -48,7 +55,7 @@ def make_model(env: LQVecEnv, transitions: int, weighted: bool, exploration_std:
     return CTDDPG(
         LinearQuadraticPolicy,
         env,
-        learning_rate=LinearSchedule(3e-3, 1e-5, 1.0),
+        learning_rate=LinearSchedule(*FIT_LEARNING_RATES, 1.0),
         window_length=1,
         advantage_gradient="window_start",
         discount_rate=0.0,
@@ -83,14 +90,15 @@ def fit(
     model: CTDDPG,
     fit_steps: int,
     batch_size: int,
-    start_gain: float = TRUE_GAIN,
-    start_time_slope: float = TRUE_VALUE_TIME_SLOPE,
+    start: tuple[float, float] | None = (TRUE_GAIN, TRUE_VALUE_TIME_SLOPE),
 ) -> list[float]:
-    """The critic's gradient steps on the model's buffer from the given start, the rate decayed over them; the gain
+    """The critic's gradient steps on the model's buffer from ``start`` (the family's gain and time slope, see
+    ``start_at``; ``None``: from where the critic is), the rate following the model's schedule over them; the gain
     every 500 steps."""
     policy = model.policy
     assert isinstance(policy, LinearQuadraticPolicy)
-    start_at(policy, start_gain, start_time_slope)
+    if start is not None:
+        start_at(policy, *start)
     trace = []
     chunks = max(1, fit_steps // TRACE_EVERY)
     for chunk in range(chunks):
@@ -117,8 +125,8 @@ def replicate(index: int, args: argparse.Namespace) -> list[dict]:
             model._setup_learn(0)  # the logger that train() writes to, as learn() would set it up
         if args.optimizer == "natural_adam":
             # the critic alone, after the data are in: the fit starts near its fixed point, where NaturalAdam helps
-            model.critic.optimizer = NaturalAdam(model.critic.parameters(), lr=model.lr_schedule(1.0), damping=args.damping)
-        trace = fit(model, args.fit_steps, args.batch_size, args.start_gain, args.start_value_time_slope)
+            model.critic.optimizer = natural_adam_for_the_critic(model, args.damping)
+        trace = fit(model, args.fit_steps, args.batch_size, (args.start_gain, args.start_value_time_slope))
         policy = model.policy
         assert isinstance(policy, LinearQuadraticPolicy)
         rows.append(

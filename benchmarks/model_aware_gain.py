@@ -22,7 +22,9 @@ states and Brownian increments; default: the run's seed), ``--tau`` the target v
 noise, ``--average-rates`` logs the gain of the actor's moving average at each rate per gradient step (columns
 ``average_gain_<rate>``: what ``CTDDPG(actor_average_rate=rate)`` would predict with, kept beside training).
 Each row also holds ``data_gain``, the gain the maximum-likelihood estimate from the transitions collected so far gives
-(``GainLog.data_gain``): what an efficient estimator would have learned from the run's own data.
+(``GainLog.data_gain``): what an efficient estimator would have learned from the run's own data. ``--final-fit-steps`` then holds the actor
+and fits the critic on the run's own buffer, from where it ended and from the true parameters (``final_fits``): is a
+seed's end error the fit's fixed point on its data, or where the run left the fit?
 """
 
 from __future__ import annotations
@@ -35,11 +37,13 @@ from typing import Any, cast
 import numpy as np
 import pandas as pd
 import torch as th
+from model_aware_critic_fit import FIT_LEARNING_RATES, TRUE_GAIN, TRUE_VALUE_TIME_SLOPE, fit, natural_adam_for_the_critic
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.utils import LinearSchedule
 
 from sb3_ct import CTDDPG
 from sb3_ct.common.optimizers import NaturalAdam
+from sb3_ct.common.policies import make_optimizer
 from sb3_ct.ctddpg.ctddpg import DEFAULT_EXPLORATION_STD, DEFAULT_RESIDUAL_VARIANCE_FLOOR, OU_SIGMA, OU_THETA
 from sb3_ct.ctddpg.lq_policies import LinearQuadraticPolicy
 from sb3_ct.envs import LQVecEnv
@@ -218,7 +222,36 @@ def run(seed: int, args: argparse.Namespace) -> list[dict]:
     )
     log = GainLog(args.log_every, seed, args.h, args.n_paths, settings, args.average_rates)
     model.learn(args.vector_steps * args.n_paths, callback=log)
+    if args.final_fit_steps:
+        log.rows[-1].update(final_fits(model, args))
     return log.rows
+
+
+def final_fits(model: CTDDPG, args: argparse.Namespace) -> dict[str, Any]:
+    """
+    The critic fitted on the run's own buffer with the actor held, ``args.final_fit_steps`` steps of the run's batch
+    with ``model_aware_critic_fit.py``'s rate (decayed from 3e-3 to 1e-5), twice: from where the run ended (its
+    optimizer's state kept) and from the true parameters (a fresh optimizer of the run's kind: ``NaturalAdam``'s
+    full matrix from the first step, or Adam). The first shows whether the run's end error relaxes once the actor
+    stops following the critic, the second where the fit's fixed point on these data lies; with the gain every 500
+    steps (``*_trace``).
+    """
+    policy = cast(LinearQuadraticPolicy, model.policy)
+    model.critic_warmup_steps = 2**62  # the actor never steps again
+    model.lr_schedule = LinearSchedule(*FIT_LEARNING_RATES, 1.0)
+    columns: dict[str, Any] = dict(final_fit_steps=args.final_fit_steps)
+    for name, start in (("from_end", None), ("from_truth", (TRUE_GAIN, TRUE_VALUE_TIME_SLOPE))):
+        if start is not None:
+            if args.optimizer == "natural_adam":
+                model.critic.optimizer = natural_adam_for_the_critic(model, 1e-4 if args.damping is None else args.damping)
+            else:
+                model.critic.optimizer = make_optimizer(th.optim.Adam, model.critic.parameters(), model.lr_schedule(1.0), {})
+        trace = fit(model, args.final_fit_steps, args.batch_size, start)
+        columns[f"final_fit_{name}"] = trace[-1]
+        columns[f"final_fit_{name}_value_time_slope"] = policy.quadratic_critic()[1].theta[1].item()
+        columns[f"final_fit_{name}_trace"] = " ".join(f"{gain:.3f}" for gain in trace)
+        print(f"seed {model.seed}: the critic's fit on the run's data {name}: gain {trace[-1]:.3f}", flush=True)
+    return columns
 
 
 def make_parser() -> argparse.ArgumentParser:
@@ -308,6 +341,13 @@ def make_parser() -> argparse.ArgumentParser:
         type=float,
         default=None,
         help="also log the gain of moving averages of the actor at these rates per gradient step (actor_average_rate)",
+    )
+    parser.add_argument(
+        "--final-fit-steps",
+        type=int,
+        default=0,
+        help="after the run, hold the actor and fit the critic on the run's own buffer this many steps, from where it "
+        "ended and from the true parameters (columns final_fit_from_end / final_fit_from_truth on the last row)",
     )
     parser.add_argument("--output", type=Path, default=None)
     return parser

@@ -123,3 +123,37 @@ def test_natural_adam_from_needs_natural_adam() -> None:
     args = model_aware_gain.make_parser().parse_args(_short_run_args("--natural-adam-from", "200"))
     with pytest.raises(ValueError, match="--optimizer natural_adam"):
         model_aware_gain.run(0, args)
+
+
+@pytest.mark.parametrize("optimizer", ["adam", "natural_adam"])
+def test_final_fits_hold_the_actor_and_start_the_second_fit_at_the_truth(
+    monkeypatch: pytest.MonkeyPatch, optimizer: str
+) -> None:
+    """--final-fit-steps: the critic alone on the run's buffer, from where it ended and from the true parameters."""
+    models = []
+
+    class RecordedCTDDPG(model_aware_gain.CTDDPG):  # type: ignore[misc, valid-type]
+        def __init__(self, *args, **kwargs) -> None:
+            super().__init__(*args, **kwargs)
+            models.append(self)
+
+    monkeypatch.setattr(model_aware_gain, "CTDDPG", RecordedCTDDPG)
+    monkeypatch.setattr(model_aware_gain, "FIT_LEARNING_RATES", (1e-7, 1e-7))
+    args = model_aware_gain.make_parser().parse_args(
+        _short_run_args("--optimizer", optimizer, "--final-fit-steps", "1000", "--batch-size", "64")
+    )
+    args.final_learning_rate = args.learning_rate
+    rows = model_aware_gain.run(0, args)
+    (model,) = models
+    last = rows[-1]
+    assert model.actor.gain.item() == pytest.approx(last["gain"], abs=1e-6)  # held through both fits
+    for name in ("from_end", "from_truth"):
+        assert len(last[f"final_fit_{name}_trace"].split()) == 2  # the gain every 500 steps
+    # at a rate too small to move them, each fit holds its start: the run's end, then the truth
+    assert abs(last["critic_gain"] - 2.5) > 1.0  # a short run's critic is far from it
+    # (the row is logged before the last vector step's own update, which moves the critic a little)
+    assert float(last["final_fit_from_end_trace"].split()[0]) == pytest.approx(last["critic_gain"], abs=0.05)
+    assert last["final_fit_from_truth"] == pytest.approx(2.5, abs=1e-3)
+    assert last["final_fit_from_truth_value_time_slope"] == pytest.approx(-0.25, abs=1e-3)
+    assert isinstance(model.critic.optimizer, model_aware_gain.NaturalAdam) == (optimizer == "natural_adam")
+    assert all("final_fit_from_end" not in row for row in rows[:-1])
