@@ -22,9 +22,10 @@ states and Brownian increments; default: the run's seed), ``--tau`` the target v
 noise, ``--average-rates`` logs the gain of the actor's moving average at each rate per gradient step (columns
 ``average_gain_<rate>``: what ``CTDDPG(actor_average_rate=rate)`` would predict with, kept beside training).
 Each row also holds ``data_gain``, the gain the maximum-likelihood estimate from the transitions collected so far gives
-(``GainLog.data_gain``): what an efficient estimator would have learned from the run's own data. ``--final-fit-steps`` then holds the actor
-and fits the critic on the run's own buffer, from where it ended and from the true parameters (``final_fits``): is a
-seed's end error the fit's fixed point on its data, or where the run left the fit?
+(``GainLog.data_gain``): what an efficient estimator would have learned from the run's own data.
+``--final-fit-steps`` then holds the actor and fits the critic on the run's own buffer, from where it ended and from
+the true parameters (``final_fits``): is a seed's end error the fit's fixed point on its data, or where the run left
+the fit?
 """
 
 from __future__ import annotations
