@@ -230,24 +230,25 @@ def run(seed: int, args: argparse.Namespace) -> list[dict]:
 
 def final_fits(model: CTDDPG, args: argparse.Namespace) -> dict[str, Any]:
     """
-    The critic fitted on the run's own buffer with the actor held, ``args.final_fit_steps`` steps of the run's batch
-    with ``model_aware_critic_fit.py``'s rate (decayed from 3e-3 to 1e-5), twice: from where the run ended (its
-    optimizer's state kept) and from the true parameters (a fresh optimizer of the run's kind: ``NaturalAdam``'s
-    full matrix from the first step, or Adam). The first shows whether the run's end error relaxes once the actor
-    stops following the critic, the second where the fit's fixed point on these data lies; with the gain every 500
-    steps (``*_trace``).
+    The critic fitted on the run's own buffer with the actor held, ``args.final_fit_steps`` steps of
+    ``args.final_fit_batch_size`` windows (default: the run's batch) with ``model_aware_critic_fit.py``'s rate
+    (decayed from 3e-3 to 1e-5), twice: from where the run ended (its optimizer's state kept) and from the true
+    parameters (a fresh optimizer of the run's kind: ``NaturalAdam``'s full matrix from the first step, or Adam). The
+    first shows whether the run's end error relaxes once the actor stops following the critic, the second where the
+    fit's fixed point on these data lies; with the gain every 500 steps (``*_trace``).
     """
     policy = cast(LinearQuadraticPolicy, model.policy)
     model.critic_warmup_steps = 2**62  # the actor never steps again
     model.lr_schedule = LinearSchedule(*FIT_LEARNING_RATES, 1.0)
-    columns: dict[str, Any] = dict(final_fit_steps=args.final_fit_steps)
+    batch_size = args.batch_size if args.final_fit_batch_size is None else args.final_fit_batch_size
+    columns: dict[str, Any] = dict(final_fit_steps=args.final_fit_steps, final_fit_batch_size=batch_size)
     for name, start in (("from_end", None), ("from_truth", (TRUE_GAIN, TRUE_VALUE_TIME_SLOPE))):
         if start is not None:
             if args.optimizer == "natural_adam":
                 model.critic.optimizer = natural_adam_for_the_critic(model, 1e-4 if args.damping is None else args.damping)
             else:
                 model.critic.optimizer = make_optimizer(th.optim.Adam, model.critic.parameters(), model.lr_schedule(1.0), {})
-        trace = fit(model, args.final_fit_steps, args.batch_size, start)
+        trace = fit(model, args.final_fit_steps, batch_size, start)
         columns[f"final_fit_{name}"] = trace[-1]
         columns[f"final_fit_{name}_value_time_slope"] = policy.quadratic_critic()[1].theta[1].item()
         columns[f"final_fit_{name}_trace"] = " ".join(f"{gain:.3f}" for gain in trace)
@@ -349,6 +350,12 @@ def make_parser() -> argparse.ArgumentParser:
         default=0,
         help="after the run, hold the actor and fit the critic on the run's own buffer this many steps, from where it "
         "ended and from the true parameters (columns final_fit_from_end / final_fit_from_truth on the last row)",
+    )
+    parser.add_argument(
+        "--final-fit-batch-size",
+        type=int,
+        default=None,
+        help="the windows per step of those fits (default: --batch-size)",
     )
     parser.add_argument("--output", type=Path, default=None)
     return parser

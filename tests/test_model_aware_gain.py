@@ -140,7 +140,7 @@ def test_final_fits_hold_the_actor_and_start_the_second_fit_at_the_truth(
     monkeypatch.setattr(model_aware_gain, "CTDDPG", RecordedCTDDPG)
     monkeypatch.setattr(model_aware_gain, "FIT_LEARNING_RATES", (1e-7, 1e-7))
     args = model_aware_gain.make_parser().parse_args(
-        _short_run_args("--optimizer", optimizer, "--final-fit-steps", "1000", "--batch-size", "64")
+        _short_run_args("--optimizer", optimizer, "--final-fit-steps", "1000", "--final-fit-batch-size", "32")
     )
     args.final_learning_rate = args.learning_rate
     rows = model_aware_gain.run(0, args)
@@ -156,4 +156,5 @@ def test_final_fits_hold_the_actor_and_start_the_second_fit_at_the_truth(
     assert last["final_fit_from_truth"] == pytest.approx(2.5, abs=1e-3)
     assert last["final_fit_from_truth_value_time_slope"] == pytest.approx(-0.25, abs=1e-3)
     assert isinstance(model.critic.optimizer, model_aware_gain.NaturalAdam) == (optimizer == "natural_adam")
+    assert last["final_fit_batch_size"] == 32 and last["batch_size"] == 256
     assert all("final_fit_from_end" not in row for row in rows[:-1])
