@@ -90,8 +90,9 @@ def test_average_gain_is_the_actor_average_of_ctddpg(monkeypatch: pytest.MonkeyP
     assert abs(last - rows[-1]["gain"]) > 1e-3  # an average, not the live gain
 
 
-def test_natural_adam_from_switches_the_critic_alone_at_that_step(monkeypatch: pytest.MonkeyPatch) -> None:
-    """--natural-adam-from N: Adam's steps for the critic before vector step N, the full matrix's (fresh moments) on."""
+@pytest.fixture
+def recorded_models(monkeypatch: pytest.MonkeyPatch) -> list:
+    """The models that ``model_aware_gain.run`` builds, kept for the test to look into."""
     models = []
 
     class RecordedCTDDPG(model_aware_gain.CTDDPG):  # type: ignore[misc, valid-type]
@@ -100,12 +101,17 @@ def test_natural_adam_from_switches_the_critic_alone_at_that_step(monkeypatch: p
             models.append(self)
 
     monkeypatch.setattr(model_aware_gain, "CTDDPG", RecordedCTDDPG)
+    return models
+
+
+def test_natural_adam_from_switches_the_critic_alone_at_that_step(recorded_models: list) -> None:
+    """--natural-adam-from N: Adam's steps for the critic before vector step N, the full matrix's (fresh moments) on."""
     args = model_aware_gain.make_parser().parse_args(
         _short_run_args("--optimizer", "natural_adam", "--natural-adam-from", "200", "--damping", "1e-4")
     )
     args.final_learning_rate = args.learning_rate
     rows = model_aware_gain.run(0, args)
-    (model,) = models
+    (model,) = recorded_models
     critic_optimizer = model.critic.optimizer
     assert isinstance(critic_optimizer, model_aware_gain.NaturalAdam)
     assert critic_optimizer.param_groups[0]["damping"] == 1e-4
@@ -127,24 +133,16 @@ def test_natural_adam_from_needs_natural_adam() -> None:
 
 @pytest.mark.parametrize("optimizer", ["adam", "natural_adam"])
 def test_final_fits_hold_the_actor_and_start_the_second_fit_at_the_truth(
-    monkeypatch: pytest.MonkeyPatch, optimizer: str
+    recorded_models: list, monkeypatch: pytest.MonkeyPatch, optimizer: str
 ) -> None:
     """--final-fit-steps: the critic alone on the run's buffer, from where it ended and from the true parameters."""
-    models = []
-
-    class RecordedCTDDPG(model_aware_gain.CTDDPG):  # type: ignore[misc, valid-type]
-        def __init__(self, *args, **kwargs) -> None:
-            super().__init__(*args, **kwargs)
-            models.append(self)
-
-    monkeypatch.setattr(model_aware_gain, "CTDDPG", RecordedCTDDPG)
     monkeypatch.setattr(model_aware_gain, "FIT_LEARNING_RATES", (1e-7, 1e-7))
     args = model_aware_gain.make_parser().parse_args(
         _short_run_args("--optimizer", optimizer, "--final-fit-steps", "1000", "--final-fit-batch-size", "32")
     )
     args.final_learning_rate = args.learning_rate
     rows = model_aware_gain.run(0, args)
-    (model,) = models
+    (model,) = recorded_models
     last = rows[-1]
     assert model.actor.gain.item() == pytest.approx(last["gain"], abs=1e-6)  # held through both fits
     for name in ("from_end", "from_truth"):
