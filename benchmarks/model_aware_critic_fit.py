@@ -44,9 +44,12 @@ TRACE_EVERY = 500
 FIT_LEARNING_RATES = (3e-3, 1e-5)  # the fit's rate, decayed linearly from the first to the second
 
 
-def natural_adam_for_the_critic(model: CTDDPG, damping: float) -> NaturalAdam:
+def natural_adam_for_the_critic(model: CTDDPG, damping: float | None = None) -> NaturalAdam:
     """``NaturalAdam`` for the critic's parameters, its full matrix from the first step: a fit that starts near its
-    fixed point (far from any fit it cannot start a critic, see ``NaturalAdam``'s ``adam_steps``)."""
+    fixed point (far from any fit it cannot start a critic, see ``NaturalAdam``'s ``adam_steps``). ``damping``:
+    ``None`` for ``NaturalAdam``'s default."""
+    if damping is None:
+        return NaturalAdam(model.critic.parameters(), lr=model.lr_schedule(1.0))
     return NaturalAdam(model.critic.parameters(), lr=model.lr_schedule(1.0), damping=damping)
 
 

@@ -245,7 +245,7 @@ def final_fits(model: CTDDPG, args: argparse.Namespace) -> dict[str, Any]:
     for name, start in (("from_end", None), ("from_truth", (TRUE_GAIN, TRUE_VALUE_TIME_SLOPE))):
         if start is not None:
             if args.optimizer == "natural_adam":
-                model.critic.optimizer = natural_adam_for_the_critic(model, 1e-4 if args.damping is None else args.damping)
+                model.critic.optimizer = natural_adam_for_the_critic(model, args.damping)
             else:
                 model.critic.optimizer = make_optimizer(th.optim.Adam, model.critic.parameters(), model.lr_schedule(1.0), {})
         trace = fit(model, args.final_fit_steps, batch_size, start)

@@ -56,6 +56,10 @@ def test_fused_adam_only_where_torch_lists_the_device(monkeypatch):
     adam.step()
     natural.step()
     assert not adam.defaults["fused"] and natural.param_groups[0]["fused"] is False
+    monkeypatch.undo()
+    # nor where the user's options exclude it: torch refuses a fused differentiable Adam
+    differentiable = make_optimizer(th.optim.Adam, net.parameters(), 1e-2, dict(differentiable=True))
+    assert differentiable.defaults["differentiable"] and not differentiable.defaults["fused"]
 
 
 def test_a_dense_group_does_not_step_as_adam():
