@@ -52,9 +52,9 @@ def make_optimizer(
     """
     trained = list(parameters)
     chosen = {"fused", "foreach"} & set(optimizer_kwargs)
+    is_adam = optimizer_class in (th.optim.Adam, th.optim.AdamW)
     # torch has no fused differentiable Adam (it refuses the pair)
-    fusable = not chosen and not optimizer_kwargs.get("differentiable", False) and fused_adam_supported(trained)
-    if optimizer_class in (th.optim.Adam, th.optim.AdamW) and fusable:
+    if is_adam and not chosen and not optimizer_kwargs.get("differentiable", False) and fused_adam_supported(trained):
         return optimizer_class(trained, lr=lr, fused=True, **optimizer_kwargs)  # type: ignore[call-arg]
     return optimizer_class(trained, lr=lr, **optimizer_kwargs)  # type: ignore[call-arg]
 
