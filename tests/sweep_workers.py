@@ -20,6 +20,7 @@ def start_tuning_worker(
     """One DAU tuning worker of ``n_trials`` short trials on ``study_name``."""
     tune = ["--algo", "dau", "--env", "sb3_ct/ModelAgnosticLQ-v0", "-n", str(n_timesteps), "-f", "logs", "-optimize"]
     tune += ["-params", "learning_starts:50", "n_envs:1", "batch_size:32", "policy_kwargs:dict(net_arch=[16])"]
+    tune += ["critic_warmup_steps:20"]  # short trials whose actors still train (else every trial is pruned)
     tune += ["--n-trials", str(n_trials), "--n-evaluations", "1", "--eval-episodes", "1"]
     tune += ["--storage", storage, "--study-name", study_name, "--seed", str(seed), *extra]
     env = {**os.environ, "OMP_NUM_THREADS": "1"}

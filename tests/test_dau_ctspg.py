@@ -18,8 +18,8 @@ def filled(model, steps=300):
 
 def test_dau_target_is_the_one_step_formula(tiny_kwargs):
     h, beta = 0.05, 0.8
-    env = make_vec_env("sb3_ct/ModelAgnosticLQ-v0", n_envs=2, env_kwargs=dict(h=h))
-    model = filled(DAU("MlpPolicy", env, discount_rate=beta, **tiny_kwargs))
+    env = make_vec_env("sb3_ct/ModelAgnosticLQ-v0", n_envs=2, env_kwargs=dict(h=h, beta=beta))
+    model = filled(DAU("MlpPolicy", env, **tiny_kwargs))
     assert model.draw_window_length() == 1
     windows = model.replay_buffer.sample_windows(256, model.draw_window_length())
     assert windows.terminated.sum() == 0 and windows.truncated.sum() > 0  # LQ episodes end at T

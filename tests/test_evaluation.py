@@ -92,6 +92,12 @@ def test_rates_come_from_the_eval_env_and_the_model():
     assert integral_return_rates(ddpg, coarse) == (pytest.approx(0.05), pytest.approx(-math.log(0.99) / 0.01))
     with pytest.raises(ValueError, match="discount_rate"):
         integral_return_rates(LinearFeedback(1.0), fine)
+    # an eval env that states its own discount rate (the LQ envs' beta, of their exact values) is scored with it
+    lq = make_vec_env("sb3_ct/LQ-v0", n_envs=1, env_kwargs=dict(h=0.05, beta=0.3))
+    assert integral_return_rates(model, lq) == (pytest.approx(0.05), pytest.approx(0.3))
+    assert integral_return_rates(ddpg, lq) == (pytest.approx(0.05), pytest.approx(0.3))
+    assert integral_return_rates(LinearFeedback(1.0), lq)[1] == pytest.approx(0.3)
+    assert integral_return_rates(model, lq, discount_rate=0.0)[1] == 0.0  # an explicit rate still wins
     no_dt = make_vec_env("MountainCarContinuous-v0", n_envs=1)
     with pytest.raises(ValueError, match="pass dt="):
         integral_return_rates(LinearFeedback(1.0), no_dt, discount_rate=0.0)
@@ -118,3 +124,16 @@ def test_eval_callback_keeps_the_best_model_by_integral_return(tmp_path):
     assert (tmp_path / "best_model.zip").is_file()
     best = CTDDPG.load(tmp_path / "best_model.zip", buffer_size=1)
     assert best.num_timesteps in results["timesteps"][means == means.max()]
+
+
+def test_an_eval_env_with_other_spaces_than_the_models_is_refused():
+    # predict scales actions into the model's box: on an env of other bounds it would score another policy
+    model = CTDDPG("MlpPolicy", make_vec_env("sb3_ct/ModelAgnosticLQ-v0", n_envs=1, env_kwargs=dict(h=0.1)))
+    wider = make_vec_env("sb3_ct/ModelAgnosticLQ-v0", n_envs=1, env_kwargs=dict(h=0.1, action_bound=10.0))
+    with pytest.raises(ValueError, match=r"trained on the action space Box\(-5\.0, 5\.0.*action_bound"):
+        evaluate_integral_return(model, wider, 1)
+    other_time = make_vec_env("sb3_ct/ModelAgnosticLQ-v0", n_envs=1, env_kwargs=dict(h=0.1, time_features="fraction"))
+    with pytest.raises(ValueError, match="observation space"):
+        evaluate_integral_return(model, other_time, 1)
+    with pytest.raises(ValueError, match="action space"):
+        model.learn(10, callback=IntegralReturnEvalCallback(wider, eval_freq=5))

@@ -1,4 +1,5 @@
 import copy
+import warnings
 
 import gymnasium as gym
 import numpy as np
@@ -150,9 +151,11 @@ def test_integral_return_matches_the_env():
     env = make_vec_env(
         "sb3_ct/LQ-v0",
         n_envs=1,
-        env_kwargs=dict(h=0.25, A=0, B=0, C=0, D=0, Q=1, R=0, S=0, G=2.0, w=0.0, x_low=1.0, x_high=1.0, beta=0.0),
+        env_kwargs=dict(h=0.25, A=0, B=0, C=0, D=0, Q=1, R=0, S=0, G=2.0, w=0.0, x_low=1.0, x_high=1.0, beta=0.5),
     )
-    model = CTDDPG("MlpPolicy", env, learning_starts=100, discount_rate=0.5, policy_kwargs=dict(net_arch=[8]))
+    # the discount rate is the env's beta (no discount_rate given), and the recorder scores with it
+    model = CTDDPG("MlpPolicy", env, learning_starts=100, policy_kwargs=dict(net_arch=[8]))
+    assert model.discount_rate == 0.5
     model.learn(4)
     episode = model.ep_integral_buffer[0]
     discounted, undiscounted = episode["integral_return"], episode["undiscounted_return"]
@@ -215,23 +218,6 @@ def test_explicit_dt_overrides_env():
 def test_package_exports():
     assert sb3_ct.__version__
     assert sb3_ct.SequenceReplayBuffer is not None
-
-
-@pytest.mark.parametrize("algorithm", ALGORITHMS)
-@pytest.mark.parametrize("task,episode_steps", [("sb3_ct/Pendulum-v1", 200), ("sb3_ct/HalfCheetah-v5", 1000)])
-def test_learns_on_subprocess_envs(algorithm, task, episode_steps, tiny_kwargs):
-    # attribute probes must not raise inside the worker processes (which would kill them)
-    from stable_baselines3.common.vec_env import SubprocVecEnv
-
-    env = make_vec_env(task, n_envs=2, vec_env_cls=SubprocVecEnv, vec_env_kwargs=dict(start_method="fork"))
-    try:
-        model = algorithm("MlpPolicy", env, **tiny_kwargs)
-        model.learn(120)
-        assert model.dt == env.get_attr("dt")[0]
-        assert model.num_timesteps >= 120
-        assert model._episode_steps() == episode_steps
-    finally:
-        env.close()
 
 
 def test_integral_return_callback_keeps_every_episode_and_ignores_vecnormalize(tiny_kwargs):
@@ -306,3 +292,57 @@ def test_demo_writes_its_model_table_and_curve(tmp_path, capsys):
     assert {"ctddpg_lq.zip", "episodes.csv", "learning_curve.png"} <= {path.name for path in tmp_path.iterdir()}
     assert "exact optimum J* = 0.0000" in capsys.readouterr().out
     assert isinstance(CTDDPG.load(tmp_path / "ctddpg_lq.zip").actor.mu[1], th.nn.SiLU)
+
+
+def test_the_discount_rate_follows_the_env_that_states_one(tmp_path):
+    kwargs = dict(learning_starts=20, batch_size=16, policy_kwargs=dict(net_arch=[8]))
+    lq = gym.make("sb3_ct/LQ-v0", beta=0.5, h=0.1)
+    model = CTDDPG("MlpPolicy", lq, **kwargs)
+    assert model.discount_rate == 0.5 and model.gamma == pytest.approx(np.exp(-0.5 * 0.1))
+    assert CTDDPG("MlpPolicy", gym.make("sb3_ct/Pendulum-v1"), **kwargs).discount_rate == 0.8  # states none: the paper's
+    assert DAU("MlpPolicy", lq, discount_rate=0.5, **kwargs).discount_rate == 0.5  # the same rate, given: fine
+    for algorithm in ALGORITHMS:  # another rate than the env's is another objective: refused, naming both
+        with pytest.raises(ValueError, match=r"discount_rate=0\.8, but the env states its own discount rate 0\.5"):
+            algorithm("MlpPolicy", lq, discount_rate=0.8, **kwargs)
+    # set_env and load follow a new env's rate, as they follow its h
+    model.set_env(gym.make("sb3_ct/LQ-v0", beta=0.2, h=0.1))
+    assert model.discount_rate == 0.2 and model.gamma == pytest.approx(np.exp(-0.2 * 0.1))
+    model.save(tmp_path / "model")
+    loaded = CTDDPG.load(tmp_path / "model", env=gym.make("sb3_ct/LQ-v0", beta=1.0, h=0.05))
+    assert loaded.discount_rate == 1.0 and loaded.gamma == pytest.approx(np.exp(-1.0 * 0.05))
+    loaded.learn(40)
+    assert loaded.get_env().discount_rate == 1.0  # the integral returns are recorded with it
+    # an explicit rate stays, and a new env that states another is refused
+    explicit = CTDDPG("MlpPolicy", lq, discount_rate=0.5, **kwargs)
+    with pytest.raises(ValueError, match=r"discount_rate=0\.5, but the env states its own discount rate 0\.2"):
+        explicit.set_env(gym.make("sb3_ct/LQ-v0", beta=0.2, h=0.1))
+    explicit.save(tmp_path / "explicit")
+    with pytest.raises(ValueError, match=r"discount rate 0\.2"):
+        CTDDPG.load(tmp_path / "explicit", env=gym.make("sb3_ct/LQ-v0", beta=0.2, h=0.1))
+    assert CTDDPG.load(tmp_path / "explicit", env=gym.make("sb3_ct/LQ-v0", beta=0.2), discount_rate=0.2).discount_rate == 0.2
+
+
+@pytest.mark.parametrize("algorithm", ALGORITHMS)
+def test_a_run_that_ends_before_the_actors_first_update_warns(algorithm):
+    kwargs = dict(batch_size=16, policy_kwargs=dict(net_arch=[8]), critic_warmup_steps=500)
+    model = algorithm("MlpPolicy", "sb3_ct/Pendulum-v1", learning_starts=100, **kwargs)
+    parameters = [p.detach().clone() for p in model.actor.parameters()]
+    with pytest.warns(UserWarning, match=r"before the actor's first update.*ran 300 gradient steps.*critic_warmup_steps=500"):
+        model.learn(400)
+    assert model.actor_updates == 0
+    assert all(th.equal(p, q) for p, q in zip(parameters, model.actor.parameters(), strict=True))  # the initial policy
+    # no gradient step at all (learning_starts beyond the run) says so
+    idle = algorithm("MlpPolicy", "sb3_ct/Pendulum-v1", learning_starts=1000, **kwargs)
+    with pytest.warns(UserWarning, match=r"ran no gradient step in 200 timesteps \(learning_starts=1000"):
+        idle.learn(200)
+    # a policy delay longer than what is left of the run after the warm-up
+    delayed = algorithm("MlpPolicy", "sb3_ct/Pendulum-v1", learning_starts=20, batch_size=16, critic_warmup_steps=0,
+                        policy_delay=100, policy_kwargs=dict(net_arch=[8]))
+    with pytest.warns(UserWarning, match="policy_delay=100"):
+        delayed.learn(80)
+    # once the actor has moved, nothing is said
+    model.critic_warmup_steps = 0
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        model.learn(30, reset_num_timesteps=False)
+    assert model.actor_updates > 0

@@ -17,7 +17,7 @@ from torch import nn
 
 from sb3_ct import CTDDPG, CTSPG, DAU
 from sb3_ct.envs import ENV_IDS
-from sb3_ct.zoo.experiment_manager import keep_entry_policy_kwargs, replace_entry_noise
+from sb3_ct.zoo.experiment_manager import keep_entry_policy_kwargs, register, replace_entry_noise
 from sb3_ct.zoo.hyperparams_opt import convert_ct_params
 from sb3_ct.zoo.registration import (
     ZOO_CONFIGS,
@@ -25,7 +25,6 @@ from sb3_ct.zoo.registration import (
     check_hyperparameters,
     parse_policy_kwargs,
     per_step_gamma,
-    register,
 )
 from sb3_ct.zoo.train import with_package_defaults
 
@@ -124,8 +123,9 @@ def test_budget_in_physical_seconds(tmp_path):
 
 def test_two_trial_optimization_and_loading_trial_zero(tmp_path):
     storage = tmp_path / "study.log"
-    tune = ["--algo", "ctddpg", "--env", ENV, "-n", "300", "-f", "logs", *FAST[:-2], "-optimize", "--n-trials", "2"]
-    tune += ["--sampler", "tpe", "--pruner", "median", "--n-evaluations", "1", "--eval-episodes", "2"]
+    tune = ["--algo", "ctddpg", "--env", ENV, "-n", "300", "-f", "logs", *FAST[:-2], "critic_warmup_steps:100"]
+    tune += ["-optimize", "--n-trials", "2", "--sampler", "tpe", "--pruner", "median", "--n-evaluations", "1"]
+    tune += ["--eval-episodes", "2"]
     tune += ["--storage", str(storage), "--study-name", "ctddpg-lq"]
     result = run("sb3_ct.zoo.train", *tune, cwd=tmp_path)
     assert result.returncode == 0, result.stderr[-3000:]
@@ -376,3 +376,49 @@ def test_a_replacing_noise_takes_the_entrys_noise_settings_with_it():
     removed = replace_entry_noise(hyperparams, "white", keep=("exploration_intensity",))
     assert removed == {"noise_type": "normal", "noise_std": 0.1}
     assert hyperparams == {"exploration_intensity": 0.05, "action_noise": "white"}
+
+
+def test_string_env_kwargs_as_bare_words(tmp_path):
+    # rl_zoo3 alone evaluates every value as Python: noise_scaling:brownian died with NameError: name 'brownian'
+    args = ["--algo", "ctddpg", "--env", "sb3_ct/Pendulum-v1", "-n", "100", "-f", "logs", *FAST]
+    result = run("sb3_ct.zoo.train", *args, "--env-kwargs", "noise_scaling:brownian", "sigma:1.0", cwd=tmp_path)
+    assert result.returncode == 0, result.stderr[-3000:]
+    run_dir = tmp_path / "logs" / "ctddpg" / "sb3_ct-Pendulum-v1_1"
+    saved_args = dict(yaml.unsafe_load((run_dir / "sb3_ct-Pendulum-v1" / "args.yml").read_text()))
+    assert saved_args["env_kwargs"] == {"noise_scaling": "brownian", "sigma": 1.0}
+    # a value that is neither a Python value nor a bare word: one line that shows the quoting, no traceback
+    result = run("sb3_ct.zoo.train", *args, "--env-kwargs", "noise_scaling:brown ian", cwd=tmp_path)
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    assert "quote a string, e.g. noise_scaling:\"'brown ian'\"" in result.stderr.strip().splitlines()[-1]
+
+
+def test_the_discount_follows_the_envs_beta(tmp_path):
+    # CT-DDPG's LQ entries take the env's beta (they hard-coded discount_rate: 0.0, whatever --env-kwargs beta said)
+    args = ["--algo", "ctddpg", "--env", "sb3_ct/LQ-v0", "-n", "100", "-f", "logs", *FAST, "--env-kwargs", "beta:0.5"]
+    result = run("sb3_ct.zoo.train", *args, cwd=tmp_path)
+    assert result.returncode == 0, result.stderr[-3000:]
+    model = CTDDPG.load(tmp_path / "logs" / "ctddpg" / "sb3_ct-LQ-v0_1" / "sb3_ct-LQ-v0.zip", buffer_size=1)
+    assert model.discount_rate == 0.5
+    # SB3's per-step gamma is the env's rate at the env's h (the entries' gamma 1.0 was beta = 0 at any beta)
+    args = ["--algo", "ddpg", "--env", "sb3_ct/LQ-v0", "-n", "100", "-f", "logs", *FAST, "--env-kwargs", "beta:0.5", "h:0.1"]
+    result = run("sb3_ct.zoo.train", *args, cwd=tmp_path)
+    assert result.returncode == 0, result.stderr[-3000:]
+    config = tmp_path / "logs" / "ddpg" / "sb3_ct-LQ-v0_1" / "sb3_ct-LQ-v0" / "config.yml"
+    assert dict(yaml.unsafe_load(config.read_text()))["gamma"] == pytest.approx(math.exp(-0.5 * 0.1))
+    assert "the env's discount rate 0.5 per second at h=0.1" in result.stdout
+
+
+def test_a_trial_whose_actor_never_moved_is_pruned(tmp_path):
+    # 300 timesteps are 250 gradient steps, fewer than the 500 of the critic warm-up: the score would be the initial
+    # policy's for every trial, whatever it sampled
+    storage = tmp_path / "study.log"
+    tune = ["--algo", "ctddpg", "--env", ENV, "-n", "300", "-f", "logs", *FAST[:-2], "-optimize", "--n-trials", "2"]
+    tune += ["--sampler", "random", "--pruner", "none", "--n-evaluations", "1", "--eval-episodes", "2"]
+    tune += ["--storage", str(storage), "--study-name", "short", "--no-optim-plots"]
+    result = run("sb3_ct.zoo.train", *tune, cwd=tmp_path)
+    assert result.returncode == 1 and "Traceback" not in result.stderr  # rl_zoo3 alone: "No trials are completed yet"
+    assert "all were pruned (2 of this run's because their actor never took a step)" in result.stderr
+    study = optuna.load_study(study_name="short", storage=journal(storage))
+    assert [trial.state for trial in study.trials] == [optuna.trial.TrialState.PRUNED] * 2
+    assert all("never took a step" in trial.user_attrs["pruned_because"] for trial in study.trials)
+    assert "learn() ended before its actor's first update" in result.stdout

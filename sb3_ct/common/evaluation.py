@@ -26,7 +26,7 @@ from stable_baselines3.common.callbacks import BaseCallback, EvalCallback
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, sync_envs_normalization
 
 from sb3_ct.common.integral_return import INTEGRAL_EPISODE_KEY, VecIntegralReturn
-from sb3_ct.common.off_policy import env_attribute
+from sb3_ct.common.off_policy import DISCOUNT_RATE_ATTRIBUTE, env_attribute
 
 
 def integral_return_rates(
@@ -36,14 +36,15 @@ def integral_return_rates(
     The step size ``h`` and the discount rate ``beta`` with which episodes of ``env`` are scored.
 
     ``h`` is the evaluation env's own step size (a policy trained at one ``h`` is scored at the ``h`` it
-    runs at), else the model's ``dt``. ``beta`` is the model's ``discount_rate``; for SB3's algorithms,
-    whose discount is a per-step ``gamma``, it is ``-ln(gamma) / h_train`` with ``h_train`` the step size
-    of the model's training env (else ``h``).
+    runs at), else the model's ``dt``. ``beta`` is the evaluation env's own discount rate where it states
+    one (its ``discount_rate`` attribute, the LQ envs' ``beta``: the rate of their exact values), else the
+    model's ``discount_rate``; for SB3's algorithms, whose discount is a per-step ``gamma``, it is
+    ``-ln(gamma) / h_train`` with ``h_train`` the step size of the model's training env (else ``h``).
 
     :param model: the model (or policy) being evaluated
     :param env: the evaluation env
     :param dt: step size in seconds, overrides the env's
-    :param discount_rate: discount rate per second, overrides the model's
+    :param discount_rate: discount rate per second, overrides the env's and the model's
     :return: ``(dt, discount_rate)``
     """
     model_dt = getattr(model, "dt", None)
@@ -57,6 +58,8 @@ def integral_return_rates(
             "model none either: pass dt=<seconds per step>, or use an env of sb3_ct.envs."
         )
     if discount_rate is None:
+        discount_rate = env_attribute(env, DISCOUNT_RATE_ATTRIBUTE)
+    if discount_rate is None:
         discount_rate = getattr(model, "discount_rate", None)
     if discount_rate is None:
         gamma = getattr(model, "gamma", None)
@@ -69,6 +72,22 @@ def integral_return_rates(
         training_dt = env_attribute(training_env, "dt") if training_env is not None else None
         discount_rate = -math.log(gamma) / float(training_dt if training_dt is not None else dt)
     return float(dt), float(discount_rate)
+
+
+def check_eval_spaces(model: Any, env: VecEnv) -> None:
+    """
+    Refuse an evaluation env whose spaces differ from those the model was trained on: SB3's ``predict`` scales
+    actions into the model's action box (the env would clip or accept them), so other bounds or observations
+    would score another policy without a word.
+    """
+    for kind in ("action", "observation"):
+        trained, evaluated = getattr(model, f"{kind}_space", None), getattr(env, f"{kind}_space", None)
+        if trained is None or evaluated is None or trained == evaluated:
+            continue
+        raise ValueError(
+            f"{type(model).__name__} was trained on the {kind} space {trained}, but the evaluation env's is {evaluated}: "
+            "make the evaluation env with the training env's kwargs (action_bound, time_features, ...)."
+        )
 
 
 @overload
@@ -119,7 +138,8 @@ def evaluate_integral_return(
     :param deterministic: use the deterministic action
     :param render: render the env after each step
     :param dt: step size ``h`` in seconds (default: the env's, see :func:`integral_return_rates`)
-    :param discount_rate: discount rate ``beta`` per second (default: the model's)
+    :param discount_rate: discount rate ``beta`` per second (default: the env's, else the model's; see
+        :func:`integral_return_rates`)
     :param return_episode_returns: return one dict per episode instead of the mean and standard deviation
     :return: mean and standard deviation of the (discounted) integral return; with
         ``return_episode_returns``, one dict per episode with ``integral_return``, ``undiscounted_return``,
@@ -129,6 +149,7 @@ def evaluate_integral_return(
         env = DummyVecEnv([lambda: env])  # type: ignore[list-item, return-value]
     if n_eval_episodes < 1:
         raise ValueError(f"n_eval_episodes must be at least 1, got {n_eval_episodes}.")
+    check_eval_spaces(model, env)
     dt, discount_rate = integral_return_rates(model, env, dt, discount_rate)
     recorder = VecIntegralReturn(env, dt, discount_rate)
     n_envs = env.num_envs
@@ -177,7 +198,7 @@ class IntegralReturnEvalCallback(EvalCallback):
     :param deterministic: use the deterministic action
     :param render: render the env during evaluation
     :param verbose: 0 silent, 1 prints each evaluation
-    :param discount_rate: discount rate per second (default: the model's, see :func:`integral_return_rates`)
+    :param discount_rate: discount rate per second (default: the env's, else the model's; see :func:`integral_return_rates`)
     """
 
     def __init__(
@@ -221,7 +242,9 @@ class IntegralReturnEvalCallback(EvalCallback):
             training_env = training_env.venv
         if not isinstance(training_env, type(self.eval_env)):
             warnings.warn(f"Training and eval env are not of the same type {training_env} != {self.eval_env}")
-        integral_return_rates(self.model, self.eval_env, discount_rate=self.discount_rate)  # fails now, not mid-run
+        # fail now, not mid-run
+        check_eval_spaces(self.model, self.eval_env)
+        integral_return_rates(self.model, self.eval_env, discount_rate=self.discount_rate)
 
     def _on_step(self) -> bool:
         if not (self.eval_freq > 0 and self.n_calls % self.eval_freq == 0):

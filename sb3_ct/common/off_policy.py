@@ -6,6 +6,7 @@ import io
 import json
 import math
 import pathlib
+import sys
 import warnings
 import zipfile
 from collections import deque
@@ -20,7 +21,7 @@ from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.save_util import json_to_data
-from stable_baselines3.common.type_aliases import GymEnv, Schedule, TrainFreq, TrainFrequencyUnit
+from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule, TrainFreq, TrainFrequencyUnit
 from stable_baselines3.common.utils import safe_mean
 from stable_baselines3.common.vec_env import VecEnv
 
@@ -85,6 +86,57 @@ def resolve_dt(env: VecEnv | None, dt: float | None, algorithm: str) -> float | 
     return dt
 
 
+# the attribute through which an env states its own discount rate beta (per second), as ``dt`` states its step
+DISCOUNT_RATE_ATTRIBUTE = "discount_rate"
+# the discount rate of an env that states none: the paper's
+DEFAULT_DISCOUNT_RATE = 0.8
+
+
+def check_discount_rate(discount_rate: Any) -> float:
+    """``discount_rate`` as a float, or a clear error where it is not a rate >= 0 per second."""
+    if not (isinstance(discount_rate, (int, float)) and math.isfinite(discount_rate) and discount_rate >= 0):
+        raise ValueError(
+            f"discount_rate is the discount rate beta per second and must be >= 0 (paper: 0.8), got {discount_rate}."
+        )
+    return float(discount_rate)
+
+
+def resolve_discount_rate(env: VecEnv | None, discount_rate: float | None, algorithm: str) -> float:
+    """
+    The discount rate ``beta`` per second: the env's own (its ``discount_rate`` attribute, as the LQ envs'
+    ``beta``) where it states one, else ``discount_rate``, else 0.8 (the paper's).
+
+    :param env: the (vectorized) training env, or ``None``
+    :param discount_rate: the rate given to the algorithm, or ``None`` to follow the env
+    :param algorithm: name used in error messages
+    :raises ValueError: if ``discount_rate`` is given and differs from the env's: the env's exact values and
+        scores use its own rate, so training with another would optimize another objective
+    """
+    env_rate = env_attribute(env, DISCOUNT_RATE_ATTRIBUTE) if env is not None else None
+    if env_rate is not None:
+        env_rate = check_discount_rate(env_rate)
+    if discount_rate is None:
+        return DEFAULT_DISCOUNT_RATE if env_rate is None else env_rate
+    discount_rate = check_discount_rate(discount_rate)
+    if env_rate is not None and not math.isclose(discount_rate, env_rate, rel_tol=1e-9, abs_tol=1e-12):
+        raise ValueError(
+            f"{algorithm} was given discount_rate={discount_rate:g}, but the env states its own discount rate "
+            f"{env_rate:g} per second (env.unwrapped.discount_rate), which its exact values and scores use. Leave "
+            f"discount_rate out to follow the env, or make the env with the rate you want (for the LQ envs "
+            f"beta={discount_rate:g})."
+        )
+    return discount_rate
+
+
+def outside_package_stacklevel() -> int:
+    """The ``stacklevel`` that makes a warning issued by this package's caller name the first line outside it."""
+    package = str(pathlib.Path(__file__).resolve().parent.parent)
+    frame, level = sys._getframe(1), 1
+    while frame.f_back is not None and str(pathlib.Path(frame.f_code.co_filename).resolve()).startswith(package):
+        frame, level = frame.f_back, level + 1
+    return level
+
+
 def is_duration(seconds: Any) -> bool:
     """Whether ``seconds`` is a finite number of seconds > 0 (the ``*_time`` arguments)."""
     return isinstance(seconds, (int, float)) and math.isfinite(seconds) and seconds > 0
@@ -146,7 +198,7 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
         replay_buffer_kwargs: dict[str, Any] | None,
         window_length: WindowLength,
         window_time: float | tuple[float, float] | None,
-        discount_rate: float,
+        discount_rate: float | None,
         terminal_weight: float,
         advantage_gradient: str,
         dt: float | None,
@@ -168,10 +220,8 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
         if not isinstance(env, str) and env is not None:
             # before SB3's own checks, whose messages do not say what to do
             self.check_spaces(env.observation_space, env.action_space)
-        if not (isinstance(discount_rate, (int, float)) and math.isfinite(discount_rate) and discount_rate >= 0):
-            raise ValueError(
-                f"discount_rate is the discount rate beta per second and must be >= 0 (paper: 0.8), got {discount_rate}."
-            )
+        if discount_rate is not None:
+            check_discount_rate(discount_rate)  # before SB3 builds anything
         if advantage_gradient not in ADVANTAGE_GRADIENTS:
             raise ValueError(f"advantage_gradient must be one of {ADVANTAGE_GRADIENTS}, got {advantage_gradient!r}.")
         if terminal_weight < 0:
@@ -235,7 +285,10 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
             support_multi_env=True,
         )
         self.check_spaces(getattr(self, "observation_space", None), getattr(self, "action_space", None))
-        self.discount_rate = float(discount_rate)
+        self.discount_rate = resolve_discount_rate(self.env, discount_rate, name)
+        # an explicit rate stays when the env changes (set_env, load: refused if the new env states another);
+        # otherwise the rate follows the env's, as dt does
+        self.discount_rate_is_explicit = discount_rate is not None
         self.terminal_weight = float(terminal_weight)
         self.advantage_gradient = advantage_gradient
         self.critic_warmup_steps = critic_warmup_steps
@@ -346,9 +399,10 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
         """
         Set the env to learn on, as SB3's ``set_env``; the step size ``dt`` follows the new env's (unless ``dt``
         was given explicitly), and with it ``gamma = exp(-beta h)``, a ``window_time`` window length and a
-        ``train_time`` update frequency.
+        ``train_time`` update frequency; so does ``discount_rate`` where the new env states one.
 
-        :raises ValueError: if the step size changes while the replay buffer holds transitions of the old one
+        :raises ValueError: if the step size changes while the replay buffer holds transitions of the old one, or
+            the new env states another discount rate than one given explicitly
         """
         super().set_env(env, force_reset)
         self._follow_env_step_size()
@@ -375,20 +429,41 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
         if "buffer_size" in kwargs:
             kwargs.setdefault("buffer_time", None)
         model = super().load(path, env, device, custom_objects, print_system_info, force_reset, **kwargs)
+        if "discount_rate" in kwargs:
+            model.discount_rate = check_discount_rate(kwargs["discount_rate"])
+            model.discount_rate_is_explicit = True
         if "dt" in kwargs:
             model.dt_is_explicit = True
-        elif env is not None:
+        if env is not None:
             model._follow_env_step_size()
         return model
 
+    def _follow_env_discount_rate(self) -> None:
+        """Take the current env's discount rate where it states one and the model's rate was not given explicitly."""
+        assert self.env is not None
+        env_rate = env_attribute(self.env, DISCOUNT_RATE_ATTRIBUTE)
+        if env_rate is None or math.isclose(float(env_rate), self.discount_rate, rel_tol=1e-9, abs_tol=1e-12):
+            return
+        name = type(self).__name__
+        if self.discount_rate_is_explicit:
+            resolve_discount_rate(self.env, self.discount_rate, name)  # raises, naming both rates
+        if self.verbose >= 1:
+            print(f"{name}: the env's discount rate is {float(env_rate):g} per second (was {self.discount_rate:g})")
+        self.discount_rate = check_discount_rate(env_rate)
+
     def _follow_env_step_size(self) -> None:
-        """Re-derive ``dt``, ``gamma``, the window range and a ``train_time`` update frequency from the current env."""
+        """
+        Re-derive ``discount_rate``, ``dt``, ``gamma``, the window range and a ``train_time`` update frequency from
+        the current env.
+        """
         assert self.env is not None and self.dt is not None
         name = type(self).__name__
+        self._follow_env_discount_rate()
         env_dt = env_attribute(self.env, "dt")
         if getattr(self, "dt_is_explicit", False) or not isinstance(env_dt, (int, float)):
             if isinstance(env_dt, (int, float)) and not math.isclose(float(env_dt), self.dt, rel_tol=1e-9):
                 warnings.warn(f"{name} keeps its explicit dt={self.dt}, but the new env's step size is dt={env_dt} s.")
+            self.gamma = math.exp(-self.discount_rate * self.dt)
             return
         env_dt = resolve_dt(None, env_dt, name)
         assert env_dt is not None and self.dt is not None
@@ -465,6 +540,63 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
         """Whether this gradient step (``self._n_updates``, counted from 1) also updates the actor."""
         steps_after_warmup = self._n_updates - self.critic_warmup_steps
         return steps_after_warmup > 0 and steps_after_warmup % self.policy_delay == 0
+
+    @property
+    def actor_updates(self) -> int:
+        """The actor's gradient steps so far: one every ``policy_delay`` critic steps after ``critic_warmup_steps``."""
+        return max(0, self._n_updates - self.critic_warmup_steps) // self.policy_delay
+
+    def _timesteps_for_updates(self, n_updates: int) -> int | None:
+        """About how many timesteps from the start a run needs for ``n_updates`` gradient steps (``None``: per episode)."""
+        if self.train_freq.unit != TrainFrequencyUnit.STEP:  # type: ignore[union-attr]
+            return None
+        steps_per_call = self.train_freq.frequency * self.n_envs  # type: ignore[union-attr]
+        updates_per_call = self.gradient_steps if self.gradient_steps > 0 else steps_per_call
+        return self.learning_starts + math.ceil(n_updates / updates_per_call) * steps_per_call
+
+    def _warn_if_actor_untrained(self) -> None:
+        """Say so where ``learn()`` ended before the actor's first update: the policy is still the initial one."""
+        if self.actor_updates > 0:
+            return
+        name = type(self).__name__
+        first_actor_step = self.critic_warmup_steps + self.policy_delay
+        if self._n_updates > 0:
+            ran = f"ran {self._n_updates} gradient steps"
+        else:
+            ran = (
+                f"ran no gradient step in {self.num_timesteps} timesteps (learning_starts={self.learning_starts}, "
+                f"train_freq={self.train_freq.frequency} {self.train_freq.unit.value}s)"  # type: ignore[union-attr]
+            )
+        needed = self._timesteps_for_updates(first_actor_step)
+        more = f" (its first step comes at about timestep {needed})" if needed is not None else ""
+        warnings.warn(
+            f"{name}.learn() ended before the actor's first update, so the policy is still the initial one: it {ran}, "
+            f"and the actor's first step is gradient step {first_actor_step} (critic_warmup_steps="
+            f"{self.critic_warmup_steps}, policy_delay={self.policy_delay}). Train for more timesteps{more}, or lower "
+            "critic_warmup_steps or learning_starts.",
+            stacklevel=outside_package_stacklevel(),
+        )
+
+    def learn(  # type: ignore[override]
+        self: SelfContinuousTimeAlgorithm,
+        total_timesteps: int,
+        callback: MaybeCallback = None,
+        log_interval: int = 4,
+        tb_log_name: str = "run",
+        reset_num_timesteps: bool = True,
+        progress_bar: bool = False,
+    ) -> SelfContinuousTimeAlgorithm:
+        """SB3's ``learn``; warns where it ends before the actor's first update (see :attr:`actor_updates`)."""
+        super().learn(
+            total_timesteps=total_timesteps,
+            callback=callback,
+            log_interval=log_interval,
+            tb_log_name=tb_log_name,
+            reset_num_timesteps=reset_num_timesteps,
+            progress_bar=progress_bar,
+        )
+        self._warn_if_actor_untrained()
+        return self
 
     def _advantage_loss_key(self) -> str | None:
         """The log key (under ``train/``) of the advantage's loss beyond ``L_M``: the tails', the first step's, the steps'."""

@@ -127,7 +127,9 @@ class CTDDPG(ContinuousTimeAlgorithm):
         ``round(low / h) .. round(high / h)``, at least 1), which keeps ``L h`` fixed as ``h`` changes
         (Theorem 4.3). Pendulum's entry in ``zoo_configs/`` uses ``(0.02, 0.1)``: the paper's ``(2, 10)``
         steps at ``h = 0.01``, which stopped learning within the budget at ``h = 0.002`` (docs/results.md)
-    :param discount_rate: discount rate ``beta`` per second; the per-step factor is ``exp(-beta h)``
+    :param discount_rate: discount rate ``beta`` per second; the per-step factor is ``exp(-beta h)``. ``None``
+        (default): the env's own rate where it states one (its ``discount_rate`` attribute, the LQ envs' ``beta``),
+        else 0.8 (the paper's); a rate that differs from the env's is refused (docs/environments.md)
     :param terminal_weight: weight ``alpha`` of the terminal value constraint ``(V(x_T) - g(x_T))^2``
     :param advantage_gradient: which advantage rates of a window carry the gradient of the critic
         loss: ``"window_start"`` (default, the test function ``dq(t, x_t, a_t)/dpsi`` of the paper's
@@ -220,7 +222,7 @@ class CTDDPG(ContinuousTimeAlgorithm):
         buffer_time: float | None = None,
         window_length: WindowLength = (2, 10),
         window_time: float | tuple[float, float] | None = None,
-        discount_rate: float = 0.8,
+        discount_rate: float | None = None,
         terminal_weight: float = 0.002,
         advantage_gradient: str = "window_start",
         first_step_time: float | None = None,

@@ -89,7 +89,7 @@ class CTSPG(ContinuousTimeAlgorithm):
         buffer_time: float | None = None,
         window_length: WindowLength = 1,
         window_time: float | tuple[float, float] | None = None,
-        discount_rate: float = 0.8,
+        discount_rate: float | None = None,
         terminal_weight: float = 0.002,
         advantage_gradient: str = "window_start",
         first_step_time: float | None = None,

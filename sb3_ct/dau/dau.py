@@ -61,7 +61,7 @@ class DAU(CTDDPG):
         train_time: float | None = None,
         buffer_time: float | None = None,
         lr_scaling: Literal["dt"] | None = None,
-        discount_rate: float = 0.8,
+        discount_rate: float | None = None,
         terminal_weight: float = 0.002,
         critic_warmup_steps: int = DEFAULT_CRITIC_WARMUP_STEPS,
         policy_delay: int = 1,

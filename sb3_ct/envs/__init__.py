@@ -8,6 +8,7 @@ Continuous-time environments; importing this module registers their Gymnasium ID
   the robotic tasks with kwargs ``h``, ``sigma``, ``noise_scaling``, ``horizon``, ``time_features``.
 """
 
+import multiprocessing
 from collections.abc import Callable
 from functools import partial
 
@@ -43,7 +44,26 @@ def register_envs() -> None:
             gym.register(id=env_id, entry_point=entry_point, disable_env_checker=True)
 
 
+def preload_in_forkserver() -> None:
+    """
+    Have multiprocessing's forkserver import this package before it starts workers, so that the ``sb3_ct/...``
+    IDs are registered in the processes of a ``SubprocVecEnv`` with SB3's default start method (``forkserver``
+    on Linux) whatever the main module imports. Under ``spawn`` a worker imports only the main module: there
+    the IDs exist where it imports ``sb3_ct``, and the ``sb3_ct:`` prefix works everywhere
+    (``make_vec_env("sb3_ct:sb3_ct/Pendulum-v1", ...)``; docs/environments.md).
+    """
+    if "forkserver" not in multiprocessing.get_all_start_methods():
+        return
+    from multiprocessing import forkserver
+
+    # the modules already asked for (by default the main module): public API sets the list, none reads it
+    preload = list(getattr(getattr(forkserver, "_forkserver", None), "_preload_modules", None) or ["__main__"])
+    if NAMESPACE not in preload:
+        multiprocessing.set_forkserver_preload([*preload, NAMESPACE])
+
+
 register_envs()
+preload_in_forkserver()
 
 __all__ = [
     "ENV_IDS",
@@ -58,6 +78,7 @@ __all__ = [
     "TimeFeatures",
     "TimeLimitSeconds",
     "make_ct_env",
+    "preload_in_forkserver",
     "register_envs",
     "time_features",
 ]

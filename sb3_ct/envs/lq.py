@@ -301,6 +301,11 @@ class LQEnv(gym.Env):
         self._k = 0
 
     @property
+    def discount_rate(self) -> float:
+        """The problem's discount rate ``beta`` per second, which the algorithms follow (docs/environments.md)."""
+        return self.problem.beta
+
+    @property
     def time(self) -> float:
         return self._k * self.dt
 

@@ -111,6 +111,11 @@ class LQVecEnv(VecEnv):
     def close(self) -> None:
         pass
 
+    @property
+    def discount_rate(self) -> float:
+        """The problem's discount rate ``beta`` per second, which the algorithms follow (docs/environments.md)."""
+        return self.problem.beta
+
     def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
         return [getattr(self, attr_name) for _ in self._get_indices(indices)]
 

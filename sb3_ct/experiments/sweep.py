@@ -318,9 +318,10 @@ def cell_hyperparameters(cell: Cell, spec: SweepSpec) -> tuple[str, dict[str, An
     if cell.algorithm in SB3_ALGORITHMS and "gamma" not in overrides:
         # The discount is a rate: the file's gamma is exp(-beta h) at the task's native h, and
         # the per-step gamma of this cell follows its own h (as sb3-ct-train converts it).
-        from sb3_ct.zoo.registration import per_step_gamma
+        from sb3_ct.zoo.registration import sb3_gamma
 
-        hyperparams["gamma"] = per_step_gamma(cell.task, hyperparams.get("gamma", 0.99), cell.h)
+        env_kwargs = {**hyperparams.get("env_kwargs", {}), "h": cell.h}
+        hyperparams["gamma"] = sb3_gamma(cell.task, hyperparams.get("gamma", 0.99), cell.h, env_kwargs)
     return config_name, hyperparams, n_envs
 
 
@@ -344,7 +345,8 @@ def check_cells(spec: SweepSpec, source: str) -> None:
     Resolve every cell's hyperparameters before any cell starts, and fail naming the cell's algorithm and the key
     (with a did-you-mean) for a key its algorithm does not take.
     """
-    from sb3_ct.zoo.registration import check_hyperparameters, register
+    from sb3_ct.zoo.experiment_manager import register
+    from sb3_ct.zoo.registration import check_hyperparameters
 
     register()
     checked: set[tuple[str, str, float]] = set()

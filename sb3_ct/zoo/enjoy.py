@@ -27,8 +27,9 @@ from stable_baselines3.common.vec_env import VecEnv
 from sb3_ct.common.evaluation import integral_return_rates
 from sb3_ct.common.integral_return import VecIntegralReturn
 from sb3_ct.common.off_policy import env_attribute
-from sb3_ct.zoo.registration import ALGORITHMS, register
-from sb3_ct.zoo.train import option_value
+from sb3_ct.zoo.experiment_manager import register
+from sb3_ct.zoo.registration import ALGORITHMS
+from sb3_ct.zoo.train import StoreDict, option_value
 
 
 def reporting_loader(algorithm: type, on_load: Callable[[Any], None], **defaults: Any) -> type:
@@ -105,6 +106,7 @@ def main(argv: list[str] | None = None) -> None:
         # the package's algorithms are not in rl_zoo3's list of off-policy names that get buffer_size=1
         defaults = {"buffer_size": 1} if algo in ALGORITHMS else {}
         ALGOS[algo] = reporting_loader(ALGORITHMS.get(algo, ALGOS[algo]), scores.model_loaded, **defaults)
+    rl_zoo3.enjoy.StoreDict = StoreDict  # type: ignore[misc]
     original_create_test_env = rl_zoo3.enjoy.create_test_env
     rl_zoo3.enjoy.create_test_env = scores.recording(original_create_test_env)  # type: ignore[assignment]
     sys.argv = ["sb3-ct-enjoy", *arguments]

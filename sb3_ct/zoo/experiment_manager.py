@@ -1,8 +1,10 @@
 """
 rl_zoo3's ``ExperimentManager`` for continuous-time tasks: scores, trials and discounts that mean what they say.
 
-:class:`ContinuousTimeExperimentManager` is what ``sb3-ct-train`` runs (:func:`sb3_ct.zoo.registration.register`
-puts it in rl_zoo3's train module). Over rl_zoo3's it
+:func:`register` plugs the package into rl_zoo3: ``ctddpg``, ``dau`` and ``ctspg`` into its ``ALGOS``, their
+samplers and converters into ``HYPERPARAMS_SAMPLER`` / ``HYPERPARAMS_CONVERTER``, and
+:class:`ContinuousTimeExperimentManager` in place of the ``ExperimentManager`` of its train module, which is what
+``sb3-ct-train`` runs. Over rl_zoo3's it
 
 - evaluates (``--eval-freq``, ``best_model.zip``) and tunes (the ``-optimize`` objective and its pruning) by
   the integral return (:mod:`sb3_ct.common.evaluation`), for the package's algorithms and for SB3's on the
@@ -26,6 +28,7 @@ puts it in rl_zoo3's train module). Over rl_zoo3's it
 from __future__ import annotations
 
 import ast
+import math
 import os
 from collections import OrderedDict
 from collections.abc import Container
@@ -43,13 +46,17 @@ from stable_baselines3.common.vec_env import VecEnv
 from sb3_ct.common.evaluation import IntegralReturnEvalCallback
 from sb3_ct.envs import NAMESPACE
 from sb3_ct.envs.robotics import native_step_size
+from sb3_ct.zoo.hyperparams_opt import HYPERPARAMS_CONVERTER as OWN_CONVERTERS
+from sb3_ct.zoo.hyperparams_opt import HYPERPARAMS_SAMPLER as OWN_SAMPLERS
 from sb3_ct.zoo.registration import (
     ALGORITHMS,
     ZOO_CONFIGS,
     budget_in_steps,
     check_hyperparameters,
+    default_config,
     parse_policy_kwargs,
     per_step_gamma,
+    stated_discount_rate,
 )
 from sb3_ct.zoo.storage import WORKER, fail_dead_trials, open_storage
 
@@ -190,6 +197,8 @@ class ContinuousTimeExperimentManager(ExperimentManager):
     # sb3-ct-train's --heartbeat-interval and --grace-period
     heartbeat_interval = 60
     grace_period = 180
+    # trials of this run pruned because learn() ended before their actor's first update
+    untrained_trials = 0
 
     def scores_integral_return(self) -> bool:
         """Whether evaluation and tuning score the integral return: the package's algorithms, or the package's envs."""
@@ -284,19 +293,28 @@ class ContinuousTimeExperimentManager(ExperimentManager):
         return converted
 
     def _convert_gamma(self, hyperparams: dict[str, Any]) -> None:
-        """An entry's per-step ``gamma`` (at the task's own ``h``) -> the per-step ``gamma`` at the chosen ``h``."""
+        """
+        SB3's per-step ``gamma`` on the package's envs: ``exp(-beta h)`` with the env's own rate where it states one
+        (the LQ envs' ``beta``), else the entry's ``gamma`` (per step at the task's own ``h``) at the chosen ``h``.
+        """
         if self.algo in ALGORITHMS or not self.env_name.gym_id.startswith(f"{NAMESPACE}/"):
             return
         env_kwargs = self._training_env_kwargs(hyperparams)
+        h = self._step_size(hyperparams)
+        rate = stated_discount_rate(self.env_name.gym_id, env_kwargs)
+        if "gamma" in (self.custom_hyperparams or {}):
+            print(f"Using gamma={hyperparams['gamma']} from --hyperparams as the per-step discount at h={h}.")
+            return
+        if rate is not None:
+            hyperparams["gamma"] = math.exp(-rate * h)
+            print(f"gamma={hyperparams['gamma']:.6g} per step: the env's discount rate {rate:g} per second at h={h}.")
+            return
         if "h" not in env_kwargs:
             return
-        if "gamma" in (self.custom_hyperparams or {}):
-            print(f"Using gamma={hyperparams['gamma']} from --hyperparams as the per-step discount at h={env_kwargs['h']}.")
-            return
         entry_gamma = hyperparams.get("gamma", 0.99)
-        hyperparams["gamma"] = per_step_gamma(self.env_name.gym_id, entry_gamma, float(env_kwargs["h"]))
+        hyperparams["gamma"] = per_step_gamma(self.env_name.gym_id, entry_gamma, h)
         print(
-            f"gamma={entry_gamma} is per step at {self.env_name.gym_id}'s own step size; at h={env_kwargs['h']} the "
+            f"gamma={entry_gamma} is per step at {self.env_name.gym_id}'s own step size; at h={h} the "
             f"same discount rate is gamma={hyperparams['gamma']:.6g} per step."
         )
 
@@ -356,6 +374,20 @@ class ContinuousTimeExperimentManager(ExperimentManager):
             )
 
     def hyperparameters_optimization(self) -> None:
+        try:
+            self._optimize()
+        except ValueError as error:
+            if "No trials are completed yet" not in str(error):
+                raise
+            # rl_zoo3 asks for the best trial of a study whose every trial was pruned: say why instead
+            untrained = f" ({self.untrained_trials} of this run's because their actor never took a step)"
+            raise SystemExit(
+                f"No trial of the study finished: all were pruned{untrained if self.untrained_trials else ''}. Train "
+                "each trial longer (-n), or lower critic_warmup_steps or learning_starts (-params), or prune less "
+                "(--pruner none)."
+            ) from error
+
+    def _optimize(self) -> None:
         if self.storage is None:
             super().hyperparameters_optimization()
             return
@@ -425,6 +457,16 @@ class ContinuousTimeExperimentManager(ExperimentManager):
         finally:
             env.close()
             eval_env.close()
+        if getattr(model, "actor_updates", None) == 0:
+            # its score is the initial policy's, whatever it sampled: it must not win the study
+            trial.set_user_attr("pruned_because", f"the actor never took a step ({model._n_updates} gradient steps)")
+            self.untrained_trials += 1
+            print(
+                f"Trial {trial.number} pruned: learn() ended before its actor's first update ({model._n_updates} "
+                f"gradient steps, critic_warmup_steps={model.critic_warmup_steps}): train longer (-n) or lower "  # type: ignore[attr-defined]
+                "critic_warmup_steps or learning_starts."
+            )
+            raise optuna.exceptions.TrialPruned()
         if eval_callback.is_pruned:
             raise optuna.exceptions.TrialPruned()
         return eval_callback.last_mean_reward
@@ -458,8 +500,6 @@ def experiment_manager(
     """
     import argparse
 
-    from sb3_ct.zoo.registration import default_config, register
-
     register()
     args = argparse.Namespace(
         algo=algo, env=env_id, n_timesteps=n_timesteps, seed=seed, hyperparams=hyperparams, env_kwargs=env_kwargs
@@ -477,3 +517,13 @@ def experiment_manager(
         verbose=verbose,
         config=str(default_config(algo)),
     )
+
+
+def register() -> None:
+    """Register this package's algorithms, samplers and experiment manager with rl_zoo3 (idempotent)."""
+    import rl_zoo3.train
+
+    ALGOS.update(ALGORITHMS)
+    HYPERPARAMS_SAMPLER.update(OWN_SAMPLERS)
+    HYPERPARAMS_CONVERTER.update(OWN_CONVERTERS)
+    rl_zoo3.train.ExperimentManager = ContinuousTimeExperimentManager  # type: ignore[misc]

@@ -1,11 +1,7 @@
 """
-Plug this package into rl_zoo3: its algorithms, Optuna samplers, envs and hyperparameter files.
-
-:func:`register` adds ``ctddpg``, ``dau`` and ``ctspg`` to rl_zoo3's ``ALGOS``, their samplers and
-converters to ``HYPERPARAMS_SAMPLER`` / ``HYPERPARAMS_CONVERTER``, and replaces rl_zoo3's
-``ExperimentManager`` in its train module with :class:`ContinuousTimeExperimentManager`, which
-fixes the pitfalls rl_zoo3 has for new algorithms (``--trial-id 0`` ignored, unknown YAML keys
-failing deep inside the algorithm).
+What this package brings to rl_zoo3: its algorithms (:data:`ALGORITHMS`), hyperparameter files
+(``zoo_configs/``) and the rules that read them (unknown keys, budgets in seconds, SB3's ``gamma`` at a
+chosen ``h``). :func:`sb3_ct.zoo.experiment_manager.register` plugs them into rl_zoo3.
 """
 
 from __future__ import annotations
@@ -18,12 +14,11 @@ from typing import Any
 from stable_baselines3.common.base_class import BaseAlgorithm
 
 import sb3_ct.envs  # noqa: F401  (registers the sb3_ct/... envs)
-from sb3_ct.common.off_policy import gamma_hint, steps_of_duration
+from sb3_ct.common.off_policy import DISCOUNT_RATE_ATTRIBUTE, gamma_hint, steps_of_duration
 from sb3_ct.ctddpg import CTDDPG
 from sb3_ct.ctspg import CTSPG
 from sb3_ct.dau import DAU
-from sb3_ct.envs.robotics import native_step_size
-from sb3_ct.zoo.hyperparams_opt import HYPERPARAMS_CONVERTER, HYPERPARAMS_SAMPLER
+from sb3_ct.envs.robotics import native_step_size, quiet_gymnasium_asset_warnings
 
 ALGORITHMS: dict[str, type[BaseAlgorithm]] = {"ctddpg": CTDDPG, "dau": DAU, "ctspg": CTSPG}
 ZOO_CONFIGS = Path(__file__).resolve().parent.parent / "zoo_configs"
@@ -62,6 +57,28 @@ def per_step_gamma(env_id: str, gamma: float, h: float) -> float:
     """
     beta = -math.log(gamma) / native_step_size(env_id)
     return math.exp(-beta * h)
+
+
+def stated_discount_rate(env_id: str, env_kwargs: dict[str, Any] | None = None) -> float | None:
+    """The discount rate per second that ``env_id`` made with ``env_kwargs`` states (``unwrapped.discount_rate``)."""
+    import gymnasium as gym
+
+    with quiet_gymnasium_asset_warnings():
+        env = gym.make(env_id, **(env_kwargs or {}))
+    try:
+        rate = getattr(env.unwrapped, DISCOUNT_RATE_ATTRIBUTE, None)
+    finally:
+        env.close()
+    return None if rate is None else float(rate)
+
+
+def sb3_gamma(env_id: str, entry_gamma: float, h: float, env_kwargs: dict[str, Any] | None = None) -> float:
+    """
+    SB3's per-step ``gamma`` at step size ``h`` on the package's env ``env_id``: ``exp(-beta h)`` with the env's
+    own rate ``beta`` where it states one (the LQ envs' ``beta``), else :func:`per_step_gamma` of the entry's.
+    """
+    rate = stated_discount_rate(env_id, env_kwargs)
+    return math.exp(-rate * h) if rate is not None else per_step_gamma(env_id, entry_gamma, h)
 
 
 def budget_in_steps(hyperparams: dict[str, Any], h: float, source: str) -> dict[str, Any]:
@@ -126,16 +143,3 @@ def check_hyperparameters(algo: str, hyperparams: dict[str, Any], source: str) -
             f"Unknown hyperparameter {', '.join(hints)} for {algo} in {source}. "
             f"Fix the key, or see {ALGORITHMS[algo].__name__ if algo in ALGORITHMS else algo}'s arguments."
         )
-
-
-def register() -> None:
-    """Register this package's algorithms, samplers and experiment manager with rl_zoo3 (idempotent)."""
-    import rl_zoo3.train
-    from rl_zoo3 import hyperparams_opt, utils
-
-    utils.ALGOS.update(ALGORITHMS)
-    hyperparams_opt.HYPERPARAMS_SAMPLER.update(HYPERPARAMS_SAMPLER)
-    hyperparams_opt.HYPERPARAMS_CONVERTER.update(HYPERPARAMS_CONVERTER)
-    from sb3_ct.zoo.experiment_manager import ContinuousTimeExperimentManager
-
-    rl_zoo3.train.ExperimentManager = ContinuousTimeExperimentManager  # type: ignore[misc]

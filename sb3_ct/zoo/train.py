@@ -17,13 +17,17 @@ is :class:`sb3_ct.zoo.experiment_manager.ContinuousTimeExperimentManager`: evalu
 
 from __future__ import annotations
 
+import re
 import sys
 
+import rl_zoo3.utils
 import yaml
 
-from sb3_ct.zoo.registration import ALGORITHMS, default_config, register
+from sb3_ct.zoo.registration import ALGORITHMS, default_config
 
 CONF_FLAGS = ("-conf", "--conf-file")
+# a value of --env-kwargs / --hyperparams read as a string where Python cannot read it: brownian, per_step, my.xml
+BARE_WORD = re.compile(r"[A-Za-z_][\w.\-/]*")
 
 
 def option_value(argv: list[str], *names: str) -> str | None:
@@ -59,6 +63,30 @@ def with_package_defaults(argv: list[str]) -> list[str]:
     return argv
 
 
+class StoreDict(rl_zoo3.utils.StoreDict):
+    """
+    rl_zoo3's ``key:value`` arguments (``--env-kwargs``, ``--hyperparams``), where a bare word is a string:
+    ``noise_scaling:brownian`` reads as rl_zoo3's ``noise_scaling:"'brownian'"``. A value that is neither a Python
+    expression nor a bare word stops the command with one line that shows how to quote it.
+    """
+
+    def __call__(self, parser, namespace, values, option_string=None):  # type: ignore[no-untyped-def]
+        arguments = {}
+        for argument in values:
+            key, _, value = argument.partition(":")
+            try:
+                arguments[key] = eval(value, vars(rl_zoo3.utils))  # rl_zoo3's reading of the value
+            except (NameError, SyntaxError) as error:
+                if BARE_WORD.fullmatch(value):
+                    arguments[key] = value
+                else:
+                    parser.error(
+                        f"{option_string} {argument}: {value!r} is not a Python value ({error}); quote a string, "
+                        f"e.g. {key}:\"'{value}'\""
+                    )
+        setattr(namespace, self.dest, arguments)
+
+
 def pop_option(argv: list[str], name: str) -> str | None:
     """Remove ``--name value`` (or ``--name=value``) from ``argv`` and return the value (the last one given)."""
     value = None
@@ -79,10 +107,12 @@ def main(argv: list[str] | None = None) -> None:
     ``--heartbeat-interval S`` and ``--grace-period S`` (tuning on a database storage: a trial whose worker
     has sent no heartbeat for ``S`` seconds is failed; defaults 60 and 180).
     """
-    register()
     import rl_zoo3.train
 
-    from sb3_ct.zoo.experiment_manager import ContinuousTimeExperimentManager
+    from sb3_ct.zoo.experiment_manager import ContinuousTimeExperimentManager, register
+
+    register()
+    rl_zoo3.train.StoreDict = StoreDict  # type: ignore[misc]
 
     arguments = list(sys.argv[1:] if argv is None else argv)
     for flag, attribute in OWN_OPTIONS:

@@ -1,6 +1,7 @@
 # CT-SPG (Jia & Zhou), L = 1 as the original
 # rl-zoo hyperparameters for this package's envs; the paper's settings (docs/ctspg.md; paper Section 5).
-# Rewards are rates and the discount is a rate (discount_rate: beta = 0.8, per-step exp(-beta h)).
+# Rewards are rates and the discount is a rate (discount_rate: beta per second, per-step exp(-beta h)); the LQ
+# entries take the env's own beta (docs/environments.md).
 
 default:
   n_timesteps: !!float 1e6
@@ -103,7 +104,6 @@ sb3_ct/LQ-v0:
   train_freq: 1
   gradient_steps: 4
   policy_kwargs: "dict(net_arch=[32, 32])"
-  discount_rate: 0.0  # the LQ problems' J* is undiscounted (beta = 0)
   terminal_weight: 1.0
   window_length: 1
   temperature: 0.1
@@ -119,7 +119,6 @@ sb3_ct/ModelAgnosticLQ-v0:
   train_freq: 1
   gradient_steps: 4
   policy_kwargs: "dict(net_arch=[32, 32])"
-  discount_rate: 0.0  # the LQ problems' J* is undiscounted (beta = 0)
   terminal_weight: 1.0
   window_length: 1
   temperature: 0.1
@@ -133,7 +132,6 @@ sb3_ct/ModelAwareLQ-v0:
   learning_starts: 1000
   gradient_steps: 4
   policy_kwargs: "dict(net_arch=[32, 32])"
-  discount_rate: 0.0
   terminal_weight: 1.0
   window_length: 1
   temperature: 0.1

@@ -1,6 +1,7 @@
 # DAU (CT-DDPG with L = 1)
 # rl-zoo hyperparameters for this package's envs; the paper's settings (docs/dau.md; paper Section 5).
-# Rewards are rates and the discount is a rate (discount_rate: beta = 0.8, per-step exp(-beta h)).
+# Rewards are rates and the discount is a rate (discount_rate: beta per second, per-step exp(-beta h)); the LQ
+# entries take the env's own beta (docs/environments.md).
 
 default:
   n_timesteps: !!float 1e6
@@ -100,7 +101,6 @@ sb3_ct/LQ-v0:
   # smooth networks: with ReLU the advantage rate is piecewise linear in the action and the actor cannot
   # settle on its argmax (a kink); SiLU cut the model-agnostic gap to J* from ~0.02 to ~0.001 (docs/results.md)
   policy_kwargs: "dict(net_arch=[32, 32], activation_fn=nn.SiLU)"
-  discount_rate: 0.0  # the LQ problems' J* is undiscounted (beta = 0)
   terminal_weight: 1.0
   noise_type: 'normal'
   noise_std: 0.1
@@ -118,7 +118,6 @@ sb3_ct/ModelAgnosticLQ-v0:
   # smooth networks: with ReLU the advantage rate is piecewise linear in the action and the actor cannot
   # settle on its argmax (a kink); SiLU cut the model-agnostic gap to J* from ~0.02 to ~0.001 (docs/results.md)
   policy_kwargs: "dict(net_arch=[32, 32], activation_fn=nn.SiLU)"
-  discount_rate: 0.0  # the LQ problems' J* is undiscounted (beta = 0)
   terminal_weight: 1.0
   noise_type: 'normal'
   noise_std: 0.1
@@ -132,7 +131,6 @@ sb3_ct/ModelAwareLQ-v0:
   learning_starts: 1000
   gradient_steps: 4
   policy_kwargs: "dict(net_arch=[32, 32])"
-  discount_rate: 0.0
   terminal_weight: 1.0
   noise_type: 'normal'
   noise_std: 0.1

@@ -1,6 +1,7 @@
 # SB3's DDPG, the paper's discrete-time baseline
 # rl-zoo hyperparameters for this package's envs; the paper's settings (docs/zoo.md; paper Section 5).
-# Rewards are rates and the discount is a rate (discount_rate: beta = 0.8, per-step exp(-beta h)).
+# Rewards are rates and the discount is a rate: gamma is exp(-0.8 h) at the task's native h, converted to the chosen h;
+# on the LQ envs it is exp(-beta h) with the env's own beta (docs/environments.md).
 
 default:
   n_timesteps: !!float 1e6
@@ -98,7 +99,6 @@ sb3_ct/LQ-v0:
   train_freq: 1
   gradient_steps: 4
   policy_kwargs: "dict(net_arch=[32, 32])"
-  gamma: 1.0  # undiscounted, as the LQ problems' J*
   noise_type: 'normal'
   noise_std: 0.1
 
@@ -113,7 +113,6 @@ sb3_ct/ModelAgnosticLQ-v0:
   train_freq: 1
   gradient_steps: 4
   policy_kwargs: "dict(net_arch=[32, 32])"
-  gamma: 1.0  # undiscounted, as the LQ problems' J*
   noise_type: 'normal'
   noise_std: 0.1
 
@@ -126,6 +125,5 @@ sb3_ct/ModelAwareLQ-v0:
   learning_starts: 1000
   gradient_steps: 4
   policy_kwargs: "dict(net_arch=[32, 32])"
-  gamma: 1.0
   noise_type: 'normal'
   noise_std: 0.1
