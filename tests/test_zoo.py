@@ -184,7 +184,7 @@ def test_every_config_entry_is_valid():
     register()
     from rl_zoo3.utils import ALGOS
 
-    for algo in ("ctddpg", "dau", "ctspg", "ddpg", "sac"):
+    for algo in ("ctddpg", "dau", "ctspg", "ddpg", "sac", "td3"):
         entries = yaml.safe_load((ZOO_CONFIGS / f"{algo}.yml").read_text())
         assert "default" in entries
         for env_id in ENV_IDS:

@@ -203,6 +203,54 @@ def plot_nsr_by_step_size(table: pd.DataFrame, path: str | Path) -> Path:
     return _save(fig, path)
 
 
+def plot_final_against_h(
+    table: pd.DataFrame,
+    path: str | Path,
+    value: str = "integral_return",
+    fraction: float = 0.2,
+    labels: dict[str, str] | None = None,
+) -> Path:
+    """
+    Final ``value`` (mean of each run's last ``fraction`` of episodes) against the step size ``h``: a panel per
+    task and noise level, a line per algorithm, mean +- std over seeds (the number of seeds in the legend).
+
+    :param table: a sweep's tidy table
+    :param path: the PNG (or PDF) file to write
+    :param value: the column to summarize
+    :param fraction: the share of each run's last episodes that is averaged
+    :param labels: display names of algorithms (``{"ctddpg_later_2": "CT-DDPG"}``); others keep their names
+    :return: the path written
+    """
+    plt = _pyplot()
+    labels = labels or {}
+    summary = final_performance(table, value, fraction)
+    panels = summary[["task", "sigma"]].drop_duplicates().sort_values(["task", "sigma"]).to_numpy().tolist()
+    algorithms = sorted(summary["algorithm"].unique())
+    colours = algorithm_colours(algorithms)
+    fig, axes = plt.subplots(1, len(panels), figsize=(4.6 * len(panels), 3.4), squeeze=False)
+    for ax, (task, sigma) in zip(axes[0], panels, strict=True):
+        panel = summary[(summary.task == task) & (summary.sigma == sigma)]
+        for algorithm, frame in panel.groupby("algorithm"):
+            frame = frame.sort_values("h")
+            low, high = int(frame["n"].min()), int(frame["n"].max())
+            seeds = f"{low}" if low == high else f"{low}-{high}"
+            ax.errorbar(
+                frame["h"], frame["mean"], yerr=frame["std"].fillna(0.0), marker="o", capsize=3, lw=1.6,
+                color=colours[str(algorithm)], label=f"{labels.get(str(algorithm), algorithm)} ({seeds} seeds)",
+            )
+        ax.set_xscale("log")
+        step_sizes = sorted(panel["h"].unique())
+        ax.set_xticks(step_sizes, [f"{h:g}" for h in step_sizes])
+        ax.minorticks_off()
+        ax.invert_xaxis()  # h shrinks to the right, as in the paper's comparisons
+        ax.set_title(f"{task.split('/')[-1]}, sigma={sigma:g}", fontsize=9)
+        ax.set_xlabel("step size h (s)")
+        ax.set_ylabel(f"final {value.replace('_', ' ')}")
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
 def final_performance(table: pd.DataFrame, value: str = "integral_return", fraction: float = 0.2) -> pd.DataFrame:
     """
     Each run's mean ``value`` over its last ``fraction`` of training episodes, then mean, std and count over seeds.
@@ -403,10 +451,18 @@ def main(argv: list[str] | None = None) -> None:
         "--baseline", default=None, help="also write paired.md: each algorithm's final return minus this one's, seed by seed"
     )
     parser.add_argument("--algorithms", nargs="+", default=None, help="keep only these algorithms (default: all)")
+    parser.add_argument(
+        "--labels", nargs="+", default=[], metavar="NAME=LABEL", help="display names in the figures: ctddpg_later_2=CT-DDPG"
+    )
     args = parser.parse_args(argv)
     table = select_algorithms(pd.read_csv(args.results), args.algorithms)
+    labels = dict(label.split("=", 1) for label in args.labels)
     output = args.output or args.results.parent / "figures"
     path = plot_sweep(table, output / f"sweep_{args.value}.png", value=args.value)
+    if table["h"].nunique() > 1:
+        against_h = output / f"final_{args.value}_against_h.png"
+        plot_final_against_h(table, against_h, args.value, args.fraction, labels)
+        print(f"Wrote {against_h}")
     summary = final_performance_markdown(table, args.value, args.fraction)
     (output / "summary.md").write_text(summary)
     print(summary)

@@ -320,8 +320,7 @@ def cell_hyperparameters(cell: Cell, spec: SweepSpec) -> tuple[str, dict[str, An
         # the per-step gamma of this cell follows its own h (as sb3-ct-train converts it).
         from sb3_ct.zoo.registration import sb3_gamma
 
-        env_kwargs = {**hyperparams.get("env_kwargs", {}), "h": cell.h}
-        hyperparams["gamma"] = sb3_gamma(cell.task, hyperparams.get("gamma", 0.99), cell.h, env_kwargs)
+        hyperparams["gamma"] = sb3_gamma(cell.task, hyperparams.get("gamma", 0.99), cell.h, hyperparams.get("env_kwargs"))
     return config_name, hyperparams, n_envs
 
 

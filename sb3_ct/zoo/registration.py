@@ -60,11 +60,14 @@ def per_step_gamma(env_id: str, gamma: float, h: float) -> float:
 
 
 def stated_discount_rate(env_id: str, env_kwargs: dict[str, Any] | None = None) -> float | None:
-    """The discount rate per second that ``env_id`` made with ``env_kwargs`` states (``unwrapped.discount_rate``)."""
+    """
+    The discount rate per second that ``env_id`` made with ``env_kwargs`` states (``unwrapped.discount_rate``), or
+    ``None``. The env is made at its own step (a rate does not depend on ``h``, and a coarser ``h`` may need a flag).
+    """
     import gymnasium as gym
 
     with quiet_gymnasium_asset_warnings():
-        env = gym.make(env_id, **(env_kwargs or {}))
+        env = gym.make(env_id, **{key: value for key, value in (env_kwargs or {}).items() if key != "h"})
     try:
         rate = getattr(env.unwrapped, DISCOUNT_RATE_ATTRIBUTE, None)
     finally:
