@@ -251,7 +251,7 @@ VARIANTS: dict[str, tuple[type, str, dict[str, Any]]] = {
     # the advantage's test function against its window's first step's own residual, the value network against the
     # whole window's: the advantage's gradient noise of a one-step window (about E[L] = 6 times less variance), the
     # value's bootstrap over 2-10 steps. The advantage's action slope, learned to about 0.3 in the action by one
-    # test function per window, is what general_2 misses (docs/results.md#advantage-is-the-bottleneck). general_2 at
+    # test function per window, is what general_2 misses (docs/experiment-log.md#advantage-is-the-bottleneck). general_2 at
     # h = 1e-2: 6 of 7 seeds within 0.02 (the entry 2 of 7); at h = 1e-3 it diverged on seeds 0 and 1
     "ctddpg_first_step": (CTDDPG, "ctddpg", dict(advantage_gradient="first_step")),
     # with the test function centred on the exploration noise: the one-step residual's state-only part (the target

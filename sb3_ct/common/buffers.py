@@ -81,7 +81,7 @@ class SequenceReplayBuffer(ReplayBuffer):
     :param recent_fraction: the share of window starts drawn from the ``recent_size`` newest transitions (the rest
         uniform over the whole buffer). The aim: the critic fits the current policy's data more closely while the
         older data, whose actions spread wider at each state, keep the advantage's shape in the action pinned; on
-        the general LQ problems it did not beat either buffer alone over five seeds (docs/results.md#recent-half)
+        the general LQ problems it did not beat either buffer alone over five seeds (docs/experiment-log.md#recent-half)
     """
 
     terminal_rewards: np.ndarray

@@ -290,7 +290,7 @@ def inverse_variance_weights(log_variances: th.Tensor, variance_floor: float) ->
     action keep the fixed point (the residual has mean 0 given them, at the true ``V`` and ``q``), and the inverse
     of the residual's conditional variance makes the fit efficient: on the model-aware LQ problem it brings the
     gain's standard deviation at the one-step fixed point from about 3 times the Cramér-Rao floor to about the
-    floor (docs/results.md#residual-weighting). The floor keeps the windows of
+    floor (docs/experiment-log.md#residual-weighting). The floor keeps the windows of
     nearly no noise (there, near ``x = w`` or ``a = 0``) from taking the batch: with ``c = 0.1`` no window
     weighs more than 11 times the median window.
 

@@ -91,7 +91,7 @@ class CTDDPG(ContinuousTimeAlgorithm):
         ``None`` for none, or any SB3 ``ActionNoise``. i.i.d. noise moves the state by about
         ``sqrt(L) h std`` over a window of ``L`` steps, the Ornstein-Uhlenbeck process by about ``L h std``.
         A one-step residual's information on the advantage's action slope grows like ``h std^2``: with
-        ``"white"`` it is the same at every ``h`` (docs/results.md#white-noise-exploration)
+        ``"white"`` it is the same at every ``h`` (docs/experiment-log.md#white-noise-exploration)
     :param exploration_std: standard deviation of the ``"default"`` Gaussian noise, or the stationary standard
         deviation ``sigma / sqrt(2 theta)`` of the ``"ou"`` process (``sigma`` then follows from it); ``None``
         for 0.1 and 1.5 / sqrt(15) = 0.39 respectively
@@ -116,7 +116,7 @@ class CTDDPG(ContinuousTimeAlgorithm):
         ``None`` (default): predictions use the live actor. The average spans about ``1 / rate`` gradient steps: it
         smooths the actor's late wander around the critic's argmax, and trails a policy that is still moving, so
         choose it a small part of the run (``sb3_ct/LQ-v0``'s entry in ``zoo_configs/`` uses 3e-4, about 3k of its
-        45k gradient steps; docs/results.md#actor-average). It starts from the initial actor, so a run much shorter
+        45k gradient steps; docs/experiment-log.md#actor-average). It starts from the initial actor, so a run much shorter
         than ``1 / rate`` gradient steps predicts with a policy close to the untrained one
     :param replay_buffer_class: :class:`SequenceReplayBuffer` (default) or a subclass
     :param replay_buffer_kwargs: Keyword arguments to pass to the replay buffer on creation
@@ -147,7 +147,7 @@ class CTDDPG(ContinuousTimeAlgorithm):
         (of every step) whose residual the advantage is fitted to: the window's first ``round(first_step_time / h)``
         steps (at least one), so that the advantage's test function sees the same stretch of noise at any ``h``;
         windows no longer than it are fitted as with ``"window_start"``. ``None`` (default): one step of ``h``.
-        ``sb3_ct/LQ-v0``'s entry in ``zoo_configs/`` uses 0.01 (docs/results.md#first-step-of-fixed-duration)
+        ``sb3_ct/LQ-v0``'s entry in ``zoo_configs/`` uses 0.01 (docs/experiment-log.md#first-step-of-fixed-duration)
     :param later_step_samples: with ``"window_start"``, how many of a window's later steps (after its start)
         have their advantage rate evaluated for the target, ``None`` (default) for every step. The steps are
         drawn uniformly without replacement for each window and weighted ``(n - 1) / m``, so that the target

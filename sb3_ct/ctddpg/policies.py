@@ -38,7 +38,7 @@ class QuadraticActionAdvantage(FeaturesMlpModel):
     how the slope and curvature vary with the state, and its argmax ``(L L^T)^{-1} g`` is unique: an MLP's
     curvature in the action is unconstrained and can turn convex away from the data, where the actor's
     gradient then pushes to the bound. A state-only term is left out: the re-centring on the policy removes it.
-    Measured on the general LQ problems it did not beat the MLP (docs/results.md#quadratic-advantage).
+    Measured on the general LQ problems it did not beat the MLP (docs/experiment-log.md#quadratic-advantage).
 
     :param observation_space: Observation space
     :param action_space: Action space

@@ -112,7 +112,7 @@ sb3_ct/LQ-v0:
   # informs the advantage's action slope as much at every h, so per second h = 1e-2 has a tenth of the information
   # and keeping all of it helped there: general_2's gap to J* within 0.02 on 6 of 9 seeds, mean -0.013 (the last
   # 300 s: 5 of 9, -0.025); at h = 1e-3 keeping every transition missed on 1 of 4 seeds (-0.033), the last 300 s on
-  # none of 5 (docs/results.md#actor-average)
+  # none of 5 (docs/experiment-log.md#actor-average)
   buffer_size: 300000
   policy: 'MlpPolicy'
   n_envs: 8
@@ -137,7 +137,7 @@ sb3_ct/LQ-v0:
   # Gap to J* within 0.02: general_2 at h = 1e-3 on 5 of 5 seeds (mean -0.009; the entry before, a first step of
   # 0.01 s with i.i.d. noise of 0.1, 2 of 5, mean -0.043), at h = 1e-2 on 5 of 9 (mean -0.025; the entry before
   # 6 of 9, mean -0.018: a little worse there, where the centring costs); general_1 on 6 of 6 (seeds 0-2, both h;
-  # -0.001 to -0.006). 16 of 20 runs within, the entry before 14 (docs/results.md#white-noise-0.02)
+  # -0.001 to -0.006). 16 of 20 runs within, the entry before 14 (docs/experiment-log.md#white-noise-0.02)
   advantage_gradient: 'first_step'
   action_noise: 'white'
   exploration_intensity: 0.02
@@ -146,7 +146,7 @@ sb3_ct/LQ-v0:
   # the run's 45k gradient steps (rollouts and training keep the live actor): late in a run the actor wanders around
   # the critic's argmax (general_2 at h = 1e-2: -0.003 to -0.033 along training). With it and the buffer above every
   # run made is within 0.02 of J*: general_2 9 of 9 at h = 1e-2 (mean -0.006; the live actor 6 of 9, -0.013) and
-  # 5 of 5 at h = 1e-3, general_1 3 of 3 and 3 of 3; the entry before 16 of the same 20 (docs/results.md#actor-average).
+  # 5 of 5 at h = 1e-3, general_1 3 of 3 and 3 of 3; the entry before 16 of the same 20 (docs/experiment-log.md#actor-average).
   # Over about 10k steps (1e-4) the average trailed the still-improving h = 1e-3 runs. It belongs to this budget:
   # with a run of a few thousand steps it still holds the initial actor (use a faster rate or none)
   actor_average_rate: !!float 3e-4
@@ -182,8 +182,8 @@ sb3_ct/ModelAwareLQ-v0:
   # one-step windows, wide i.i.d. noise (0.4 of the box, 2 in env units), 10 updates a step and a learning rate
   # decayed over the run: the learned gain (true 2.5) at this budget went from 0.82 / 2.02 / 1.63 (L = 10, "window",
   # noise 0.1, one update a step; seeds 0-2) to 2.28-3.07 on seeds 0-4, mean 2.52, the rate decayed to 1 % of
-  # its start (lin_ decays it to 0), docs/results.md#model-aware-entry. The paper uses L = 100 (at h = 1e-3); here
-  # longer windows did not settle (docs/results.md#one-step-windows). Measured at h = 0.01 only.
+  # its start (lin_ decays it to 0), docs/experiment-log.md#model-aware-entry. The paper uses L = 100 (at h = 1e-3); here
+  # longer windows did not settle (docs/experiment-log.md#one-step-windows). Measured at h = 0.01 only.
   learning_rate: lin_3e-3
   batch_size: 256
   learning_starts: 1600
