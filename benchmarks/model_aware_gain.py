@@ -18,7 +18,7 @@ simulated side by side (16 by default; 64 at the same vector steps gives four ti
 ``--action-bound`` the env's action box (the noise scales with it), ``--env-seed`` the paths' own seed (initial
 states and Brownian increments; default: the run's seed), ``--tau`` the target value network's soft update (1: none),
 ``--residual-weighting`` CT-DDPG's inverse-variance weights of the residuals (with ``--residual-variance-floor``),
-``--centred-test-function`` (with ``--centring-pairs``) centres the advantage's test function on the exploration
+``--centred-test-function`` centres the advantage's test function on the exploration
 noise, ``--average-rates`` logs the gain of the actor's moving average at each rate per gradient step (columns
 ``average_gain_<rate>``: what ``CTDDPG(actor_average_rate=rate)`` would predict with, kept beside training).
 Each row also holds ``data_gain``, the gain the maximum-likelihood estimate from the transitions collected so far gives
@@ -192,7 +192,6 @@ def run(seed: int, args: argparse.Namespace) -> list[dict]:
         residual_weighting=args.residual_weighting,
         residual_variance_floor=args.residual_variance_floor,
         centred_test_function=args.centred_test_function,
-        centring_pairs=args.centring_pairs,
         seed=seed,
     )
     # SB3 seeds the env with the model's seed on construction: the paths' own seed goes in after it
@@ -214,7 +213,6 @@ def run(seed: int, args: argparse.Namespace) -> list[dict]:
         residual_weighting=args.residual_weighting,
         residual_variance_floor=args.residual_variance_floor,
         centred_test_function=args.centred_test_function,
-        centring_pairs=args.centring_pairs,
         optimizer=args.optimizer,
         damping=args.damping,
         natural_adam_from=args.natural_adam_from,
@@ -270,7 +268,7 @@ def make_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--log-every", type=int, default=2000)
     parser.add_argument("--window-length", type=int, default=100)
-    parser.add_argument("--advantage-gradient", default="window", choices=["window", "window_start", "tail"])
+    parser.add_argument("--advantage-gradient", default="window", choices=["window", "window_start"])
     parser.add_argument(
         "--later-step-samples",
         type=int,
@@ -308,7 +306,6 @@ def make_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="centre the advantage's test function on the exploration noise (CT-DDPG's centred_test_function)",
     )
-    parser.add_argument("--centring-pairs", type=int, default=1, help="antithetic pairs of the centring (centring_pairs)")
     parser.add_argument(
         "--optimizer",
         default="adam",

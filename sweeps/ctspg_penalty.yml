@@ -1,14 +1,12 @@
-# CT-SPG's consistency penalty: the square of one sample mean (the default, ctspg) against the unbiased
-# split-sample estimate (ctspg_split), and CT-SPG with L ~ U[2, 10] through the paper's full gradient
-# (ctspg_window_full) and the tail estimator (ctspg_window_tail); Pendulum at h = 0.05 and 0.01, the
-# robustness settings.
+# CT-SPG with L = 1 (ctspg) and with L ~ U[2, 10] through the paper's full gradient (ctspg_window_full); Pendulum
+# at h = 0.05 and 0.01, the robustness settings.
 #   sb3-ct-sweep sweeps/ctspg_penalty.yml --n-jobs 2
 #   sb3-ct-plot results/ctspg_penalty/results.csv --threshold -5.0
 name: ctspg_penalty
 tasks: [sb3_ct/Pendulum-v1]
 step_sizes: [native, x0.2]          # h = 0.05, 0.01 s
 noise_levels: [0.0]
-algorithms: [ctspg, ctspg_split, ctspg_window_full, ctspg_window_tail]
+algorithms: [ctspg, ctspg_window_full]
 seeds: [0, 1, 2]
 budget: {seconds: 400}
 step_size_hyperparams:

@@ -8,7 +8,7 @@ tasks: [sb3_ct/Pendulum-v1]
 step_sizes: [native, x0.2, x0.04]   # h = 0.05, 0.01, 0.002 s
 noise_levels: [0.0, 1.0]
 noise_scaling: brownian             # angular acceleration noise sigma xi / sqrt(h): the same SDE at every h
-algorithms: [ctddpg, ctddpg_paper, ctddpg_no_penalty, ctddpg_no_warmup, ctddpg_tail, ctddpg_tail_centred, ctddpg_step_window, ctddpg_first_step, dau, ddpg, ddpg_nstep, sac]
+algorithms: [ctddpg, ctddpg_paper, ctddpg_no_penalty, ctddpg_no_warmup, ctddpg_step_window, dau, ddpg, ddpg_nstep, sac]
 seeds: [0, 1, 2, 3, 4]
 budget: {seconds: 400}              # 40 episodes of 10 s per env, 320 in all, at every h
 n_step: 5

@@ -188,35 +188,3 @@ def test_rejects_unsupported_configurations():
         buffer.sample_windows(2, 3)
 
 
-def filled_steps(buffer: SequenceReplayBuffer, n_steps: int) -> SequenceReplayBuffer:
-    """``n_steps`` vector steps whose observation's second entry is the step, no episode end."""
-    n_envs = buffer.n_envs
-    for step in range(n_steps):
-        obs = np.array([[env, step] for env in range(n_envs)], dtype=np.float32)
-        buffer.add(obs, obs, np.zeros((n_envs, 1)), np.zeros(n_envs), np.zeros(n_envs), [{} for _ in range(n_envs)])
-    return buffer
-
-
-@pytest.mark.parametrize("full", [False, True])
-def test_a_share_of_window_starts_comes_from_the_newest_transitions(full):
-    n_envs, n_steps = 2, 700 if full else 300
-    buffer = SequenceReplayBuffer(1000, OBS_SPACE, ACTION_SPACE, n_envs=n_envs, recent_size=100, recent_fraction=0.25)
-    filled_steps(buffer, n_steps)
-    np.random.seed(0)
-    windows = buffer.sample_windows(20_000, 3)
-    starts = windows.observations[:, 0, 1].numpy()
-    oldest = n_steps - 500 if full else 0
-    assert starts.min() >= oldest and starts.max() <= n_steps - 1  # every start is a stored transition
-    # the newest 100 transitions are 50 vector steps: a quarter of the starts among them, the rest uniform over all
-    expected = 0.25 + 0.75 * 50 / (n_steps - oldest)
-    assert abs(np.mean(starts >= n_steps - 50) - expected) < 0.02
-    # a window from the newest step is cut at the write head, not wrapped around
-    at_head = windows.observations[:, 0, 1] == n_steps - 1
-    assert at_head.any() and (windows.mask[at_head].sum(dim=1) == 1).all()
-
-
-def test_recent_sampling_arguments_are_checked():
-    with pytest.raises(ValueError, match="recent_size"):
-        SequenceReplayBuffer(10, OBS_SPACE, ACTION_SPACE, recent_size=0)
-    with pytest.raises(ValueError, match="recent_fraction"):
-        SequenceReplayBuffer(10, OBS_SPACE, ACTION_SPACE, recent_size=5, recent_fraction=1.5)

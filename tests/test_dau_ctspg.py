@@ -95,39 +95,6 @@ def test_ctspg_rejects_bad_input(tiny_kwargs):
         CTSPG("MlpPolicy", env, n_action_samples=0, **tiny_kwargs)
 
 
-def test_split_consistency_penalty_is_unbiased_where_the_squared_mean_is_not(tiny_kwargs):
-    """
-    E[split estimate] = (E_pi[q - gamma log pi])^2, while the square of one mean adds Var / n: with a q whose
-    residual has mean 0 (so the exact penalty is 0) but a spread, only the split estimate averages to 0.
-    """
-    temperature, psi1 = 0.1, -1.0
-    env = make_vec_env("sb3_ct/ModelAwareLQ-v0", n_envs=1)
-    th.manual_seed(0)
-    state = th.tensor(np.random.default_rng(1).uniform(-1, 2, size=(1, 4)), dtype=th.float32)
-    actor, q = UnsquashedGaussianActor(temperature, psi1), QuadraticQ(temperature, psi1 + 2.0)
-    wide = state.repeat(400_000, 1)
-    with th.no_grad():
-        actions, log_prob = actor.action_log_prob(wide)
-        residual = q.advantage_rate(wide, actions) - temperature * log_prob
-    offset, variance = residual.mean().item(), residual.var().item()
-
-    class CentredQ(th.nn.Module):
-        def advantage_rate(self, obs, actions):
-            return q.advantage_rate(obs, actions) - offset
-
-    estimates = {}
-    for estimator in ("split", "squared_mean"):
-        model = CTSPG("MlpPolicy", env, temperature=temperature, consistency_estimator=estimator, **tiny_kwargs)
-        model.actor, model.critic = actor, CentredQ()
-        estimates[estimator] = model.consistency_penalty(state.repeat(4000, 1)).item()  # 4000 estimates, averaged
-    assert estimates["squared_mean"] == pytest.approx(variance / 20, rel=0.1)  # the bias Var / n
-    assert abs(estimates["split"]) < 0.1 * variance / 20
-    with pytest.raises(ValueError, match="n_action_samples >= 2"):
-        CTSPG("MlpPolicy", env, n_action_samples=1, consistency_estimator="split", **tiny_kwargs)
-    with pytest.raises(ValueError, match="consistency_estimator"):
-        CTSPG("MlpPolicy", env, consistency_estimator="mean", **tiny_kwargs)
-
-
 def test_ctddpg_ou_exploration_is_in_physical_time(tiny_kwargs):
     from sb3_ct import CTDDPG
 

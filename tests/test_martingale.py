@@ -69,26 +69,6 @@ def two_windows() -> tuple[th.Tensor, ...]:
     return rewards, q, mask, bootstrap, terminated, payoff
 
 
-def test_tail_targets_hand_computed_and_one_gradient_per_term():
-    from sb3_ct.common.martingale import tail_martingale_targets
-
-    h, beta = 0.5, 0.4
-    decay = math.exp(-beta * h)
-    rewards, q, mask, bootstrap, terminated, payoff = two_windows()
-    targets = tail_martingale_targets(rewards, q, mask, bootstrap, terminated, payoff, dt=h, discount_rate=beta)
-    last = 4.0 * h + decay * 10.0
-    middle = 1.0 * h + decay * last
-    expected = th.tensor([[0.5 * h + decay * middle, middle, last], [3.0 * h + decay * (-7.0), -7.0, -7.0]])
-    th.testing.assert_close(targets, expected)
-    # G_0 is the full window's target
-    full = windowed_martingale_target(rewards, q, mask, bootstrap, terminated, payoff, dt=h, discount_rate=beta)
-    th.testing.assert_close(targets[:, 0], full)
-    # term l carries the gradient of q_l alone: d G_l / d q_j = -h [j == l] on valid steps
-    for step in range(3):
-        (grad,) = th.autograd.grad(targets[0, step], q, retain_graph=True)
-        th.testing.assert_close(grad[0], th.tensor([-h if j == step else 0.0 for j in range(3)]))
-
-
 def test_first_step_targets_hand_computed_with_the_advantage_gradient_on_the_first_step_alone():
     from sb3_ct.common.martingale import first_step_martingale_targets, restrict_advantage_gradient
 
@@ -129,117 +109,6 @@ def test_first_step_of_two_steps_hand_computed():
     th.testing.assert_close(grad, th.tensor([[-h, 0.0, 0.0], [-h, 0.0, 0.0]]))
 
 
-def test_first_step_time_sets_the_first_step_in_seconds_and_covering_the_window_is_window_start():
-    import hashlib
-
-    from sb3_ct import CTDDPG
-    from sb3_ct.envs import LQVecEnv
-    from sb3_ct.envs.lq import MODEL_AWARE
-
-    def trained(**estimator) -> tuple[CTDDPG, str]:
-        env = LQVecEnv(num_envs=2, h=0.05, seed=0, **MODEL_AWARE)
-        model = CTDDPG(
-            "MlpPolicy", env, window_length=(2, 3), learning_starts=40, batch_size=8, policy_kwargs=dict(net_arch=[8]),
-            seed=0, **estimator,
-        )  # fmt: skip
-        model.learn(80)
-        digest = hashlib.sha256(b"".join(p.detach().numpy().tobytes() for p in model.policy.parameters()))
-        return model, digest.hexdigest()
-
-    model, one_step = trained(advantage_gradient="first_step")
-    assert model.first_step_length() == 1
-    model, two_steps = trained(advantage_gradient="first_step", first_step_time=0.1)
-    assert model.first_step_length() == 2
-    # the first step of windows of 2-3 steps covers the 2-step ones: a different fit from one step's
-    assert two_steps != one_step
-    # a first step at least as long as every window: each window is fitted as with "window_start", bit for bit
-    model, covering = trained(advantage_gradient="first_step", first_step_time=0.15)
-    assert model.first_step_length() == 3
-    assert covering == trained(advantage_gradient="window_start")[1]
-    assert covering != one_step
-    # the duration stays in seconds when the step size changes
-    model.dt = 0.01
-    assert model.first_step_length() == 15
-    env = LQVecEnv(num_envs=2, h=0.05, seed=0, **MODEL_AWARE)
-    with pytest.raises(ValueError, match=r"first_step_time is the duration"):
-        CTDDPG("MlpPolicy", env, advantage_gradient="first_step", first_step_time=0.0)
-    with pytest.raises(ValueError, match=r"first_step_time=0.1 sets the step of.*'window_start'"):
-        CTDDPG("MlpPolicy", env, first_step_time=0.1)
-
-
-def test_each_step_targets_hand_computed_with_one_gradient_per_step():
-    from sb3_ct.common.martingale import each_step_martingale_targets, restrict_advantage_gradient
-
-    h, beta = 0.5, 0.4
-    decay = math.exp(-beta * h)
-    rewards, q, mask, bootstrap, terminated, payoff = two_windows()
-    full = windowed_martingale_target(rewards, q, mask, bootstrap, terminated, payoff, dt=h, discount_rate=beta)
-    # steps of one step of h: V'(x_{k+1}), V'(x_{k+2}) bootstrap the first two, the window's end the last; the
-    # one-step window ends on its termination (column 0 of the values is each step's own start, not used)
-    start_values = th.tensor([[0.0, 5.0, 6.0], [0.0, 99.0, 99.0]])
-    targets = each_step_martingale_targets(
-        rewards, restrict_advantage_gradient(q, "each_step"), mask, bootstrap, start_values, terminated, payoff,
-        dt=h, discount_rate=beta,
-    )  # fmt: skip
-    th.testing.assert_close(targets[:, 0], full.detach())
-    expected = [0.5 * h + decay * 5.0, 1.0 * h + decay * 6.0, 4.0 * h + decay * 10.0]
-    th.testing.assert_close(targets[0, 1:], th.tensor(expected))
-    th.testing.assert_close(targets[1, 1], th.tensor(3.0 * h + decay * -7.0))
-    for step in range(3):  # each step's target carries its own rate's gradient alone
-        (grad,) = th.autograd.grad(targets[0, 1 + step], q, retain_graph=True)
-        th.testing.assert_close(grad[0], th.tensor([-h if j == step else 0.0 for j in range(3)]))
-    # steps of two steps of h: (r - q) h over steps 0-1 then V'(x_{k+2}); step 2 alone to the window's end
-    targets = each_step_martingale_targets(
-        rewards, restrict_advantage_gradient(q, "each_step"), mask, bootstrap, start_values[:, ::2], terminated,
-        payoff, dt=h, discount_rate=beta, step_length=2,
-    )  # fmt: skip
-    th.testing.assert_close(targets[0, 1:], th.tensor([(0.5 + decay * 1.0) * h + decay**2 * 6.0, 4.0 * h + decay * 10.0]))
-    th.testing.assert_close(targets[1, 1], th.tensor(3.0 * h + decay * -7.0))
-    (grad,) = th.autograd.grad(targets[0, 1], q, retain_graph=True)
-    th.testing.assert_close(grad[0], th.tensor([-h, 0.0, 0.0]))  # the later rate of the step is a value
-    (grad,) = th.autograd.grad(targets[0, 2], q)
-    th.testing.assert_close(grad[0], th.tensor([0.0, 0.0, -h]))
-
-
-def test_each_step_mode_fits_every_step_and_is_window_start_where_the_step_covers_the_window():
-    import hashlib
-
-    from sb3_ct import CTDDPG
-    from sb3_ct.envs import LQVecEnv
-    from sb3_ct.envs.lq import MODEL_AWARE
-
-    kwargs = dict(window_length=(2, 3), learning_starts=40, batch_size=8, policy_kwargs=dict(net_arch=[8]), seed=0)
-
-    def trained(**estimator) -> tuple[CTDDPG, str]:
-        model = CTDDPG("MlpPolicy", LQVecEnv(num_envs=2, h=0.05, seed=0, **MODEL_AWARE), **kwargs, **estimator)
-        model.learn(80)
-        digest = hashlib.sha256(b"".join(p.detach().numpy().tobytes() for p in model.policy.parameters()))
-        return model, digest.hexdigest()
-
-    model, each_step = trained(advantage_gradient="each_step")
-    assert each_step != trained(advantage_gradient="first_step")[1]
-    # the advantage's loss: every valid step's residual against the target network at the step's start
-    windows = model.replay_buffer.sample_windows(8, 3)
-    states = windows.observations[:, 0]
-    targets = model.martingale_target(windows, model.actor(states))
-    assert targets.shape == (8, 4)
-    target, each_step_loss = model._split_targets(windows, targets)
-    with th.no_grad():
-        start_values = model.value_target(windows.observations.flatten(0, 1)).reshape(8, 3)
-        expected = (((start_values - targets[:, 1:]) * windows.mask) ** 2).sum(dim=1).mean()
-    th.testing.assert_close(each_step_loss.detach(), expected)
-    model.advantage_gradient = "window_start"  # the value network's target is the window's
-    th.testing.assert_close(target.detach(), model.martingale_target(windows, model.actor(states)).detach())
-    # a step as long as every window: each window is fitted as with "window_start", bit for bit
-    covering = trained(advantage_gradient="each_step", first_step_time=0.15)[1]
-    assert covering == trained(advantage_gradient="window_start")[1]
-    env = LQVecEnv(num_envs=2, h=0.05, seed=0, **MODEL_AWARE)
-    with pytest.raises(ValueError, match=r"residual_weighting=True.*'each_step'"):
-        CTDDPG("MlpPolicy", env, advantage_gradient="each_step", residual_weighting=True, **kwargs)
-    with pytest.raises(ValueError, match=r"later_step_samples=2 needs.*'each_step' every step carries a gradient"):
-        CTDDPG("MlpPolicy", env, advantage_gradient="each_step", later_step_samples=2, **kwargs)
-
-
 def test_first_step_mode_adds_the_first_steps_loss_and_refuses_residual_weighting():
     from sb3_ct import CTDDPG
     from sb3_ct.envs import LQVecEnv
@@ -261,27 +130,6 @@ def test_first_step_mode_adds_the_first_steps_loss_and_refuses_residual_weightin
     th.testing.assert_close(target.detach(), model.martingale_target(windows, model.actor(states)).detach())
     with pytest.raises(ValueError, match=r"residual_weighting=True.*'first_step'"):
         CTDDPG("MlpPolicy", env, advantage_gradient="first_step", residual_weighting=True, **kwargs)
-
-
-def test_tail_mode_gives_the_window_start_gradient_to_g0_and_q_l_to_each_tail_term():
-    # the tail terms must keep their gradients: a restriction that detached the later steps (as
-    # "window_start" does) made "tail" train exactly as "window_start"
-    from sb3_ct.common.martingale import restrict_advantage_gradient, tail_martingale_targets
-
-    q = th.tensor([[0.3, 0.1, -0.2]], requires_grad=True)
-    targets = tail_martingale_targets(
-        th.zeros(1, 3),
-        restrict_advantage_gradient(q, "tail"),
-        th.ones(1, 3),
-        th.zeros(1),
-        th.zeros(1),
-        th.zeros(1),
-        dt=0.1,
-        discount_rate=0.0,
-    )
-    for step in range(3):
-        (grad,) = th.autograd.grad(targets[0, step], q, retain_graph=True)
-        th.testing.assert_close(grad, th.tensor([[-0.1 if j == step else 0.0 for j in range(3)]]))
 
 
 def test_later_step_draws_are_uniform_and_weighted_to_the_full_sum():

@@ -79,7 +79,7 @@ def test_without_weighting_there_is_no_variance_network(tiny_kwargs):
 def test_bad_residual_weighting_settings_say_what_to_do(tiny_kwargs):
     env = make_vec_env("sb3_ct/ModelAgnosticLQ-v0", n_envs=1, env_kwargs=dict(h=0.05))
     with pytest.raises(ValueError, match="use 'window_start'"):
-        CTDDPG("MlpPolicy", env, advantage_gradient="tail", residual_weighting=True, **tiny_kwargs)
+        CTDDPG("MlpPolicy", env, advantage_gradient="first_step", residual_weighting=True, **tiny_kwargs)
     with pytest.raises(ValueError, match="residual_variance_floor must be a number > 0"):
         CTDDPG("MlpPolicy", env, residual_weighting=True, residual_variance_floor=0.0, **tiny_kwargs)
 

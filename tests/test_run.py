@@ -335,11 +335,11 @@ def test_a_run_that_ends_before_the_actors_first_update_warns(algorithm):
     idle = algorithm("MlpPolicy", "sb3_ct/Pendulum-v1", learning_starts=1000, **kwargs)
     with pytest.warns(UserWarning, match=r"ran no gradient step in 200 timesteps \(learning_starts=1000"):
         idle.learn(200)
-    # a policy delay longer than what is left of the run after the warm-up
-    delayed = algorithm("MlpPolicy", "sb3_ct/Pendulum-v1", learning_starts=20, batch_size=16, critic_warmup_steps=0,
-                        policy_delay=100, policy_kwargs=dict(net_arch=[8]))
-    with pytest.warns(UserWarning, match="policy_delay=100"):
-        delayed.learn(80)
+    # no gradient step per update, with no warm-up at all
+    idle = algorithm("MlpPolicy", "sb3_ct/Pendulum-v1", learning_starts=20, batch_size=16, critic_warmup_steps=0,
+                     gradient_steps=0, policy_kwargs=dict(net_arch=[8]))
+    with pytest.warns(UserWarning, match=r"ran no gradient step in 200 timesteps .*gradient_steps >= 1 \(0 makes no update"):
+        idle.learn(200)
     # once the actor has moved, nothing is said
     model.critic_warmup_steps = 0
     with warnings.catch_warnings():

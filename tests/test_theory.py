@@ -13,10 +13,8 @@ import torch as th
 from sb3_ct import CTDDPG
 from sb3_ct.common.callbacks import GradientNoiseRatioCallback, noise_to_signal_ratio, value_gradient_samples
 from sb3_ct.common.martingale import (
-    each_step_martingale_targets,
     first_step_martingale_targets,
     restrict_advantage_gradient,
-    tail_martingale_targets,
     windowed_martingale_target,
 )
 from sb3_ct.ctddpg.lq_policies import LinearQuadraticPolicy
@@ -106,8 +104,8 @@ def test_value_gradient_with_a_fixed_window_and_the_target_synced():
         th.testing.assert_close(gradient, expected)
 
 
-@pytest.mark.parametrize("advantage_gradient", ["window_start", "tail", "first_step", "each_step"])
-def test_nsr_callback_takes_ctspg_and_the_tail_estimator(advantage_gradient):
+@pytest.mark.parametrize("advantage_gradient", ["window_start", "first_step"])
+def test_nsr_callback_takes_ctspg_and_every_estimator(advantage_gradient):
     from sb3_ct import CTSPG
 
     env = LQVecEnv(num_envs=4, h=0.05, seed=0, **MODEL_AWARE)
@@ -157,21 +155,12 @@ def fixed_point(features: th.Tensor, values: th.Tensor, h: float, advantage_grad
     def gradient(p: th.Tensor) -> th.Tensor:
         p = p.clone().requires_grad_(True)
         q = restrict_advantage_gradient(features @ p, advantage_gradient)
-        if advantage_gradient == "tail":
-            targets = tail_martingale_targets(rewards, q, mask, values[:, -1], zeros, zeros, dt=h, discount_rate=0.0)
-            loss = ((values[:, :-1] - targets) ** 2).sum(dim=1).mean()
-        elif advantage_gradient == "first_step":
+        if advantage_gradient == "first_step":
             # the advantage's share of the package's loss: the first step's target against V at the window start
             targets = first_step_martingale_targets(
                 rewards, q, mask, values[:, -1], values[:, 1], zeros, zeros, dt=h, discount_rate=0.0
             )
             loss = ((values[:, 0] - targets[:, 1]) ** 2).mean()
-        elif advantage_gradient == "each_step":
-            # every step's one-step target against V at its start
-            targets = each_step_martingale_targets(
-                rewards, q, mask, values[:, -1], values[:, :-1], zeros, zeros, dt=h, discount_rate=0.0
-            )
-            loss = ((values[:, :-1] - targets[:, 1:]) ** 2).sum(dim=1).mean()
         else:
             target = windowed_martingale_target(rewards, q, mask, values[:, -1], zeros, zeros, dt=h, discount_rate=0.0)
             loss = ((values[:, 0] - target) ** 2).mean()
@@ -189,18 +178,6 @@ def fixed_points_over_data_sets(*advantage_gradients: str) -> list[np.ndarray]:
     return [np.array([fixed_point(*data, 0.01, estimator) for data in data_sets]) for estimator in advantage_gradients]
 
 
-def test_tail_estimator_is_unbiased_where_the_full_window_gradient_is_not():
-    # The diffusion D a depends on the action, so the later steps' test functions of "window" correlate
-    # with the increments before them. Seen (seed 0, 400k windows): window p = (2.14, -0.00, 0.08),
-    # tail (0.84, -0.00, -0.01); seeds 1 and 2 give tail p1 = 0.93 and 0.99, window 2.16 and 2.23.
-    h = 0.01
-    features, values = model_aware_windows(400_000, h, window_length=10, exploration=2.0, seed=0)
-    window = fixed_point(features, values, h, "window")
-    tail = fixed_point(features, values, h, "tail")
-    assert abs(tail[0] - 1.0) < 0.3 and np.all(np.abs(tail[1:]) < 0.05)
-    assert window[0] > 1.8 and window[2] > 0.05
-
-
 def test_first_step_estimator_is_unbiased_and_learns_the_action_slope_with_less_noise():
     # One step's residual in place of the window's: the slope's test function u multiplies one step's noise, not
     # ten. Seen (h = 0.01, L = 10, exploration 2, 6 data sets of 50k windows): slope p1 sd 0.104 (window_start) ->
@@ -214,13 +191,3 @@ def test_first_step_estimator_is_unbiased_and_learns_the_action_slope_with_less_
     assert abs(pooled[0] - 1.0) < 0.6 and np.all(np.abs(pooled[1:]) < 0.05)
 
 
-def test_each_step_estimator_is_unbiased_and_uses_every_step_of_the_window():
-    # Every step's test function against its own step's residual: ten per window of ten steps where "first_step"
-    # has one. Seen (the data sets of the previous test): slope p1 sd 0.026 (first_step) -> 0.014 (each_step),
-    # curvature p0 sd 0.53 -> 0.27, means 1.05 / 0.91 of the true 1; pooled 400k windows p = (0.88, 0.00, -0.01).
-    first_step, each_step = fixed_points_over_data_sets("first_step", "each_step")
-    assert each_step[:, 1].std() < 0.75 * first_step[:, 1].std()
-    assert each_step[:, 0].std() < 0.75 * first_step[:, 0].std()
-    assert np.all(np.abs(each_step[:, 1:]) < 0.05)
-    pooled = fixed_point(*model_aware_windows(400_000, 0.01, window_length=10, exploration=2.0, seed=0), 0.01, "each_step")
-    assert abs(pooled[0] - 1.0) < 0.3 and np.all(np.abs(pooled[1:]) < 0.05)

@@ -360,7 +360,7 @@ def test_command_line_action_noise_replaces_the_entrys_noise_type(tmp_path):
 
 
 def test_a_replacing_noise_takes_the_entrys_noise_settings_with_it():
-    centring = {"centred_test_function": True, "centring_pairs": 8}
+    centring = {"centred_test_function": True}
     white_entry = {"action_noise": "white", "exploration_intensity": 0.02, **centring, "tau": 0.005}
     # a trial's Gaussian noise: the intensity belongs to the white noise, the centring works with any Gaussian
     hyperparams = dict(white_entry)

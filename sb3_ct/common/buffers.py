@@ -76,12 +76,6 @@ class SequenceReplayBuffer(ReplayBuffer):
     :param optimize_memory_usage: Not supported (windows need the stored next observations)
     :param handle_timeout_termination: Treat time-limit truncations as truncations (bootstrap with
         the value network) rather than terminations
-    :param recent_size: with ``recent_fraction``, the number of newest transitions (over all envs) that a share of
-        each batch's window starts is drawn from; ``None`` (default): every start uniform over the buffer
-    :param recent_fraction: the share of window starts drawn from the ``recent_size`` newest transitions (the rest
-        uniform over the whole buffer). The aim: the critic fits the current policy's data more closely while the
-        older data, whose actions spread wider at each state, keep the advantage's shape in the action pinned; on
-        the general LQ problems it did not beat either buffer alone over five seeds (docs/experiment-log.md#recent-half)
     """
 
     terminal_rewards: np.ndarray
@@ -95,13 +89,7 @@ class SequenceReplayBuffer(ReplayBuffer):
         n_envs: int = 1,
         optimize_memory_usage: bool = False,
         handle_timeout_termination: bool = True,
-        recent_size: int | None = None,
-        recent_fraction: float = 0.5,
     ):
-        if recent_size is not None and not (isinstance(recent_size, int) and recent_size >= 1):
-            raise ValueError(f"recent_size must be a number of transitions >= 1, or None for none, got {recent_size!r}.")
-        if not 0.0 <= recent_fraction <= 1.0:
-            raise ValueError(f"recent_fraction must be a share in [0, 1], got {recent_fraction!r}.")
         if isinstance(observation_space, spaces.Dict):
             raise ValueError(
                 "SequenceReplayBuffer does not support Dict observation spaces: "
@@ -122,8 +110,6 @@ class SequenceReplayBuffer(ReplayBuffer):
             handle_timeout_termination=handle_timeout_termination,
         )
         self.terminal_rewards = np.zeros((self.buffer_size, self.n_envs), dtype=np.float32)
-        self.recent_size = recent_size
-        self.recent_fraction = float(recent_fraction)
         # Flat indices (pos * n_envs + env) of episode ends, oldest first, in a ring.
         # The buffer overwrites transitions oldest first too, so the entries of an overwritten
         # position are always at the front of the ring.
@@ -203,13 +189,6 @@ class SequenceReplayBuffer(ReplayBuffer):
             start_pos = np.random.randint(0, self.buffer_size, size=batch_size)
         else:
             start_pos = np.random.randint(0, self.pos, size=batch_size)
-        recent_size = getattr(self, "recent_size", None)  # None also in a buffer pickled before the option
-        if recent_size is not None:
-            n_recent = round(self.recent_fraction * batch_size)
-            stored_positions = self.buffer_size if self.full else self.pos
-            recent_positions = min(max(recent_size // self.n_envs, 1), stored_positions)
-            ages = np.random.randint(0, recent_positions, size=n_recent)  # 0: the newest position
-            start_pos[:n_recent] = (self.pos - 1 - ages) % self.buffer_size
         env_indices = np.random.randint(0, self.n_envs, size=batch_size)
         return self._get_windows(start_pos, env_indices, window_length, env=env)
 

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import math
-
 import torch as th
 
 
@@ -51,7 +49,7 @@ def windowed_martingale_target(
     return running_reward + th.exp(-discount_rate * dt * n_valid) * bootstrap
 
 
-ADVANTAGE_GRADIENTS = ("window_start", "window", "tail", "first_step", "each_step")
+ADVANTAGE_GRADIENTS = ("window_start", "window", "first_step")
 
 
 def sample_later_steps(mask: th.Tensor, n_samples: int) -> tuple[th.Tensor, th.Tensor]:
@@ -77,48 +75,6 @@ def sample_later_steps(mask: th.Tensor, n_samples: int) -> tuple[th.Tensor, th.T
     n_later = later_mask.sum(dim=1, keepdim=True)
     weights = later_mask.gather(1, steps) * n_later / th.clamp(n_later, max=n_samples).clamp(min=1.0)
     return steps + 1, weights
-
-
-def tail_martingale_targets(
-    reward_rates: th.Tensor,
-    advantage_rates: th.Tensor,
-    mask: th.Tensor,
-    bootstrap_values: th.Tensor,
-    terminated: th.Tensor,
-    terminal_rewards: th.Tensor,
-    dt: float,
-    discount_rate: float,
-) -> th.Tensor:
-    """
-    Targets of ``V(x_{k+l})`` for every tail sub-window ``l .. n-1`` of each window, built backwards::
-
-        G_n = Y,    G_l = h (r_{k+l} - q_{k+l}) + exp(-beta h) sg(G_{l+1})
-
-    where ``Y`` is the bootstrap of :func:`windowed_martingale_target` and ``sg`` stops the gradient, so
-    term ``l`` carries the gradient of ``q`` at step ``l`` only. ``G_0`` has the value of
-    :func:`windowed_martingale_target`. The test function ``dq_{k+l}/dpsi`` then multiplies only the
-    increments after step ``l``, which it is independent of: the estimator is unbiased (as
-    ``"window_start"``) and uses a test function at every step of the window (as ``"window"``).
-
-    :param reward_rates: ``(B, L)`` reward rates ``r``
-    :param advantage_rates: ``(B, L)`` advantage rates ``q`` of the taken actions, with their gradients
-    :param mask: ``(B, L)`` 1.0 for valid steps; each row is a run of ones then zeros
-    :param bootstrap_values: ``(B,)`` value of the state after the last valid step
-    :param terminated: ``(B,)`` 1.0 where the last valid step is a termination
-    :param terminal_rewards: ``(B,)`` terminal payoff ``g`` at a termination
-    :param dt: step size ``h`` in seconds
-    :param discount_rate: discount rate ``beta`` (per second)
-    :return: ``(B, L)`` targets ``G_l``; entries past a window's end hold ``Y`` and are to be masked
-    """
-    step_discount = math.exp(-discount_rate * dt)
-    tail = th.where(terminated > 0.5, terminal_rewards, bootstrap_values)
-    targets = []
-    for step in reversed(range(reward_rates.shape[1])):
-        increment = (reward_rates[:, step] - advantage_rates[:, step]) * dt
-        target = th.where(mask[:, step] > 0.5, increment + step_discount * tail.detach(), tail)
-        targets.append(target)
-        tail = target
-    return th.stack(targets[::-1], dim=1)
 
 
 def first_step_martingale_targets(
@@ -182,75 +138,6 @@ def first_step_martingale_targets(
     return th.stack([window, first_step], dim=1)
 
 
-def each_step_martingale_targets(
-    reward_rates: th.Tensor,
-    advantage_rates: th.Tensor,
-    mask: th.Tensor,
-    bootstrap_values: th.Tensor,
-    step_start_values: th.Tensor,
-    terminated: th.Tensor,
-    terminal_rewards: th.Tensor,
-    dt: float,
-    discount_rate: float,
-    step_length: int = 1,
-) -> th.Tensor:
-    """
-    The window's target of ``V(x_k)`` for the value network and the targets of each of its steps for the advantage:
-    the window cut into consecutive steps of ``m = step_length`` steps of ``h``, step ``j`` starting at
-    ``x_{k + jm}``::
-
-        G   = windowed_martingale_target(...)                                  (theta's target)
-        G_j = sum_{l<m} exp(-beta l h) h (r_{k+jm+l} - q_{k+jm+l}) + exp(-beta m h) V'(x_{k+(j+1)m})
-                                                                               (q_{k+jm}'s gradient)
-
-    :func:`first_step_martingale_targets`' ``G_1`` for every step of the window, not for its first alone: each
-    exploratory action is the start of a step of its own, so a window of ``n`` steps of ``h`` carries ``n / m``
-    test functions of the advantage, each against its own step's residual (unbiased, as the first step's). A
-    step that ends the window, or goes past it, bootstraps as the window does (``Y``).
-
-    :param reward_rates: ``(B, L)`` reward rates ``r``
-    :param advantage_rates: ``(B, L)`` advantage rates ``q``; each step's first rate carries the gradient
-    :param mask: ``(B, L)`` 1.0 for valid steps; each row is a run of ones then zeros
-    :param bootstrap_values: ``(B,)`` value of the state after the last valid step
-    :param step_start_values: ``(B, J)`` values ``V'(x_{k+jm})``, ``J = ceil(L / m)``, at the steps' starts (column
-        ``j`` serves as step ``j - 1``'s bootstrap where the window goes on after it; column 0 is not used)
-    :param terminated: ``(B,)`` 1.0 where the last valid step is a termination
-    :param terminal_rewards: ``(B,)`` terminal payoff ``g`` at a termination
-    :param dt: step size ``h`` in seconds
-    :param discount_rate: discount rate ``beta`` (per second)
-    :param step_length: ``m >= 1``, a step's number of steps of ``h``
-    :return: ``(B, 1 + J)``: ``G`` (no gradient in ``q``) and ``G_0 .. G_{J-1}``; a step past the window's end
-        holds ``Y`` and is to be masked (its first rate is invalid)
-    """
-    window = windowed_martingale_target(
-        reward_rates, advantage_rates.detach(), mask, bootstrap_values, terminated, terminal_rewards, dt, discount_rate
-    )
-    batch, length = mask.shape
-    steps = step_length
-    n_steps = step_start_values.shape[1]
-    padding = n_steps * steps - length
-    starts = th.arange(length, device=mask.device) % steps == 0
-    rates = th.where(starts, advantage_rates, advantage_rates.detach())
-
-    def by_step(values: th.Tensor) -> th.Tensor:  # (B, L) -> (B * J, m), zeros past the window
-        return th.nn.functional.pad(values, (0, padding)).reshape(batch * n_steps, steps)
-
-    # step j goes on to x_{k+(j+1)m} where that state is in the window; the last step bootstraps as the window
-    goes_on = th.cat([by_step(mask).reshape(batch, n_steps, steps)[:, 1:, 0] > 0.5, mask.new_zeros(batch, 1).bool()], 1)
-    step_bootstraps = th.where(goes_on, th.roll(step_start_values, -1, dims=1), bootstrap_values[:, None])
-    step_targets = windowed_martingale_target(
-        by_step(reward_rates),
-        by_step(rates),
-        by_step(mask),
-        step_bootstraps.reshape(-1),
-        (terminated[:, None] * ~goes_on).reshape(-1),
-        terminal_rewards.repeat_interleave(n_steps),
-        dt,
-        discount_rate,
-    )
-    return th.cat([window[:, None], step_targets.reshape(batch, n_steps)], dim=1)
-
-
 def restrict_advantage_gradient(advantage_rates: th.Tensor, advantage_gradient: str) -> th.Tensor:
     """
     Choose the test function of the advantage-rate update in the full-window target.
@@ -260,20 +147,14 @@ def restrict_advantage_gradient(advantage_rates: th.Tensor, advantage_gradient: 
       window's first step carries a gradient, the later ones enter the target as values;
     - ``"window"``: the gradient of ``L_M`` through every ``q`` of the window (Algorithm 1 read literally);
     - ``"first_step"``: as ``"window_start"``, for :func:`first_step_martingale_targets`, which takes the first
-      step's gradient against that step's own residual;
-    - ``"each_step"``: every ``q`` keeps its gradient, for :func:`each_step_martingale_targets`, which detaches
-      what does not start a step;
-    - ``"tail"``: every ``q`` keeps its gradient, for :func:`tail_martingale_targets`, whose stop-gradient
-      gives term ``l`` the gradient of ``q_l`` alone (its ``G_0`` has the ``"window_start"`` gradient).
-      Detaching the later steps here would silence every tail term. These rates are not for
-      :func:`windowed_martingale_target`, where they would give the ``"window"`` gradient.
+      step's gradient against that step's own residual.
 
     All coincide for one-step windows.
 
     :param advantage_rates: ``(B, L)`` advantage rates of the window's steps
     :param advantage_gradient: one of :data:`ADVANTAGE_GRADIENTS`
     """
-    if advantage_gradient in ("window", "tail", "each_step"):
+    if advantage_gradient == "window":
         return advantage_rates
     return th.cat([advantage_rates[:, :1], advantage_rates[:, 1:].detach()], dim=1)
 

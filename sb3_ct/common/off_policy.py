@@ -29,18 +29,13 @@ from sb3_ct.common.buffers import SequenceReplayBuffer, TerminalSamples, WindowS
 from sb3_ct.common.integral_return import INTEGRAL_EPISODE_KEY, with_integral_return
 from sb3_ct.common.martingale import (
     ADVANTAGE_GRADIENTS,
-    each_step_martingale_targets,
     first_step_martingale_targets,
     restrict_advantage_gradient,
-    tail_martingale_targets,
     windowed_martingale_target,
 )
 from sb3_ct.common.noise import vectorize_action_noise
 
 WindowLength = int | tuple[int, int]
-HORIZON_BOOTSTRAPS = ("value", "payoff")
-# the estimators that fit the advantage to steps of first_step_time seconds
-STEPPED_ADVANTAGE_GRADIENTS = ("first_step", "each_step")
 SelfContinuousTimeAlgorithm = TypeVar("SelfContinuousTimeAlgorithm", bound="ContinuousTimeAlgorithm")
 
 
@@ -210,11 +205,8 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
         device: th.device | str,
         sde_support: bool = False,
         critic_warmup_steps: int = 0,
-        policy_delay: int = 1,
-        horizon_bootstrap: str = "value",
         train_time: float | None = None,
         buffer_time: float | None = None,
-        first_step_time: float | None = None,
     ):
         name = type(self).__name__
         if not isinstance(env, str) and env is not None:
@@ -230,10 +222,6 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
             raise ValueError(
                 f"critic_warmup_steps is a number of gradient steps (an int >= 0, 0 for none), got {critic_warmup_steps!r}."
             )
-        if not (isinstance(policy_delay, int) and policy_delay >= 1):
-            raise ValueError(
-                f"policy_delay must be an int >= 1 (1: an actor step after every critic step), got {policy_delay!r}."
-            )
         if train_time is not None and not is_duration(train_time):
             raise ValueError(
                 f"train_time is the physical time in seconds between updates and must be > 0 (or None to use "
@@ -243,21 +231,6 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
             raise ValueError(
                 f"buffer_time is the replay buffer's capacity in seconds of experience (over all envs) and must be > 0 "
                 f"(or None to use buffer_size in transitions), got {buffer_time!r}."
-            )
-        if first_step_time is not None and not is_duration(first_step_time):
-            raise ValueError(
-                f"first_step_time is the duration in seconds of the first step that the advantage is fitted to and "
-                f"must be > 0 (or None for one step of h), got {first_step_time!r}."
-            )
-        if first_step_time is not None and advantage_gradient not in STEPPED_ADVANTAGE_GRADIENTS:
-            raise ValueError(
-                f"first_step_time={first_step_time} sets the step of advantage_gradient='first_step' or 'each_step', "
-                f"got advantage_gradient={advantage_gradient!r}: pass one of these, or first_step_time=None."
-            )
-        if horizon_bootstrap not in HORIZON_BOOTSTRAPS:
-            raise ValueError(
-                f"horizon_bootstrap must be one of {HORIZON_BOOTSTRAPS}, got {horizon_bootstrap!r}: 'value' bootstraps "
-                "a window cut by a time limit with the target value network, 'payoff' with the terminal payoff g(x_T)."
             )
         super().__init__(
             policy,
@@ -292,8 +265,6 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
         self.terminal_weight = float(terminal_weight)
         self.advantage_gradient = advantage_gradient
         self.critic_warmup_steps = critic_warmup_steps
-        self.policy_delay = policy_delay
-        self.horizon_bootstrap = horizon_bootstrap
         self.dt = resolve_dt(self.env, dt, name)
         # an explicit dt stays when the env changes (set_env, load); otherwise dt follows the env's
         self.dt_is_explicit = dt is not None
@@ -302,7 +273,6 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
         self.window_time = window_time
         self.train_time = train_time
         self.buffer_time = buffer_time
-        self.first_step_time = first_step_time
         self._window_range: tuple[int, int] | None = None
         if self.dt is not None:
             self._window_range = self._resolve_window_range()
@@ -523,9 +493,6 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
         if window_length is None:
             window_length = self.draw_window_length()
         windows = self.replay_buffer.sample_windows(batch_size, window_length, env=self._vec_normalize_env)
-        if self.horizon_bootstrap == "payoff":
-            # The observation carries time, so a time limit at T is the problem's end: V(T, x) = g(x)
-            windows = windows._replace(terminated=th.clamp(windows.terminated + windows.truncated, max=1.0))
         terminal = self.replay_buffer.sample_terminal(batch_size, env=self._vec_normalize_env)
         return window_length, windows, terminal
 
@@ -538,17 +505,16 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
 
     def _actor_step_due(self) -> bool:
         """Whether this gradient step (``self._n_updates``, counted from 1) also updates the actor."""
-        steps_after_warmup = self._n_updates - self.critic_warmup_steps
-        return steps_after_warmup > 0 and steps_after_warmup % self.policy_delay == 0
+        return self._n_updates > self.critic_warmup_steps
 
     @property
     def actor_updates(self) -> int:
-        """The actor's gradient steps so far: one every ``policy_delay`` critic steps after ``critic_warmup_steps``."""
-        return max(0, self._n_updates - self.critic_warmup_steps) // self.policy_delay
+        """The actor's gradient steps so far: one with each critic step after the first ``critic_warmup_steps``."""
+        return max(0, self._n_updates - self.critic_warmup_steps)
 
     def _timesteps_for_updates(self, n_updates: int) -> int | None:
         """About how many timesteps from the start a run needs for ``n_updates`` gradient steps (``None``: per episode)."""
-        if self.train_freq.unit != TrainFrequencyUnit.STEP:  # type: ignore[union-attr]
+        if self.train_freq.unit != TrainFrequencyUnit.STEP or self.gradient_steps == 0:  # type: ignore[union-attr]
             return None
         steps_per_call = self.train_freq.frequency * self.n_envs  # type: ignore[union-attr]
         updates_per_call = self.gradient_steps if self.gradient_steps > 0 else steps_per_call
@@ -559,7 +525,7 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
         if self.actor_updates > 0:
             return
         name = type(self).__name__
-        first_actor_step = self.critic_warmup_steps + self.policy_delay
+        first_actor_step = self.critic_warmup_steps + 1
         if self._n_updates > 0:
             ran = f"ran {self._n_updates} gradient steps"
         else:
@@ -569,10 +535,12 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
             )
         needed = self._timesteps_for_updates(first_actor_step)
         more = f" (its first step comes at about timestep {needed})" if needed is not None else ""
+        if self.gradient_steps == 0:
+            more = " with gradient_steps >= 1 (0 makes no update)"
         warnings.warn(
             f"{name}.learn() ended before the actor's first update, so the policy is still the initial one: it {ran}, "
             f"and the actor's first step is gradient step {first_actor_step} (critic_warmup_steps="
-            f"{self.critic_warmup_steps}, policy_delay={self.policy_delay}). Train for more timesteps{more}, or lower "
+            f"{self.critic_warmup_steps}). Train for more timesteps{more}, or lower "
             "critic_warmup_steps or learning_starts.",
             stacklevel=outside_package_stacklevel(),
         )
@@ -599,26 +567,14 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
         return self
 
     def _advantage_loss_key(self) -> str | None:
-        """The log key (under ``train/``) of the advantage's loss beyond ``L_M``: the tails', the first step's, the steps'."""
-        return {"tail": "tail_loss", "first_step": "first_step_loss", "each_step": "each_step_loss"}.get(
-            self.advantage_gradient
-        )
-
-    def first_step_length(self) -> int:
-        """
-        The steps of ``h`` in ``advantage_gradient="first_step"``'s first step (and in each of ``"each_step"``'s
-        steps): ``round(first_step_time / h)`` (at least one), or one without ``first_step_time``. Windows of no
-        more steps than this fit the advantage to their whole residual, as ``"window_start"`` does.
-        """
-        assert self.dt is not None
-        return 1 if self.first_step_time is None else steps_of_duration(self.first_step_time, self.dt)
+        """The log key (under ``train/``) of the advantage's loss beyond ``L_M`` (the first step's), if any."""
+        return "first_step_loss" if self.advantage_gradient == "first_step" else None
 
     def _window_targets(self, windows: WindowSamples, advantage_rates: th.Tensor) -> th.Tensor:
         """
         The martingale targets of ``advantage_gradient``'s estimator from the windows' advantage rates of the taken
-        actions (with their gradients): ``(B,)`` window targets (``"window_start"``, ``"window"``), ``(B, L)`` tail
-        targets (``"tail"``), ``(B, 2)`` window and first-step targets (``"first_step"``) or ``(B, 1 + J)`` window
-        and step targets (``"each_step"``), for
+        actions (with their gradients): ``(B,)`` window targets (``"window_start"``, ``"window"``, and
+        ``"first_step"`` on one-step windows) or ``(B, 2)`` window and first-step targets (``"first_step"``), for
         :meth:`_split_targets`. Every bootstrap is the target value network.
 
         :param windows: the sampled windows
@@ -626,13 +582,10 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
         """
         assert self.dt is not None
         estimator = self._window_estimator(windows.mask.shape[1])
-        first_steps = self.first_step_length()
         batch = len(windows.mask)
         states = [windows.next_observations]
         if estimator == "first_step":
-            states.append(windows.observations[:, first_steps])
-        elif estimator == "each_step":  # every step's start, step by step
-            states.append(windows.observations[:, ::first_steps].transpose(0, 1).flatten(0, 1))
+            states.append(windows.observations[:, 1])
         with th.no_grad():  # one pass of the target network over every state it bootstraps from
             values = self.value_target(th.cat(states))
         bootstrap_values = values[:batch]
@@ -643,75 +596,39 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
             bootstrap_values,
         )
         ends = (windows.terminated, windows.terminal_rewards)
-        if estimator == "tail":
-            return tail_martingale_targets(*data, *ends, dt=self.dt, discount_rate=self.discount_rate)
         if estimator == "first_step":
             return first_step_martingale_targets(
-                *data, values[batch:], *ends, dt=self.dt, discount_rate=self.discount_rate, first_step_length=first_steps
-            )
-        if estimator == "each_step":
-            step_start_values = values[batch:].reshape(-1, batch).transpose(0, 1)
-            return each_step_martingale_targets(
-                *data, step_start_values, *ends, dt=self.dt, discount_rate=self.discount_rate, step_length=first_steps
+                *data, values[batch:], *ends, dt=self.dt, discount_rate=self.discount_rate
             )
         return windowed_martingale_target(*data, *ends, dt=self.dt, discount_rate=self.discount_rate)
 
     def _window_estimator(self, window_length: int) -> str:
-        """
-        ``advantage_gradient`` for windows of ``window_length`` steps: ``"first_step"`` and ``"each_step"`` fit a
-        window no longer than their step (:meth:`first_step_length`) to its whole residual, as ``"window_start"``.
-        """
-        if self.advantage_gradient in STEPPED_ADVANTAGE_GRADIENTS and window_length <= self.first_step_length():
+        """``advantage_gradient`` for windows of ``window_length`` steps: ``"first_step"`` fits one-step windows as
+        ``"window_start"`` does (to their whole residual)."""
+        if self.advantage_gradient == "first_step" and window_length <= 1:
             return "window_start"
         return self.advantage_gradient
 
     def _split_targets(self, windows: WindowSamples, targets: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
         """
-        The window-start target of ``L_M`` and the advantage's loss beyond it: for ``advantage_gradient="tail"``
-        the later tail sub-windows' part of the estimator, ``mean_batch sum_{1 <= l < n} (V'(x_{k+l}) - G_l)^2``
-        with ``G_l`` of :func:`~sb3_ct.common.martingale.tail_martingale_targets`; for ``"first_step"``
+        The window-start target of ``L_M`` and the advantage's loss beyond it: for ``"first_step"``
         ``mean_batch (V'(x_k) - G_1)^2`` with ``G_1`` of
-        :func:`~sb3_ct.common.martingale.first_step_martingale_targets`; for ``"each_step"``
-        ``mean_batch sum_j (V'(x_{k+jm}) - G_j)^2`` over the window's valid steps, with ``G_j`` of
-        :func:`~sb3_ct.common.martingale.each_step_martingale_targets`. ``V'`` is the target value
-        network (no gradient), the same network as the bootstraps.
-
-        The baseline at the later states is the target network, the same network as the bootstrap: with the
-        online ``V``, a window whose later advantage rates fit their own tails has ``G_1 = V(x_{k+1})``, so
-        ``V(x_k)`` bootstraps from the online network, and the advantage network fits the value network's
-        moving error through its curvature in the action. That loop diverged on general LQ problems
-        (docs/results.md, "the tail estimator"). ``theta`` learns from the full window (``l = 0``, in ``L_M``)
-        alone: a short tail has the variance of a one-step target.
+        :func:`~sb3_ct.common.martingale.first_step_martingale_targets` and ``V'`` the target value network (no
+        gradient), the same network as the bootstraps; ``theta`` learns from the full window (in ``L_M``) alone.
 
         :param windows: the sampled windows
         :param targets: the targets of :meth:`_window_targets`
-        :return: ``(B,)`` targets of ``V(x_k)`` and the advantage's extra loss (0 for ``"window_start"`` and
-            ``"window"`` and for windows no longer than ``"first_step"``'s or ``"each_step"``'s step)
+        :return: ``(B,)`` targets of ``V(x_k)`` and the advantage's extra loss (0 but for ``"first_step"`` on
+            windows of more than one step)
         """
-        batch, length = windows.mask.shape
         if targets.ndim == 1:
             return targets, th.zeros((), device=self.device)
-        if length == 1:
-            return targets[:, 0], th.zeros((), device=self.device)
-        if self.advantage_gradient == "first_step":
-            with th.no_grad():
-                start_values = self._tail_baseline(windows.observations[:, 0])
-            return targets[:, 0], ((start_values - targets[:, 1]) ** 2).mean()
-        if self.advantage_gradient == "each_step":
-            step_length = self.first_step_length()
-            step_starts = windows.observations[:, ::step_length]
-            with th.no_grad():
-                start_values = self._tail_baseline(step_starts.flatten(0, 1)).reshape(step_starts.shape[:2])
-            residuals = (start_values - targets[:, 1:]) * windows.mask[:, ::step_length]
-            return targets[:, 0], (residuals**2).sum(dim=1).mean()
-        later_states = windows.observations[:, 1:].reshape(batch * (length - 1), *windows.observations.shape[2:])
         with th.no_grad():
-            later_values = self._tail_baseline(later_states).reshape(batch, length - 1)
-        residuals = (later_values - targets[:, 1:]) * windows.mask[:, 1:]
-        return targets[:, 0], (residuals**2).sum(dim=1).mean()
+            start_values = self._tail_baseline(windows.observations[:, 0])
+        return targets[:, 0], ((start_values - targets[:, 1]) ** 2).mean()
 
     def _tail_baseline(self, states: th.Tensor) -> th.Tensor:
-        """The value the later tails' targets are compared with: the target value network (see ``_split_targets``)."""
+        """The value the first step's target is compared with: the target value network (see ``_split_targets``)."""
         return self.value_target(states)
 
     def _value_losses(

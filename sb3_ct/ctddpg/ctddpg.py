@@ -104,7 +104,7 @@ class CTDDPG(ContinuousTimeAlgorithm):
         the same fixed point, whose estimate is less noisy where the value's diffusion varies with the state and
         the action (on the model-aware LQ problem the one-step fixed point's gain has a third of the unweighted
         standard deviation; in training runs there it did not yet bring the seeds closer, docs/results.md).
-        Not with ``advantage_gradient="tail"``
+        Not with ``advantage_gradient="first_step"``
     :param residual_variance_floor: the floor under the learned variance in the weights, as a fraction of the
         batch's median variance: a window weighs at most ``1 + 1 / floor`` times the median window (the
         windows of nearly no noise would otherwise take the batch, and the fit's steps would be as noisy as a
@@ -131,23 +131,12 @@ class CTDDPG(ContinuousTimeAlgorithm):
         (default): the env's own rate where it states one (its ``discount_rate`` attribute, the LQ envs' ``beta``),
         else 0.8 (the paper's); a rate that differs from the env's is refused (docs/environments.md)
     :param terminal_weight: weight ``alpha`` of the terminal value constraint ``(V(x_T) - g(x_T))^2``
-    :param advantage_gradient: which advantage rates of a window carry the gradient of the critic
-        loss: ``"window_start"`` (default, the test function ``dq(t, x_t, a_t)/dpsi`` of the paper's
-        Section 4 update), ``"window"`` (through every step of the window, Algorithm 1 read literally;
-        biased where the diffusion depends on the action, and unstable in our runs when window lengths
-        vary) or ``"tail"`` (every step's test function against the increments after it, over the
-        tail sub-windows of each window: unbiased, see docs/ctddpg.md) or ``"first_step"`` (the window start's
-        test function against its first step's own residual, the value network against the whole window's:
-        unbiased, with the advantage's gradient noise of a one-step window; on a general LQ problem closer to the
-        optimum at ``h = 1e-2`` and divergent at ``h = 1e-3``, see docs/ctddpg.md; with ``first_step_time``
-        a first step of fixed duration; on Pendulum it fails at ``h <= 0.01``) or ``"each_step"`` (the same for
-        every step of the window: each step's test function against its own step's residual, ``n / m`` of them
-        per window of ``n`` steps, see docs/ctddpg.md)
-    :param first_step_time: with ``"first_step"`` (or ``"each_step"``), the duration in seconds of the first step
-        (of every step) whose residual the advantage is fitted to: the window's first ``round(first_step_time / h)``
-        steps (at least one), so that the advantage's test function sees the same stretch of noise at any ``h``;
-        windows no longer than it are fitted as with ``"window_start"``. ``None`` (default): one step of ``h``.
-        ``sb3_ct/LQ-v0``'s entry in ``zoo_configs/`` uses 0.01 (docs/experiment-log.md#first-step-of-fixed-duration)
+    :param advantage_gradient: which advantage rates of a window carry the gradient of the critic loss:
+        ``"window_start"`` (default, the test function ``dq(t, x_t, a_t)/dpsi`` of the paper's Section 4 update),
+        ``"window"`` (through every step of the window, Algorithm 1 read literally: biased where the diffusion
+        depends on the action, needed to reproduce the paper) or ``"first_step"`` (the window start's test
+        function against its first step's own residual, the value network against the whole window's); see
+        docs/ctddpg.md
     :param later_step_samples: with ``"window_start"``, how many of a window's later steps (after its start)
         have their advantage rate evaluated for the target, ``None`` (default) for every step. The steps are
         drawn uniformly without replacement for each window and weighted ``(n - 1) / m``, so that the target
@@ -164,25 +153,14 @@ class CTDDPG(ContinuousTimeAlgorithm):
         value network's error, the target's lag) no longer moves ``q``'s curvature in the action, which it
         does through ``|a - mu|^2`` (about the noise's variance at every exploratory action). Needs Gaussian
         or Ornstein-Uhlenbeck exploration (the pair is drawn from its stationary law); see docs/ctddpg.md
-    :param centring_pairs: with ``centred_test_function``, how many antithetic pairs ``mu(x) +- e_j`` estimate the
-        test function's mean over the noise. One pair's estimate of its even part (``e^2`` for a quadratic ``q``'s
-        curvature) is as noisy as the data's own ``|a - mu|^2``, so the centred test function carries more
-        variance than the uncentred one (``4 sigma^4`` against ``3 sigma^4`` on the curvature); ``K`` pairs carry
-        ``2 sigma^4 (1 + 1 / K)``. Each pair costs two more rows of the advantage network per step that carries
-        a gradient
     :param critic_warmup_steps: gradient steps that train the critic alone before the actor's first
         step. Until the advantage network's action slope is fitted it is noise, and an actor that
         follows it can drive its tanh into saturation, where it stays (see docs/results.md)
-    :param policy_delay: the actor is updated once every ``policy_delay`` critic updates (TD3's delay)
     :param pre_tanh_penalty: weight ``lambda`` of ``h lambda mean(u^2)`` in the actor loss, ``u`` the
         actor's output before its tanh. Adam moves ``u`` at full speed even where ``tanh'(u)`` makes the
         critic's gradient vanish, so an actor at the bound drifts to ``|u|`` of 50 or more and cannot come
         back when the critic's slope turns; the penalty holds ``|u|`` where the two gradients balance
         (about 3-4 for ``lambda = 1e-3``). 0 turns it off
-    :param horizon_bootstrap: what a window cut by a time limit bootstraps with: ``"value"`` (the
-        target value network at ``x_T``, the paper's) or ``"payoff"`` (the terminal payoff ``g(x_T)``,
-        exact where the time limit is the problem's horizon ``T`` and the observation carries time,
-        as in the package's envs)
     :param dt: step size ``h`` in seconds; overrides the env's ``dt``
     :param stats_window_size: Window size for the rollout logging, specifying the number of episodes
         to average the reported returns over
@@ -225,14 +203,10 @@ class CTDDPG(ContinuousTimeAlgorithm):
         discount_rate: float | None = None,
         terminal_weight: float = 0.002,
         advantage_gradient: str = "window_start",
-        first_step_time: float | None = None,
         later_step_samples: int | None = None,
         centred_test_function: bool = False,
-        centring_pairs: int = 1,
         critic_warmup_steps: int = DEFAULT_CRITIC_WARMUP_STEPS,
-        policy_delay: int = 1,
         pre_tanh_penalty: float = DEFAULT_PRE_TANH_PENALTY,
-        horizon_bootstrap: str = "value",
         exploration_std: float | None = None,
         exploration_intensity: float | None = None,
         residual_weighting: bool = False,
@@ -273,11 +247,8 @@ class CTDDPG(ContinuousTimeAlgorithm):
             seed=seed,
             device=device,
             critic_warmup_steps=critic_warmup_steps,
-            policy_delay=policy_delay,
-            horizon_bootstrap=horizon_bootstrap,
             train_time=train_time,
             buffer_time=buffer_time,
-            first_step_time=first_step_time,
         )
         if not (isinstance(pre_tanh_penalty, (int, float)) and pre_tanh_penalty >= 0):
             raise ValueError(f"pre_tanh_penalty (lambda) must be a number >= 0, 0 for none, got {pre_tanh_penalty!r}.")
@@ -291,7 +262,6 @@ class CTDDPG(ContinuousTimeAlgorithm):
         self.centred_test_function = bool(centred_test_function)
         if self.centred_test_function and getattr(self, "action_space", None) is not None:
             self._exploration_std()  # a clear error now rather than at the first gradient step
-        self.centring_pairs = self._check_centring_pairs(centring_pairs)
         self.residual_weighting = bool(residual_weighting)
         self.residual_variance_floor = self._check_residual_weighting(residual_variance_floor, advantage_gradient)
         if self.residual_weighting:
@@ -332,7 +302,7 @@ class CTDDPG(ContinuousTimeAlgorithm):
                 f"the batch's median; 0.1 caps a window's weight at 11 times the median window's), got "
                 f"{residual_variance_floor!r}."
             )
-        if self.residual_weighting and advantage_gradient in ("tail", "first_step", "each_step"):
+        if self.residual_weighting and advantage_gradient == "first_step":
             raise ValueError(
                 f"residual_weighting=True weights one residual per window, and advantage_gradient={advantage_gradient!r} "
                 "fits the advantage to a second residual: use 'window_start' (or 'window') with it, or "
@@ -350,18 +320,6 @@ class CTDDPG(ContinuousTimeAlgorithm):
                 f"(0, 1] (1e-4 spans about 10,000 gradient steps), or None for no average, got {actor_average_rate!r}."
             )
         return float(actor_average_rate)
-
-    def _check_centring_pairs(self, centring_pairs: int) -> int:
-        if not (
-            isinstance(centring_pairs, (int, np.integer)) and not isinstance(centring_pairs, bool) and centring_pairs >= 1
-        ):
-            raise ValueError(f"centring_pairs must be an integer >= 1, got {centring_pairs!r}.")
-        if centring_pairs > 1 and not self.centred_test_function:
-            raise ValueError(
-                f"centring_pairs={centring_pairs} sets how the centred test function's noise mean is estimated and "
-                "needs centred_test_function=True: pass it, or leave centring_pairs at 1."
-            )
-        return int(centring_pairs)
 
     @staticmethod
     def _check_later_step_samples(later_step_samples: int | None, advantage_gradient: str) -> int | None:
@@ -474,15 +432,13 @@ class CTDDPG(ContinuousTimeAlgorithm):
         ``qbar(x, a) - qbar(x, mu(x))`` for ``(N, ...)`` rows, every evaluation in one batched pass.
 
         With ``centred_test_function`` (and gradients on) the value is the same and its gradient in ``psi`` is
-        ``d qbar(x, a) - mean_j (d qbar(x, mu + e_j) + d qbar(x, mu - e_j)) / 2``, ``e_j`` ``centring_pairs``
-        draws of the exploration noise.
+        ``d qbar(x, a) - (d qbar(x, mu + e) + d qbar(x, mu - e)) / 2``, ``e`` a draw of the exploration noise.
         """
         centred = self.centred_test_function and th.is_grad_enabled()
         rows = [actions, policy_actions]
         if centred:
-            noise = self._exploration_std() * th.randn((self.centring_pairs, *policy_actions.shape), device=self.device)
-            rows += [th.clamp(policy_actions + draw, -1.0, 1.0) for draw in noise]
-            rows += [th.clamp(policy_actions - draw, -1.0, 1.0) for draw in noise]
+            noise = self._exploration_std() * th.randn(policy_actions.shape, device=self.device)
+            rows += [th.clamp(policy_actions + noise, -1.0, 1.0), th.clamp(policy_actions - noise, -1.0, 1.0)]
         qbar = self.critic.advantage_rate(th.cat([obs] * len(rows)), th.cat(rows)).split(len(obs))
         if not centred:
             return (qbar[0] - qbar[1]).reshape(len(obs))
@@ -510,14 +466,12 @@ class CTDDPG(ContinuousTimeAlgorithm):
     def martingale_target(self, windows: WindowSamples, start_policy_actions: th.Tensor) -> th.Tensor:
         """
         Target of ``V(x_k)`` in the martingale loss (Algorithm 1), differentiable in ``psi``; with
-        ``advantage_gradient="tail"``, the targets ``G_l`` of every tail sub-window, with ``"first_step"`` the
-        window's target and its first step's (:func:`~sb3_ct.common.martingale.first_step_martingale_targets`), with
-        ``"each_step"`` the window's and every step's (:func:`~sb3_ct.common.martingale.each_step_martingale_targets`).
+        ``"first_step"`` the window's target and its first step's
+        (:func:`~sb3_ct.common.martingale.first_step_martingale_targets`).
 
         :param windows: the sampled windows
         :param start_policy_actions: ``mu_phi`` at the window starts
-        :return: ``(B,)`` targets, or ``(B, L)`` tail / ``(B, 2)`` first-step / ``(B, 1 + J)`` step targets whose
-            column 0 is the window's target
+        :return: ``(B,)`` targets, or ``(B, 2)`` first-step targets whose column 0 is the window's target
         """
         return self._window_targets(windows, self._advantage_rates(windows, start_policy_actions))
 

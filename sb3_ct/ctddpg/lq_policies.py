@@ -182,15 +182,8 @@ class LinearQuadraticPolicy(CTDDPGPolicy):
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
-        # the fixed forms take no network architecture, features extractor, image normalization or advantage form
-        for key in (
-            "net_arch",
-            "activation_fn",
-            "features_extractor_class",
-            "features_extractor_kwargs",
-            "normalize_images",
-            "advantage_form",
-        ):
+        # the fixed forms take no network architecture, features extractor or image normalization
+        for key in ("net_arch", "activation_fn", "features_extractor_class", "features_extractor_kwargs", "normalize_images"):
             data.pop(key, None)
         data.update(target=self.target, gain_init=self.gain_init)
         return data

@@ -3,79 +3,22 @@
 from __future__ import annotations
 
 import copy
-from typing import Any, Literal
+from typing import Any
 
 import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.policies import BasePolicy, ContinuousCritic
-from stable_baselines3.common.preprocessing import get_action_dim
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, FlattenExtractor
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from stable_baselines3.td3.policies import Actor
 from torch import nn
 
 from sb3_ct.common.policies import (
-    FeaturesMlpModel,
     ResidualVarianceNetwork,
     ValueNetwork,
     make_optimizer,
     split_net_arch,
 )
-
-ADVANTAGE_FORMS = ("mlp", "quadratic")
-
-
-class QuadraticActionAdvantage(FeaturesMlpModel):
-    """
-    Advantage-rate network that is a concave quadratic in the action (as in NAF, Gu et al. 2016):
-    ``qbar_psi(x~, a) = g(x~)^T a - 1/2 |L(x~)^T a|^2``, where an MLP of the state gives the slope ``g`` and
-    the lower-triangular factor ``L`` (its diagonal through a softplus, so the curvature ``L L^T`` is
-    positive definite).
-
-    Where the drift and the diffusion are affine in the action and the reward rate is quadratic in it (the LQ
-    problems; Pendulum, whose torque enters the drift linearly), the true advantage rate
-    ``b . dV/dx + 1/2 tr(sigma sigma^T d2V/dx2) + r`` has exactly this form, so the network spends its capacity on
-    how the slope and curvature vary with the state, and its argmax ``(L L^T)^{-1} g`` is unique: an MLP's
-    curvature in the action is unconstrained and can turn convex away from the data, where the actor's
-    gradient then pushes to the bound. A state-only term is left out: the re-centring on the policy removes it.
-    Measured on the general LQ problems it did not beat the MLP (docs/experiment-log.md#quadratic-advantage).
-
-    :param observation_space: Observation space
-    :param action_space: Action space
-    :param net_arch: Hidden layer sizes of the MLP of the state
-    :param features_extractor: Network to extract features
-    :param features_dim: Number of features
-    :param activation_fn: Activation function
-    :param normalize_images: Whether to divide image observations by 255
-    """
-
-    factor_rows: th.Tensor
-    factor_cols: th.Tensor
-    on_diagonal: th.Tensor
-
-    def _build_networks(self) -> None:
-        self.action_dim = get_action_dim(self.action_space)
-        rows, cols = th.tril_indices(self.action_dim, self.action_dim)
-        self.register_buffer("factor_rows", rows, persistent=False)
-        self.register_buffer("factor_cols", cols, persistent=False)
-        self.register_buffer("on_diagonal", rows == cols, persistent=False)
-        n_outputs = self.action_dim + len(rows)  # the slope and the factor's lower triangle
-        self.coefficients = self.make_mlp(n_outputs)
-
-    def q1_forward(self, obs: th.Tensor, actions: th.Tensor) -> th.Tensor:
-        """:return: ``(B, 1)`` advantage rates at the (scaled) actions"""
-        assert self.features_extractor is not None
-        features = self.extract_features(obs, self.features_extractor)
-        coefficients = self.coefficients(features)
-        slope, entries = coefficients[:, : self.action_dim], coefficients[:, self.action_dim :]
-        entries = th.where(self.on_diagonal, nn.functional.softplus(entries), entries)
-        factor = entries.new_zeros(len(entries), self.action_dim, self.action_dim)
-        factor[:, self.factor_rows, self.factor_cols] = entries
-        spread = th.einsum("bij,bi->bj", factor, actions)  # L^T a
-        return ((slope * actions).sum(-1) - 0.5 * (spread**2).sum(-1)).unsqueeze(-1)
-
-    def forward(self, obs: th.Tensor, actions: th.Tensor) -> tuple[th.Tensor, ...]:
-        return (self.q1_forward(obs, actions),)
 
 
 class AdvantageValueCritic(nn.Module):
@@ -90,7 +33,7 @@ class AdvantageValueCritic(nn.Module):
 
     optimizer: th.optim.Optimizer
 
-    def __init__(self, advantage: ContinuousCritic | QuadraticActionAdvantage, value: ValueNetwork):
+    def __init__(self, advantage: ContinuousCritic, value: ValueNetwork):
         super().__init__()
         self.advantage = advantage
         self.value = value
@@ -123,10 +66,6 @@ class CTDDPGPolicy(BasePolicy):
     :param optimizer_class: The optimizer to use, ``th.optim.Adam`` by default
     :param optimizer_kwargs: Additional keyword arguments, excluding the learning rate,
         to pass to the optimizer
-    :param advantage_form: ``"mlp"`` (the paper's): the advantage rate is an MLP of the state and the action;
-        ``"quadratic"``: a concave quadratic in the action whose slope and curvature are MLPs of the state
-        (:class:`QuadraticActionAdvantage`; exact where the dynamics are affine and the reward quadratic in the
-        action)
     :param residual_variance: also build the residual-variance network ``log s^2(x~, a)``
         (:class:`~sb3_ct.common.policies.ResidualVarianceNetwork`, with its own optimizer): the algorithm sets it
         for ``residual_weighting=True``
@@ -153,14 +92,10 @@ class CTDDPGPolicy(BasePolicy):
         normalize_images: bool = True,
         optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
         optimizer_kwargs: dict[str, Any] | None = None,
-        advantage_form: Literal["mlp", "quadratic"] = "mlp",
         residual_variance: bool = False,
         residual_variance_net_arch: list[int] | None = None,
         actor_average: bool = False,
     ):
-        if advantage_form not in ADVANTAGE_FORMS:
-            raise ValueError(f"advantage_form must be one of {ADVANTAGE_FORMS}, got {advantage_form!r}.")
-        self.advantage_form = advantage_form
         self.use_residual_variance = bool(residual_variance)
         self.use_actor_average = bool(actor_average)
         self.residual_variance_net_arch = [64, 64] if residual_variance_net_arch is None else list(residual_variance_net_arch)
@@ -226,7 +161,6 @@ class CTDDPGPolicy(BasePolicy):
                 optimizer_kwargs=self.optimizer_kwargs,
                 features_extractor_class=self.features_extractor_class,
                 features_extractor_kwargs=self.features_extractor_kwargs,
-                advantage_form=self.advantage_form,
                 residual_variance=self.use_residual_variance,
                 residual_variance_net_arch=self.residual_variance_net_arch,
                 actor_average=self.use_actor_average,
@@ -238,11 +172,8 @@ class CTDDPGPolicy(BasePolicy):
         kwargs = self._update_features_extractor(self.actor_kwargs)
         return Actor(**kwargs).to(self.device)
 
-    def make_advantage(self) -> ContinuousCritic | QuadraticActionAdvantage:
+    def make_advantage(self) -> ContinuousCritic:
         kwargs = self._update_features_extractor(self.advantage_kwargs)
-        if self.advantage_form == "quadratic":
-            kwargs.pop("n_critics")  # one head by construction
-            return QuadraticActionAdvantage(**kwargs).to(self.device)
         return ContinuousCritic(**kwargs).to(self.device)
 
     def make_value(self) -> ValueNetwork:

@@ -17,7 +17,6 @@ from sb3_ct.ctddpg.policies import AdvantageValueCritic
 from sb3_ct.ctspg.policies import CTSPGPolicy, MlpPolicy
 
 SelfCTSPG = TypeVar("SelfCTSPG", bound="CTSPG")
-CONSISTENCY_ESTIMATORS = ("squared_mean", "split")
 
 
 class CTSPG(ContinuousTimeAlgorithm):
@@ -35,13 +34,8 @@ class CTSPG(ContinuousTimeAlgorithm):
     and the terminal constraint. The square of a sample mean is a biased estimate of the squared expectation:
     its gradient also holds ``(1/(2n)) d/dpsi Var_{a ~ pi}(q - gamma log pi)``, which pulls ``q`` towards
     ``gamma log pi + c``, i.e. towards copying the current policy, and which at small ``h`` outweighs the
-    martingale signal on ``q`` (it enters ``L_M`` at scale ``h^2``). ``consistency_estimator="split"`` uses
-    two independent halves of the samples, whose product is unbiased::
-
-        P = mean_batch ( mean_{i <= n/2} [q - gamma log pi](a_i) ) ( mean_{i > n/2} [q - gamma log pi](a_i) )
-
-    It is not the default: measured on Pendulum (``h = 0.05``, ``0.01``) and the model-agnostic LQ problem,
-    3 seeds each, it did no better, and worse on the LQ problem (docs/results.md).
+    martingale signal on ``q`` (it enters ``L_M`` at scale ``h^2``); an unbiased split-sample estimate did no better
+    (docs/experiment-log.md#ct-spgs-consistency-penalty).
     The policy moves towards ``pi ∝ exp(q / gamma)`` by minimizing
     ``h E_{a ~ pi}[ gamma log pi(a | x~) - q_psi(x~, a) ]`` with the reparameterization trick.
     The Gaussian is tanh-squashed into the action space as SB3's SAC does, with the tanh correction
@@ -49,19 +43,12 @@ class CTSPG(ContinuousTimeAlgorithm):
 
     Parameters shared with :class:`~sb3_ct.ctddpg.CTDDPG` are documented there; in addition:
 
-    :param advantage_gradient: ``"window_start"`` (default), ``"window"``, ``"tail"``, ``"first_step"`` or
-        ``"each_step"``, as CT-DDPG's
-    :param first_step_time: the duration in seconds of ``"first_step"``'s first step (``"each_step"``'s steps), as
-        CT-DDPG's
+    :param advantage_gradient: ``"window_start"`` (default), ``"window"`` or ``"first_step"``, as CT-DDPG's
     :param critic_warmup_steps: gradient steps of the critic alone before the policy's first step
         (default 0 here: the entropy term keeps the Gaussian policy from saturating; see CT-DDPG's)
-    :param policy_delay: the policy is updated once every ``policy_delay`` critic updates
-    :param horizon_bootstrap: ``"value"`` or ``"payoff"``, as CT-DDPG's
     :param temperature: entropy temperature ``gamma`` (paper: 0.1)
     :param n_action_samples: actions per state ``n`` in the consistency penalty (paper: 20)
     :param consistency_weight: weight of the consistency penalty in the critic loss
-    :param consistency_estimator: ``"squared_mean"`` (default: the square of the mean of all samples, biased,
-        as the penalty reads) or ``"split"`` (the product of two independent half-sample means, unbiased)
     :param window_length: ``1`` (default, the original one-step target), an int ``L > 1``, or a
         ``(low, high)`` pair drawn per gradient step
     """
@@ -92,14 +79,10 @@ class CTSPG(ContinuousTimeAlgorithm):
         discount_rate: float | None = None,
         terminal_weight: float = 0.002,
         advantage_gradient: str = "window_start",
-        first_step_time: float | None = None,
         critic_warmup_steps: int = 0,
-        policy_delay: int = 1,
-        horizon_bootstrap: str = "value",
         temperature: float = 0.1,
         n_action_samples: int = 20,
         consistency_weight: float = 1.0,
-        consistency_estimator: str = "squared_mean",
         dt: float | None = None,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
@@ -115,13 +98,6 @@ class CTSPG(ContinuousTimeAlgorithm):
             raise ValueError(f"n_action_samples must be >= 1 (paper: 20), got {n_action_samples}.")
         if consistency_weight < 0:
             raise ValueError(f"consistency_weight must be >= 0, got {consistency_weight}.")
-        if consistency_estimator not in CONSISTENCY_ESTIMATORS:
-            raise ValueError(f"consistency_estimator must be one of {CONSISTENCY_ESTIMATORS}, got {consistency_estimator!r}.")
-        if consistency_estimator == "split" and int(n_action_samples) < 2:
-            raise ValueError(
-                f"consistency_estimator='split' needs n_action_samples >= 2 (two halves), got {n_action_samples}; "
-                "use more samples, or consistency_estimator='squared_mean'."
-            )
         super().__init__(
             policy,
             env,
@@ -148,24 +124,19 @@ class CTSPG(ContinuousTimeAlgorithm):
             seed=seed,
             device=device,
             critic_warmup_steps=critic_warmup_steps,
-            policy_delay=policy_delay,
-            horizon_bootstrap=horizon_bootstrap,
             train_time=train_time,
             buffer_time=buffer_time,
-            first_step_time=first_step_time,
         )
         self.temperature = float(temperature)
         self.n_action_samples = int(n_action_samples)
         self.consistency_weight = float(consistency_weight)
-        self.consistency_estimator = consistency_estimator
         if _init_setup_model:
             self._setup_model()
 
     def martingale_target(self, windows: WindowSamples) -> th.Tensor:
         """
         Target of ``V(x_k)`` in the martingale loss, with ``q_psi`` of the taken actions (differentiable);
-        ``(B, L)`` tail targets with ``advantage_gradient="tail"``, ``(B, 2)`` with ``"first_step"`` and
-        ``(B, 1 + J)`` with ``"each_step"``, as CT-DDPG's.
+        ``(B, 2)`` with ``"first_step"``, as CT-DDPG's.
         """
         assert self.dt is not None
         batch, length = windows.mask.shape
@@ -180,8 +151,7 @@ class CTSPG(ContinuousTimeAlgorithm):
     def consistency_penalty(self, states: th.Tensor) -> th.Tensor:
         """
         The consistency penalty of eq. (3.3), ``mean_batch (E_{a ~ pi}[q(x~, a) - gamma log pi(a | x~)])^2``,
-        from ``n`` actions ``a_i ~ pi(. | x~)`` per state: the product of the means of two independent halves
-        (``"split"``, unbiased) or the square of the mean of all (``"squared_mean"``).
+        from ``n`` actions ``a_i ~ pi(. | x~)`` per state: the square of their mean.
 
         Differentiable in ``psi`` only: the actions and their log-probabilities are sampled without gradient.
         """
@@ -190,10 +160,7 @@ class CTSPG(ContinuousTimeAlgorithm):
             actions, log_prob = self.actor.action_log_prob(repeated)
         q_values = self.critic.advantage_rate(repeated, actions)
         residual = (q_values - self.temperature * log_prob).reshape(len(states), self.n_action_samples)
-        if self.consistency_estimator == "squared_mean":
-            return (residual.mean(dim=1) ** 2).mean()
-        half = self.n_action_samples // 2
-        return (residual[:, :half].mean(dim=1) * residual[:, half:].mean(dim=1)).mean()
+        return (residual.mean(dim=1) ** 2).mean()
 
     def train(self, gradient_steps: int, batch_size: int = 256) -> None:
         assert self.dt is not None

@@ -18,17 +18,13 @@ A sweep file::
     hyperparams: {ctddpg: {learning_starts: 1000}}   # optional overrides of zoo_configs/, per algorithm
 
 ``ddpg_nstep`` is SB3's DDPG with ``n_steps = n_step`` and ``ctspg_window`` is CT-SPG with
-``L ~ U[2, 10]`` (``ctspg`` has ``L = 1``), the paper's two variants (``ctspg_window_full`` and
-``ctspg_window_tail`` take the paper's full gradient and the tail estimator for ``L > 1``;
-``ctspg_split`` has the unbiased split-sample consistency penalty); ``ctddpg_paper`` is CT-DDPG
-with the paper's actor (``critic_warmup_steps=0, pre_tanh_penalty=0``), ``ctddpg_no_penalty`` with
-the critic warm-up alone, ``ctddpg_no_warmup`` with the pre-tanh penalty alone, and ``ctddpg_tail``
-with ``advantage_gradient="tail"`` (``ctddpg_tail_centred`` also with ``centred_test_function=True``),
-``ctddpg_step_window`` with the paper's windows of 2-10 steps at every ``h``
-(where the entry has a window in seconds, as Pendulum's ``window_time=(0.02, 0.1)``), ``ctddpg_later_1`` and
-``ctddpg_later_2`` with ``later_step_samples`` of 1 and 2 (2 is Pendulum's entry), ``ctddpg_all_later_steps`` with
-every later step of the window evaluated (``None``, CT-DDPG's default), ``ctddpg_first_step`` with
-``advantage_gradient="first_step"`` and ``first_step_time=0.01`` (``sb3_ct/LQ-v0``'s entry until 2026-12-20).
+``L ~ U[2, 10]`` (``ctspg`` has ``L = 1``), the paper's two variants (``ctspg_window_full`` takes the paper's full
+gradient for ``L > 1``); ``ctddpg_paper`` is CT-DDPG with the paper's actor (``critic_warmup_steps=0,
+pre_tanh_penalty=0``), ``ctddpg_no_penalty`` with the critic warm-up alone, ``ctddpg_no_warmup`` with the pre-tanh
+penalty alone, ``ctddpg_step_window`` with the paper's windows of 2-10 steps at every ``h`` (where the entry has a
+window in seconds, as Pendulum's ``window_time=(0.02, 0.1)``), ``ctddpg_later_1`` and ``ctddpg_later_2`` with
+``later_step_samples`` of 1 and 2 (2 is Pendulum's entry), ``ctddpg_all_later_steps`` with every later step of the
+window evaluated (``None``, CT-DDPG's default).
 ``--only FIELD=VALUES`` runs a part of a sweep (a later run of the whole sweep skips what that part
 wrote), and ``--resume-from TABLE`` counts the cells of a saved ``results.csv`` as done. Each cell
 (task, h, sigma, algorithm, seed) trains with the hyperparameters of ``zoo_configs/<algo>.yml`` for its
@@ -95,31 +91,18 @@ PACKAGE_ALGORITHMS = (
 VARIANTS: dict[str, tuple[str, Callable[[SweepSpec], dict[str, Any]]]] = {
     "ddpg_nstep": ("ddpg", lambda spec: {"n_steps": spec.n_step}),  # the paper's DDPG-TD(L)
     "ctspg_window": ("ctspg", lambda spec: {"window_length": (2, 10)}),  # the paper's CT-SPG with L > 1
-    # CT-SPG with the consistency penalty's unbiased split-sample estimate in place of the square of one mean
-    "ctspg_split": ("ctspg", lambda spec: {"consistency_estimator": "split"}),
-    # L > 1 with the paper's full gradient ("as in Algorithm 1"), and with the tail sub-window estimator
+    # L > 1 with the paper's full gradient ("as in Algorithm 1")
     "ctspg_window_full": ("ctspg", lambda spec: {"window_length": (2, 10), "advantage_gradient": "window"}),
-    "ctspg_window_tail": ("ctspg", lambda spec: {"window_length": (2, 10), "advantage_gradient": "tail"}),
     # CT-DDPG's actor as the paper has it: no critic warm-up, no pre-tanh penalty
     "ctddpg_paper": ("ctddpg", lambda spec: {"critic_warmup_steps": 0, "pre_tanh_penalty": 0.0}),
     "ctddpg_no_penalty": ("ctddpg", lambda spec: {"pre_tanh_penalty": 0.0}),  # the critic warm-up alone
     "ctddpg_no_warmup": ("ctddpg", lambda spec: {"critic_warmup_steps": 0}),  # the pre-tanh penalty alone
-    # tail sub-window estimator: every later step carries a gradient, so every one is evaluated
-    "ctddpg_tail": ("ctddpg", lambda spec: {"advantage_gradient": "tail", "later_step_samples": None}),
-    # the same with the advantage's test function centred on the exploration noise (centred_test_function)
-    "ctddpg_tail_centred": (
-        "ctddpg",
-        lambda spec: {"advantage_gradient": "tail", "later_step_samples": None, "centred_test_function": True},
-    ),
     # the paper's windows of 2-10 steps at every h, in place of an entry's window in seconds
     "ctddpg_step_window": ("ctddpg", lambda spec: {"window_time": None, "window_length": (2, 10)}),
     # the target's later steps evaluated on a uniform draw of 1 or 2 per window (2: Pendulum's entry), or all of them
     "ctddpg_later_1": ("ctddpg", lambda spec: {"later_step_samples": 1}),
     "ctddpg_later_2": ("ctddpg", lambda spec: {"later_step_samples": 2}),
     "ctddpg_all_later_steps": ("ctddpg", lambda spec: {"later_step_samples": None}),
-    # the advantage against its window's first 0.01 s, the value against the whole window (sb3_ct/LQ-v0's entry
-    # until 2026-12-20)
-    "ctddpg_first_step": ("ctddpg", lambda spec: {"advantage_gradient": "first_step", "first_step_time": 0.01}),
 }
 SWEEP_KEYS = {
     "tasks",

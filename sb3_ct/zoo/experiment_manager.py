@@ -90,7 +90,7 @@ def replace_entry_noise(hyperparams: dict[str, Any], action_noise: Any, keep: Co
     Put ``action_noise`` (a trial's, or the command line's) in place of the entry's exploration noise, in place:
     the entry's ``noise_type`` / ``noise_std`` go (rl_zoo3 would build their noise over ``action_noise``), its
     ``exploration_intensity`` unless the new noise is ``"white"`` (the only one that takes it), and without any
-    noise its ``centred_test_function`` and ``centring_pairs`` (which centre the test function on the noise's law).
+    noise its ``centred_test_function`` (which centres the test function on the noise's law).
 
     :param hyperparams: the entry's hyperparameters
     :param action_noise: the new ``action_noise`` (a string the algorithm takes, an SB3 ``ActionNoise`` or ``None``)
@@ -101,7 +101,7 @@ def replace_entry_noise(hyperparams: dict[str, Any], action_noise: Any, keep: Co
     if not (isinstance(action_noise, str) and action_noise == "white"):
         dropped.append("exploration_intensity")
     if action_noise is None:
-        dropped += ["centred_test_function", "centring_pairs"]
+        dropped.append("centred_test_function")
     removed = {key: hyperparams.pop(key) for key in dropped if key in hyperparams and key not in keep}
     hyperparams["action_noise"] = action_noise
     return removed
@@ -285,7 +285,7 @@ class ContinuousTimeExperimentManager(ExperimentManager):
             replace_entry_noise(hyperparams, converted["action_noise"])
         elif "noise_type" in converted:
             # rl_zoo3 builds the trial's noise_type; the entry's own action_noise and its settings go
-            replace_entry_noise(hyperparams, None, keep=("centred_test_function", "centring_pairs"))
+            replace_entry_noise(hyperparams, None, keep=("centred_test_function",))
             del hyperparams["action_noise"]
         state = trial.state.name.lower()
         score = "" if trial.value is None else f", score {trial.value:.6g}"
