@@ -550,16 +550,19 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
         total_timesteps: int,
         callback: MaybeCallback = None,
         log_interval: int = 4,
-        tb_log_name: str = "run",
+        tb_log_name: str = "",
         reset_num_timesteps: bool = True,
         progress_bar: bool = False,
     ) -> SelfContinuousTimeAlgorithm:
-        """SB3's ``learn``; warns where it ends before the actor's first update (see :attr:`actor_updates`)."""
+        """
+        SB3's ``learn`` (``tb_log_name`` defaults to the algorithm's name); warns where it ends before the actor's
+        first update (see :attr:`actor_updates`).
+        """
         super().learn(
             total_timesteps=total_timesteps,
             callback=callback,
             log_interval=log_interval,
-            tb_log_name=tb_log_name,
+            tb_log_name=tb_log_name or type(self).__name__,
             reset_num_timesteps=reset_num_timesteps,
             progress_bar=progress_bar,
         )

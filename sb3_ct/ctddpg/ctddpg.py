@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from typing import Any, ClassVar, TypeVar
+from typing import Any, ClassVar
 
 import numpy as np
 import torch as th
@@ -16,7 +16,7 @@ from stable_baselines3.common.noise import (
 )
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.preprocessing import get_action_dim
-from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
+from stable_baselines3.common.type_aliases import GymEnv, Schedule
 from stable_baselines3.td3.policies import Actor
 
 from sb3_ct.common.buffers import WindowSamples
@@ -29,8 +29,6 @@ from sb3_ct.common.off_policy import ContinuousTimeAlgorithm, WindowLength
 from sb3_ct.common.policies import ValueNetwork, frozen
 from sb3_ct.ctddpg.lq_policies import LinearQuadraticPolicy
 from sb3_ct.ctddpg.policies import AdvantageValueCritic, CTDDPGPolicy, MlpPolicy
-
-SelfCTDDPG = TypeVar("SelfCTDDPG", bound="CTDDPG")
 
 DEFAULT_EXPLORATION_STD = 0.1
 # white-noise exploration: per-step draws of std intensity / sqrt(h); 0.01 is the default noise's 0.1 at h = 0.01
@@ -605,21 +603,3 @@ class CTDDPG(ContinuousTimeAlgorithm):
         if self.policy.residual_variance is not None:
             state_dicts.append("policy.residual_variance.optimizer")
         return state_dicts, tensors
-
-    def learn(
-        self: SelfCTDDPG,
-        total_timesteps: int,
-        callback: MaybeCallback = None,
-        log_interval: int = 4,
-        tb_log_name: str = "CTDDPG",
-        reset_num_timesteps: bool = True,
-        progress_bar: bool = False,
-    ) -> SelfCTDDPG:
-        return super().learn(
-            total_timesteps=total_timesteps,
-            callback=callback,
-            log_interval=log_interval,
-            tb_log_name=tb_log_name,
-            reset_num_timesteps=reset_num_timesteps,
-            progress_bar=progress_bar,
-        )

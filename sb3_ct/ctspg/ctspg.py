@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-from typing import Any, ClassVar, TypeVar
+from typing import Any, ClassVar
 
 import torch as th
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.policies import BasePolicy
-from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
+from stable_baselines3.common.type_aliases import GymEnv, Schedule
 from stable_baselines3.sac.policies import Actor as GaussianActor
 
 from sb3_ct.common.buffers import WindowSamples
@@ -15,8 +15,6 @@ from sb3_ct.common.off_policy import ContinuousTimeAlgorithm, WindowLength
 from sb3_ct.common.policies import ValueNetwork, frozen
 from sb3_ct.ctddpg.policies import AdvantageValueCritic
 from sb3_ct.ctspg.policies import CTSPGPolicy, MlpPolicy
-
-SelfCTSPG = TypeVar("SelfCTSPG", bound="CTSPG")
 
 
 class CTSPG(ContinuousTimeAlgorithm):
@@ -216,21 +214,3 @@ class CTSPG(ContinuousTimeAlgorithm):
             logs["consistency_penalty"].append(penalty.item())
             logs["window_length"].append(window_length)
         self._record_train_logs(logs)
-
-    def learn(
-        self: SelfCTSPG,
-        total_timesteps: int,
-        callback: MaybeCallback = None,
-        log_interval: int = 4,
-        tb_log_name: str = "CTSPG",
-        reset_num_timesteps: bool = True,
-        progress_bar: bool = False,
-    ) -> SelfCTSPG:
-        return super().learn(
-            total_timesteps=total_timesteps,
-            callback=callback,
-            log_interval=log_interval,
-            tb_log_name=tb_log_name,
-            reset_num_timesteps=reset_num_timesteps,
-            progress_bar=progress_bar,
-        )

@@ -2,18 +2,16 @@
 
 from __future__ import annotations
 
-from typing import Any, Literal, TypeVar
+from typing import Any, Literal
 
 import torch as th
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.noise import ActionNoise
-from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
+from stable_baselines3.common.type_aliases import GymEnv, Schedule
 
 from sb3_ct.common.schedules import StepScaledSchedule
 from sb3_ct.ctddpg.ctddpg import CTDDPG, DEFAULT_CRITIC_WARMUP_STEPS, DEFAULT_PRE_TANH_PENALTY, DEFAULT_RESIDUAL_VARIANCE_FLOOR
 from sb3_ct.ctddpg.policies import CTDDPGPolicy
-
-SelfDAU = TypeVar("SelfDAU", bound="DAU")
 
 
 class DAU(CTDDPG):
@@ -123,21 +121,3 @@ class DAU(CTDDPG):
         if self.lr_scaling == "dt":
             assert self.dt is not None
             self.lr_schedule = StepScaledSchedule(self.lr_schedule, self.dt)
-
-    def learn(
-        self: SelfDAU,
-        total_timesteps: int,
-        callback: MaybeCallback = None,
-        log_interval: int = 4,
-        tb_log_name: str = "DAU",
-        reset_num_timesteps: bool = True,
-        progress_bar: bool = False,
-    ) -> SelfDAU:
-        return super().learn(
-            total_timesteps=total_timesteps,
-            callback=callback,
-            log_interval=log_interval,
-            tb_log_name=tb_log_name,
-            reset_num_timesteps=reset_num_timesteps,
-            progress_bar=progress_bar,
-        )
