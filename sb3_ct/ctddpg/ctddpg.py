@@ -46,129 +46,71 @@ SATURATION_THRESHOLD = 0.99
 
 class CTDDPG(ContinuousTimeAlgorithm):
     """
-    Continuous Time Deep Deterministic Policy Gradient (CT-DDPG).
+    Continuous Time Deep Deterministic Policy Gradient (CT-DDPG), Algorithm 1 of "Deterministic Policy Gradient
+    for Reinforcement Learning with Continuous Time and State" (Cheng, Guo, Zhang).
 
-    Learns a deterministic policy ``mu_phi``, an advantage-rate function
-    ``q_psi(x~, a) = qbar_psi(x~, a) - qbar_psi(x~, mu_phi(x~))`` and a value function ``V_theta``
-    from the martingale characterization of the advantage rate, with a multi-step (windowed)
-    temporal-difference loss whose gradient variance stays bounded as the step ``h`` shrinks
-    (Theorem 4.3) when ``L h`` is held fixed.
+    Learns a deterministic policy ``mu_phi``, an advantage rate ``q_psi(x~, a) = qbar_psi(x~, a) - qbar_psi(x~,
+    mu_phi(x~))`` and a value ``V_theta`` from the martingale characterization of the advantage rate, with a windowed
+    temporal-difference loss whose gradient variance stays bounded as ``h`` shrinks when ``L h`` is held fixed
+    (Theorem 4.3). Rewards are *rates* (the loss multiplies them by ``h``); the terminal payoff ``g(x_T)`` is read
+    from ``info["terminal_reward"]`` on an episode's last step. Choosing the arguments: docs/ctddpg.md.
 
-    Paper: "Deterministic Policy Gradient for Reinforcement Learning with Continuous Time and State"
-    (Cheng, Guo, Zhang), Algorithm 1.
-
-    Rewards are *rates*: the loss multiplies them by ``h``. The terminal payoff ``g(x_T)`` is read
-    from ``info["terminal_reward"]`` on the last step of an episode (absent means 0).
-
-    :param policy: The policy model to use (``"MlpPolicy"`` or a :class:`CTDDPGPolicy` subclass)
-    :param env: The environment to learn from (if registered in Gymnasium, can be str). It must
-        expose its step size in seconds as ``dt`` (``env.unwrapped.dt``) unless ``dt`` is given.
-    :param learning_rate: learning rate for Adam, the same for every network;
-        it can be a function of the current progress remaining (from 1 to 0)
-    :param buffer_size: size of the replay buffer
+    :param policy: the policy model to use (``"MlpPolicy"``, ``"LinearQuadraticPolicy"`` or a :class:`CTDDPGPolicy`)
+    :param env: the environment to learn from (if registered in Gymnasium, can be str); its step size in seconds is
+        its ``dt`` (``env.unwrapped.dt``) unless ``dt`` is given
+    :param learning_rate: learning rate for Adam, the same for every network; can be a function of the progress
+        remaining (from 1 to 0)
+    :param buffer_size: size of the replay buffer (transitions over all envs)
     :param learning_starts: how many steps of the model to collect transitions for before learning starts
     :param batch_size: number of windows (and of terminal states) per gradient step
-    :param tau: the soft update coefficient of the target value network ("Polyak update", between 0 and 1)
-    :param train_freq: Update the model every ``train_freq`` steps (the paper's update frequency ``m``).
-        Alternatively pass a tuple of frequency and unit like ``(5, "step")`` or ``(2, "episode")``.
-    :param gradient_steps: How many gradient steps to do after each rollout (see ``train_freq``);
-        ``-1`` means as many gradient steps as steps done in the environment during the rollout.
-    :param train_time: physical time in seconds between updates, or ``None`` to use ``train_freq``; overrides
-        ``train_freq`` with ``round(train_time / h)`` steps (at least 1), so that the gradient steps per second of
-        experience stay the same as ``h`` changes (``sb3_ct/LQ-v0``'s entry in ``zoo_configs/`` uses 0.01: one
-        update per step at ``h = 1e-2``, one per 10 steps at ``h = 1e-3``, docs/results.md)
-    :param buffer_time: the replay buffer's capacity in seconds of experience over all envs, or ``None`` to use
-        ``buffer_size``; overrides ``buffer_size`` with ``round(buffer_time / h)`` transitions, so that the buffer
-        spans the same experience at any ``h`` (an empty buffer is rebuilt when the env's ``h`` changes)
-    :param action_noise: exploration noise added to the scaled action: ``"default"`` for the paper's
-        i.i.d. Gaussian noise (standard deviation 0.1), ``"ou"`` for an Ornstein-Uhlenbeck process in
-        physical time (``theta = 7.5`` per second, ``sigma = 1.5``, stepped with ``dt = h``: DAU's original),
-        ``"white"`` for i.i.d. Gaussian noise of standard deviation ``exploration_intensity / sqrt(h)`` (the
-        discretization of a white noise: the perturbation's integral over ``t`` seconds has standard deviation
-        ``exploration_intensity sqrt(t)`` at any ``h``, where a fixed standard deviation fades as ``h -> 0``),
-        ``None`` for none, or any SB3 ``ActionNoise``. i.i.d. noise moves the state by about
-        ``sqrt(L) h std`` over a window of ``L`` steps, the Ornstein-Uhlenbeck process by about ``L h std``.
-        A one-step residual's information on the advantage's action slope grows like ``h std^2``: with
-        ``"white"`` it is the same at every ``h`` (docs/experiment-log.md#white-noise-exploration)
-    :param exploration_std: standard deviation of the ``"default"`` Gaussian noise, or the stationary standard
-        deviation ``sigma / sqrt(2 theta)`` of the ``"ou"`` process (``sigma`` then follows from it); ``None``
-        for 0.1 and 1.5 / sqrt(15) = 0.39 respectively
-    :param exploration_intensity: with ``action_noise="white"``, the white noise's intensity in scaled-action
-        units per square root of a second; ``None`` for 0.01 (a standard deviation of 0.1 at ``h = 0.01``, 0.32
-        at ``h = 1e-3``)
-    :param residual_weighting: weight each window's squared martingale residual by the inverse of its variance
-        given the window's start state and action, learned alongside by a residual-variance network
-        (``policy.residual_variance``, the Gaussian likelihood of the residuals): a weighted least-squares fit with
-        the same fixed point, whose estimate is less noisy where the value's diffusion varies with the state and
-        the action (on the model-aware LQ problem the one-step fixed point's gain has a third of the unweighted
-        standard deviation; in training runs there it did not yet bring the seeds closer, docs/results.md).
-        Not with ``advantage_gradient="first_step"``
-    :param residual_variance_floor: the floor under the learned variance in the weights, as a fraction of the
-        batch's median variance: a window weighs at most ``1 + 1 / floor`` times the median window (the
-        windows of nearly no noise would otherwise take the batch, and the fit's steps would be as noisy as a
-        batch of a few windows)
-    :param actor_average_rate: keep an exponential moving average of the actor's weights (``policy.actor_average``)
-        that deterministic predictions use (``predict(deterministic=True)``: evaluation, deployment), Polyak-averaged
-        at this rate per gradient step (as ``tau`` for the target value network; folded in once per ``train`` call
-        as ``1 - (1 - rate)^k`` for its ``k`` steps); rollouts and the actor's own updates keep the live actor.
-        ``None`` (default): predictions use the live actor. The average spans about ``1 / rate`` gradient steps: it
-        smooths the actor's late wander around the critic's argmax, and trails a policy that is still moving, so
-        choose it a small part of the run (``sb3_ct/LQ-v0``'s entry in ``zoo_configs/`` uses 3e-4, about 3k of its
-        45k gradient steps; docs/experiment-log.md#actor-average). It starts from the initial actor, so a run much shorter
-        than ``1 / rate`` gradient steps predicts with a policy close to the untrained one
+    :param tau: the soft update coefficient of the target value network (between 0 and 1)
+    :param train_freq: update the model every ``train_freq`` steps (the paper's ``m``), or a tuple like ``(5, "step")``
+    :param gradient_steps: gradient steps after each rollout; ``-1``: as many as env steps in the rollout
+    :param action_noise: exploration added to the scaled action: ``"default"`` (Gaussian, std 0.1), ``"white"``
+        (Gaussian of std ``exploration_intensity / sqrt(h)``, the same perturbation per second at any ``h``), ``"ou"``
+        (Ornstein-Uhlenbeck in physical time), ``None``, or an SB3 ``ActionNoise``
     :param replay_buffer_class: :class:`SequenceReplayBuffer` (default) or a subclass
-    :param replay_buffer_kwargs: Keyword arguments to pass to the replay buffer on creation
-    :param window_length: number of transitions ``L`` per window: an int, or a ``(low, high)`` pair
-        from which ``L`` is drawn uniformly for each gradient step (paper: ``(2, 10)``)
-    :param window_time: window duration ``delta`` in seconds, or a ``(low, high)`` range of durations;
-        overrides ``window_length`` with ``L = round(delta / h)`` (drawn uniformly from
-        ``round(low / h) .. round(high / h)``, at least 1), which keeps ``L h`` fixed as ``h`` changes
-        (Theorem 4.3). Pendulum's entry in ``zoo_configs/`` uses ``(0.02, 0.1)``: the paper's ``(2, 10)``
-        steps at ``h = 0.01``, which stopped learning within the budget at ``h = 0.002`` (docs/results.md)
-    :param discount_rate: discount rate ``beta`` per second; the per-step factor is ``exp(-beta h)``. ``None``
-        (default): the env's own rate where it states one (its ``discount_rate`` attribute, the LQ envs' ``beta``),
-        else 0.8 (the paper's); a rate that differs from the env's is refused (docs/environments.md)
-    :param terminal_weight: weight ``alpha`` of the terminal value constraint ``(V(x_T) - g(x_T))^2``
-    :param advantage_gradient: which advantage rates of a window carry the gradient of the critic loss:
-        ``"window_start"`` (default, the test function ``dq(t, x_t, a_t)/dpsi`` of the paper's Section 4 update),
-        ``"window"`` (through every step of the window, Algorithm 1 read literally: biased where the diffusion
-        depends on the action, needed to reproduce the paper) or ``"first_step"`` (the window start's test
-        function against its first step's own residual, the value network against the whole window's); see
-        docs/ctddpg.md
-    :param later_step_samples: with ``"window_start"``, how many of a window's later steps (after its start)
-        have their advantage rate evaluated for the target, ``None`` (default) for every step. The steps are
-        drawn uniformly without replacement for each window and weighted ``(n - 1) / m``, so that the target
-        stays an unbiased estimate of the full window's (the gradient too: the draw is independent of the
-        data). The later steps are most of a gradient step's rows (the actor and two advantage evaluations
-        each), so a draw makes the step cheaper at the cost of some variance in the target: Pendulum's entry in
-        ``zoo_configs/`` uses 2 (it learns as with every step), the LQ entries evaluate every step (with 2 the
-        model-agnostic problem's gap to the optimum grew from 0.0002-0.003 to 0.003-0.017, docs/results.md)
-    :param centred_test_function: subtract from the advantage rate's test function ``d qbar(x, a) / d psi`` its
-        mean over the exploration noise at the same state (estimated with an antithetic pair
-        ``mu(x) +- e``, ``e`` a draw of the noise) in place of its value at ``mu(x)``. The rates' values do
-        not change, and any function of a step's state and an independent draw is a valid test function, so the
-        fixed point does not either; what changes is that a residual that depends on the state alone (the
-        value network's error, the target's lag) no longer moves ``q``'s curvature in the action, which it
-        does through ``|a - mu|^2`` (about the noise's variance at every exploratory action). Needs Gaussian
-        or Ornstein-Uhlenbeck exploration (the pair is drawn from its stationary law); see docs/ctddpg.md
-    :param critic_warmup_steps: gradient steps that train the critic alone before the actor's first
-        step. Until the advantage network's action slope is fitted it is noise, and an actor that
-        follows it can drive its tanh into saturation, where it stays (see docs/results.md)
-    :param pre_tanh_penalty: weight ``lambda`` of ``h lambda mean(u^2)`` in the actor loss, ``u`` the
-        actor's output before its tanh. Adam moves ``u`` at full speed even where ``tanh'(u)`` makes the
-        critic's gradient vanish, so an actor at the bound drifts to ``|u|`` of 50 or more and cannot come
-        back when the critic's slope turns; the penalty holds ``|u|`` where the two gradients balance
-        (about 3-4 for ``lambda = 1e-3``). 0 turns it off
+    :param replay_buffer_kwargs: keyword arguments to pass to the replay buffer on creation
+    :param train_time: seconds of experience between updates (default ``None``: ``train_freq``); overrides
+        ``train_freq`` with ``round(train_time / h)`` steps, the same updates per second at any ``h``
+    :param buffer_time: replay capacity in seconds of experience over all envs (default ``None``: ``buffer_size``);
+        overrides ``buffer_size`` with ``round(buffer_time / h)`` transitions
+    :param window_length: transitions ``L`` per window: an int, or a ``(low, high)`` pair drawn uniformly per
+        gradient step (default and paper: ``(2, 10)``)
+    :param window_time: window duration in seconds, or a ``(low, high)`` range (default ``None``); overrides
+        ``window_length`` with ``L = round(delta / h)``, which keeps ``L h`` fixed as ``h`` changes
+    :param discount_rate: discount rate ``beta`` per second, the per-step factor ``exp(-beta h)``; ``None`` (default):
+        the env's own where it states one (``env.unwrapped.discount_rate``), else 0.8; another than the env's is refused
+    :param terminal_weight: weight ``alpha`` of the terminal value constraint ``(V(x_T) - g(x_T))^2`` (0.002)
+    :param advantage_gradient: which advantage rates carry the critic's gradient: ``"window_start"`` (default, the
+        test function of the paper's Section 4), ``"window"`` (every step: Algorithm 1 read literally) or
+        ``"first_step"`` (the first step's own residual); see docs/ctddpg.md
+    :param later_step_samples: how many of a window's later steps the target evaluates, drawn and weighted so that it
+        stays unbiased (default ``None``: every step); a cheaper gradient step, a noisier target
+    :param centred_test_function: centre the advantage's test function on the exploration noise, so that a residual
+        of the state alone leaves ``q``'s curvature in the action (default ``False``)
+    :param critic_warmup_steps: gradient steps of the critic alone before the actor's first (default 500; 0: the
+        paper's schedule)
+    :param pre_tanh_penalty: weight ``lambda`` of ``h lambda mean(u^2)`` on the actor's pre-tanh output ``u``, which
+        keeps it out of the tanh's saturation (default 1e-3; 0: the paper's actor)
+    :param exploration_std: std of the ``"default"`` Gaussian, or the ``"ou"`` process's stationary std (default
+        ``None``: 0.1 and 0.39)
+    :param exploration_intensity: the ``"white"`` noise's intensity per square root of a second (default ``None``: 0.01)
+    :param residual_weighting: weight each window's squared residual by the inverse of its learned variance
+        (default ``False``; the model-aware benchmark's setting)
+    :param residual_variance_floor: floor under the learned variance in those weights, as a fraction of the batch's
+        median (default 0.1: no window weighs more than 11 median windows)
+    :param actor_average_rate: Polyak rate per gradient step of a moving average of the actor's weights that
+        deterministic predictions use (default ``None``: the live actor); spans about ``1 / rate`` steps
     :param dt: step size ``h`` in seconds; overrides the env's ``dt``
-    :param stats_window_size: Window size for the rollout logging, specifying the number of episodes
-        to average the reported returns over
+    :param stats_window_size: window size for the rollout logging (episodes)
     :param tensorboard_log: the log location for tensorboard (if None, no logging)
     :param policy_kwargs: additional arguments to be passed to the policy on creation, e.g.
         ``dict(net_arch=dict(pi=[64, 64], qf=[64, 64], vf=[64, 64]))``
-    :param verbose: Verbosity level: 0 for no output, 1 for info messages, 2 for debug messages
-    :param seed: Seed for the pseudo random generators
-    :param device: Device (cpu, cuda, ...) on which the code should be run.
-    :param _init_setup_model: Whether or not to build the network at the creation of the instance
+    :param verbose: verbosity level: 0 for no output, 1 for info messages, 2 for debug messages
+    :param seed: seed for the pseudo random generators
+    :param device: device (cpu, cuda, ...) on which the code should be run
+    :param _init_setup_model: whether or not to build the network at the creation of the instance
     """
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {
