@@ -63,7 +63,7 @@ class CTDDPG(ContinuousTimeAlgorithm):
     :param buffer_size: size of the replay buffer (transitions over all envs)
     :param learning_starts: how many steps of the model to collect transitions for before learning starts
     :param batch_size: number of windows (and of terminal states) per gradient step
-    :param tau: the soft update coefficient of the target value network (between 0 and 1)
+    :param tau: soft update coefficient of the target value network
     :param train_freq: update the model every ``train_freq`` steps (the paper's ``m``), or a tuple like ``(5, "step")``
     :param gradient_steps: gradient steps after each rollout; ``-1``: as many as env steps in the rollout
     :param action_noise: exploration added to the scaled action: ``"default"`` (Gaussian, std 0.1), ``"white"``
@@ -109,7 +109,7 @@ class CTDDPG(ContinuousTimeAlgorithm):
         ``dict(net_arch=dict(pi=[64, 64], qf=[64, 64], vf=[64, 64]))``
     :param verbose: verbosity level: 0 for no output, 1 for info messages, 2 for debug messages
     :param seed: seed for the pseudo random generators
-    :param device: device (cpu, cuda, ...) on which the code should be run
+    :param device: device (cpu, cuda, ...) to run on
     :param _init_setup_model: whether or not to build the network at the creation of the instance
     """
 
