@@ -9,7 +9,7 @@ or ``sb3_ct/LQ-v0``: 8 envs, its ``n_timesteps``), then scores the deterministic
 against the optimal feedback ``a*(t, x)`` run on the same paths (common random numbers: the difference
 has a small standard error). ``gap`` is the learned policy's integral return minus the optimal one's on
 the Euler grid of ``h`` (0 is optimal). It also prints the policy's error on a grid of ``(t, x)``;
-``--save-dir`` keeps the models for ``benchmarks/lq_diagnostics.py`` (where, in time, the gap is lost).
+``--save-dir`` keeps the models for ``benchmarks/probes/lq_diagnostics.py`` (where, in time, the gap is lost).
 
 ``--eval-every N`` also scores the policy every ``N`` env steps during training (on ``--eval-paths`` paths, the
 same paths each time) and writes the gap along training to ``--trajectory-output``: whether a run is still
@@ -296,7 +296,7 @@ def run(
     start = time.time()
     model.learn(total, callback=trajectory)
     seconds = time.time() - start
-    if save_dir is not None:  # for benchmarks/lq_diagnostics.py
+    if save_dir is not None:  # for benchmarks/probes/lq_diagnostics.py
         model.save(save_dir / f"{problem_name}_h{h:g}_{variant}_s{seed}.zip")
     gap, learned, optimal = optimality_gap(model, problem, h, time_features, n_eval_paths)
     averaged_gaps = {} if trajectory is None else trajectory.average_gaps(n_eval_paths)

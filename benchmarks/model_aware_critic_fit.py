@@ -16,7 +16,7 @@ the ``gain_trace`` column (the critic's gain every 500 steps) shows it settle at
 the data's fixed point?), ``--optimizer natural_adam`` fits the critic with ``NaturalAdam`` in place of Adam,
 ``--paths`` and ``--env-seed`` choose the data (the same as ``model_aware_gain.py``'s ``--n-paths`` and
 ``--env-seed`` give that run's Brownian draws), ``--fits`` which fits to run. Compare
-the sd over replicates with ``benchmarks/model_aware_gain_floor.py``'s one-step fixed point (the same estimator
+the sd over replicates with ``benchmarks/probes/model_aware_gain_floor.py``'s one-step fixed point (the same estimator
 solved exactly in a linear family) and with the learning runs of ``benchmarks/model_aware_gain.py``.
 """
 

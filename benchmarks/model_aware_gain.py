@@ -95,7 +95,7 @@ class GainLog(BaseCallback):
         at small ``h`` the paths' quadratic variation gives it almost exactly): on this problem ``dx / a = B h + D
         sqrt(h) xi``, so the estimate is the mean of ``dx / (a h)`` and its error is ``D`` times the mean of the
         paths' Brownian draws over ``sqrt(h)``. What an efficient estimator learns from the same data (sd ``1 / (D
-        sqrt(seconds))``, the Cramér-Rao floor of ``benchmarks/model_aware_gain_floor.py``): the run's gain minus
+        sqrt(seconds))``, the Cramér-Rao floor of ``benchmarks/probes/model_aware_gain_floor.py``): the run's gain minus
         it is the fit's own error.
         """
         if self._transitions == 0:

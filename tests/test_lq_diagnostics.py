@@ -1,4 +1,4 @@
-"""benchmarks/lq_diagnostics.py: the greedy action implied by a value network, checked against the exact solution."""
+"""benchmarks/probes/lq_diagnostics.py: the greedy action implied by a value network, checked against the exact solution."""
 
 import sys
 from pathlib import Path
@@ -9,6 +9,7 @@ import pytest
 import torch as th
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks" / "probes"))
 from lq_diagnostics import value_greedy_action
 from lq_robustness import PROBLEMS
 

@@ -1,4 +1,4 @@
-"""benchmarks/model_aware_gain_floor.py: the Cramér-Rao floor of the model-aware gain and the one-step fit's fixed point."""
+"""benchmarks/probes/model_aware_gain_floor.py: the Cramér-Rao floor of the model-aware gain, the one-step fixed point."""
 
 import sys
 from pathlib import Path
@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks" / "probes"))
 from model_aware_gain_floor import PATHS, TRUE_GAIN, cramer_rao_sd, simulated_gains
 
 

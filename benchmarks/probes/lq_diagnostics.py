@@ -2,7 +2,7 @@
 Where a trained CT-DDPG (or DAU) policy loses to the optimum on an LQ problem, by time.
 
     python benchmarks/lq_robustness.py --problems general_2 --h 1e-2 --seeds 0 --save-dir results/lq_models
-    python benchmarks/lq_diagnostics.py results/lq_models/general_2_h0.01_ctddpg_s0.zip --problem general_2 --h 1e-2
+    python benchmarks/probes/lq_diagnostics.py results/lq_models/general_2_h0.01_ctddpg_s0.zip --problem general_2 --h 1e-2
 
 Runs the deterministic policy on 4,096 paths and prints, per tenth of ``[0, T]``:
 
@@ -26,8 +26,12 @@ Runs the deterministic policy on 4,096 paths and prints, per tenth of ``[0, T]``
 
 from __future__ import annotations
 
-import argparse
+import sys
 from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # benchmarks/: lq_robustness
+
+import argparse
 from typing import cast
 
 import numpy as np

@@ -1,7 +1,7 @@
 """
 Where the one-step advantage fit puts the gain on the model-aware LQ problem when the value's time slope is off.
 
-    python benchmarks/model_aware_fixed_point.py --exploration-std 2.0 --action-bound 5.0
+    python benchmarks/probes/model_aware_fixed_point.py --exploration-std 2.0 --action-bound 5.0
 
 The population version (``h -> 0``, no optimizer) of what ``benchmarks/model_aware_gain.py`` trains with one-step
 windows: for a value ``V(t, x) = -exp(theta_2 (T - t)) (x - w)^2`` held fixed, the residual's mean given the window

@@ -2,7 +2,7 @@
 Train CT-DDPG on Pendulum and show whether its actor saturates: the logged diagnostics over training,
 then the final policy's return from fixed starting angles.
 
-    python benchmarks/saturation_diagnostics.py --seed 4 --sigma 1.0 --kwargs pre_tanh_penalty:0.0
+    python benchmarks/probes/saturation_diagnostics.py --seed 4 --sigma 1.0 --kwargs pre_tanh_penalty:0.0
 
 Diagnostics (``train/...``): ``actions_at_bound`` (share of ``|mu(x)| > 0.99`` in the scaled action
 space), ``pre_tanh_abs_mean`` (mean ``|u|`` before the tanh) and ``inward_slope_at_bound`` (among

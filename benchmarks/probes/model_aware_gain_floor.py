@@ -1,7 +1,7 @@
 """
 How closely any estimator can recover the model-aware LQ problem's gain from a given amount of data.
 
-    python benchmarks/model_aware_gain_floor.py --replicates 200 --output docs/figures/model_aware_gain_floor.csv
+    python benchmarks/probes/model_aware_gain_floor.py --replicates 200 --output docs/figures/model_aware_gain_floor.csv
 
 On the model-aware problem (``dX = B a dt + D a dW``, true gain ``B / D^2 = 2.5``) every step of ``h`` carries the same
 information about ``B`` whatever the action: ``dX / a = B dt + D dW``. With the diffusion known (its quadratic
