@@ -28,19 +28,23 @@ from sb3_ct import CTDDPG, CTSPG, DAU
 
 def models(env_id: str, hidden: int) -> dict[str, Callable[[], Any]]:
     """The algorithms at width ``hidden``, built on demand (the package's without a critic warm-up: whole steps timed)."""
-    arch = dict(net_arch=[hidden, hidden])
-    common: dict[str, Any] = dict(batch_size=256, learning_starts=0, policy_kwargs=arch, verbose=0, seed=0)
-    own: dict[str, Any] = dict(critic_warmup_steps=0, **common)
+
+    def common() -> dict[str, Any]:  # a fresh policy_kwargs each time: SB3's algorithms add their own keys to it
+        return dict(batch_size=256, learning_starts=0, policy_kwargs=dict(net_arch=[hidden, hidden]), verbose=0, seed=0)
+
+    def own() -> dict[str, Any]:
+        return dict(critic_warmup_steps=0, **common())
+
     return {
-        "DDPG": lambda: DDPG("MlpPolicy", env_id, **common),
-        "TD3": lambda: TD3("MlpPolicy", env_id, **common),
-        "SAC": lambda: SAC("MlpPolicy", env_id, **common),
-        "CT-DDPG (L 2-10)": lambda: CTDDPG("MlpPolicy", env_id, window_length=(2, 10), **own),
+        "DDPG": lambda: DDPG("MlpPolicy", env_id, **common()),
+        "TD3": lambda: TD3("MlpPolicy", env_id, **common()),
+        "SAC": lambda: SAC("MlpPolicy", env_id, **common()),
+        "CT-DDPG (L 2-10)": lambda: CTDDPG("MlpPolicy", env_id, window_length=(2, 10), **own()),
         "CT-DDPG (L 2-10, 2 later steps)": lambda: CTDDPG(
-            "MlpPolicy", env_id, window_length=(2, 10), later_step_samples=2, **own
+            "MlpPolicy", env_id, window_length=(2, 10), later_step_samples=2, **own()
         ),
-        "DAU": lambda: DAU("MlpPolicy", env_id, **own),
-        "CT-SPG (L = 1)": lambda: CTSPG("MlpPolicy", env_id, **own),
+        "DAU": lambda: DAU("MlpPolicy", env_id, **own()),
+        "CT-SPG (L = 1)": lambda: CTSPG("MlpPolicy", env_id, **own()),
     }
 
 
