@@ -26,11 +26,12 @@ import sb3_ct  # noqa: F401  (registers the sb3_ct/... envs)
 from sb3_ct import CTDDPG, CTSPG, DAU
 
 
-def models(env_id: str, hidden: int) -> dict[str, Callable[[], Any]]:
+def models(env_id: str, hidden: int, fill_steps: int) -> dict[str, Callable[[], Any]]:
     """The algorithms at width ``hidden``, built on demand (the package's without a critic warm-up: whole steps timed)."""
 
     def common() -> dict[str, Any]:  # a fresh policy_kwargs each time: SB3's algorithms add their own keys to it
-        return dict(batch_size=256, learning_starts=0, policy_kwargs=dict(net_arch=[hidden, hidden]), verbose=0, seed=0)
+        arch = dict(net_arch=[hidden, hidden])
+        return dict(batch_size=256, learning_starts=fill_steps, policy_kwargs=arch, verbose=0, seed=0)
 
     def own() -> dict[str, Any]:
         return dict(critic_warmup_steps=0, **common())
@@ -50,7 +51,7 @@ def models(env_id: str, hidden: int) -> dict[str, Callable[[], Any]]:
 
 def ms_per_step(model: Any, fill_steps: int, gradient_steps: int, repeats: int) -> float:
     """Median milliseconds per gradient step after ``fill_steps`` env steps of random actions."""
-    model.learn(fill_steps)  # fills the buffer (and trains a little: the models are warm)
+    model.learn(fill_steps)  # fills the buffer with random actions (learning starts after them)
     times = []
     for _ in range(repeats):
         start = time.perf_counter()
@@ -87,7 +88,7 @@ def main() -> None:
     for hidden in args.hidden:
         costs = {
             name: ms_per_step(build(), args.fill_steps, args.gradient_steps, args.repeats)
-            for name, build in models(args.env, hidden).items()
+            for name, build in models(args.env, hidden, args.fill_steps).items()
         }
         print(f"\n[{hidden}, {hidden}] networks")
         print("| algorithm | ms / step | x DDPG |\n|---|---|---|")
