@@ -6,6 +6,7 @@ chosen ``h``). :func:`sb3_ct.zoo.experiment_manager.register` plugs them into rl
 
 from __future__ import annotations
 
+import functools
 import inspect
 import math
 from pathlib import Path
@@ -62,12 +63,22 @@ def per_step_gamma(env_id: str, gamma: float, h: float) -> float:
 def stated_discount_rate(env_id: str, env_kwargs: dict[str, Any] | None = None) -> float | None:
     """
     The discount rate per second that ``env_id`` made with ``env_kwargs`` states (``unwrapped.discount_rate``), or
-    ``None``. The env is made at its own step (a rate does not depend on ``h``, and a coarser ``h`` may need a flag).
+    ``None``. The env is made at its own step (a rate does not depend on ``h``, and a coarser ``h`` may need a flag),
+    once per ID and kwargs (a sweep asks for every cell).
     """
+    kwargs = tuple(sorted((key, value) for key, value in (env_kwargs or {}).items() if key != "h"))
+    try:
+        return _stated_discount_rate(env_id, kwargs)
+    except TypeError:  # an unhashable kwarg: make the env anyway
+        return _stated_discount_rate.__wrapped__(env_id, kwargs)
+
+
+@functools.lru_cache(maxsize=256)
+def _stated_discount_rate(env_id: str, kwargs: tuple[tuple[str, Any], ...]) -> float | None:
     import gymnasium as gym
 
     with quiet_gymnasium_asset_warnings():
-        env = gym.make(env_id, **{key: value for key, value in (env_kwargs or {}).items() if key != "h"})
+        env = gym.make(env_id, **dict(kwargs))
     try:
         rate = getattr(env.unwrapped, DISCOUNT_RATE_ATTRIBUTE, None)
     finally:
