@@ -73,19 +73,14 @@ PACKAGE_ALGORITHMS = (
     "ctddpg_paper",
     "ctddpg_no_penalty",
     "ctddpg_no_warmup",
-    "ctddpg_tail",
-    "ctddpg_tail_centred",
     "ctddpg_step_window",
     "ctddpg_later_1",
     "ctddpg_later_2",
     "ctddpg_all_later_steps",
-    "ctddpg_first_step",
     "dau",
     "ctspg",
     "ctspg_window",
-    "ctspg_split",
     "ctspg_window_full",
-    "ctspg_window_tail",
 )
 # Sweep names of an algorithm with settings changed: (the zoo_configs file they read, the settings)
 VARIANTS: dict[str, tuple[str, Callable[[SweepSpec], dict[str, Any]]]] = {
