@@ -7,7 +7,7 @@ tasks: [sb3_ct/HalfCheetah-v5]
 step_sizes: [native]
 noise_levels: [0.0]
 noise_scaling: brownian
-algorithms: [td3, ddpg, ctddpg, dau, ctddpg_paper]
+algorithms: [td3, ddpg, ctddpg, dau, ctddpg_paper, ctddpg_all_later_steps, ctddpg_window_gradient]
 seeds: [0]
 budget: {seconds: 3000}            # 60k env steps (and updates) at h = 0.05
 hyperparams:
@@ -17,3 +17,6 @@ hyperparams:
   # screening the cause of CT-DDPG's miss: one-step windows (DAU), and the paper's actor (no warm-up, no penalty)
   dau: {n_envs: 1, learning_starts: 10000, policy_kwargs: "dict(net_arch=[256, 256])"}
   ctddpg_paper: {n_envs: 1, learning_starts: 10000, policy_kwargs: "dict(net_arch=[256, 256])", later_step_samples: 2}
+  # every later step of the window evaluated, and the paper's literal gradient through all of them
+  ctddpg_all_later_steps: {n_envs: 1, learning_starts: 10000, policy_kwargs: "dict(net_arch=[256, 256])"}
+  ctddpg_window_gradient: {n_envs: 1, learning_starts: 10000, policy_kwargs: "dict(net_arch=[256, 256])"}

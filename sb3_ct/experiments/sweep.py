@@ -24,7 +24,7 @@ pre_tanh_penalty=0``), ``ctddpg_no_penalty`` with the critic warm-up alone, ``ct
 penalty alone, ``ctddpg_step_window`` with the paper's windows of 2-10 steps at every ``h`` (where the entry has a
 window in seconds, as Pendulum's ``window_time=(0.02, 0.1)``), ``ctddpg_later_1`` and ``ctddpg_later_2`` with
 ``later_step_samples`` of 1 and 2 (2 is Pendulum's entry), ``ctddpg_all_later_steps`` with every later step of the
-window evaluated (``None``, CT-DDPG's default).
+window evaluated (``None``, CT-DDPG's default), ``ctddpg_window_gradient`` with ``advantage_gradient="window"``.
 ``--only FIELD=VALUES`` runs a part of a sweep (a later run of the whole sweep skips what that part
 wrote), and ``--resume-from TABLE`` counts the cells of a saved ``results.csv`` as done. Each cell
 (task, h, sigma, algorithm, seed) trains with the hyperparameters of ``zoo_configs/<algo>.yml`` for its
@@ -77,6 +77,7 @@ PACKAGE_ALGORITHMS = (
     "ctddpg_later_1",
     "ctddpg_later_2",
     "ctddpg_all_later_steps",
+    "ctddpg_window_gradient",
     "dau",
     "ctspg",
     "ctspg_window",
@@ -98,6 +99,8 @@ VARIANTS: dict[str, tuple[str, Callable[[SweepSpec], dict[str, Any]]]] = {
     "ctddpg_later_1": ("ctddpg", lambda spec: {"later_step_samples": 1}),
     "ctddpg_later_2": ("ctddpg", lambda spec: {"later_step_samples": 2}),
     "ctddpg_all_later_steps": ("ctddpg", lambda spec: {"later_step_samples": None}),
+    # the gradient of L_M through every advantage rate of the window: Algorithm 1 read literally
+    "ctddpg_window_gradient": ("ctddpg", lambda spec: {"advantage_gradient": "window", "later_step_samples": None}),
 }
 SWEEP_KEYS = {
     "tasks",
