@@ -71,8 +71,7 @@ def main(argv: list[str] | None = None) -> None:
         gradient_steps=4,
         learning_starts=1000,
         seed=args.seed,
-        # smooth networks, as the LQ entries of zoo_configs/: a ReLU advantage network is piecewise linear in the
-        # action and the actor does not settle on its argmax (docs/results.md)
+        # smooth networks, as the LQ entries of zoo_configs/ (a ReLU advantage is piecewise linear in the action)
         policy_kwargs=dict(net_arch=[32, 32], activation_fn=th.nn.SiLU),
     )
     recorder = IntegralReturnCallback()

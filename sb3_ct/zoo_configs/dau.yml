@@ -98,9 +98,7 @@ sb3_ct/LQ-v0:
   tau: 0.005
   train_freq: 1
   gradient_steps: 4
-  # smooth networks: with ReLU the advantage rate is piecewise linear in the action and the actor cannot
-  # settle on its argmax (a kink); SiLU cut the model-agnostic gap to J* from ~0.02 to ~0.001 (docs/results.md)
-  policy_kwargs: "dict(net_arch=[32, 32], activation_fn=nn.SiLU)"
+  policy_kwargs: "dict(net_arch=[32, 32], activation_fn=nn.SiLU)"  # smooth: ReLU's kinks kept the actor off the argmax
   terminal_weight: 1.0
   noise_type: 'normal'
   noise_std: 0.1
@@ -115,9 +113,7 @@ sb3_ct/ModelAgnosticLQ-v0:
   tau: 0.005
   train_freq: 1
   gradient_steps: 4
-  # smooth networks: with ReLU the advantage rate is piecewise linear in the action and the actor cannot
-  # settle on its argmax (a kink); SiLU cut the model-agnostic gap to J* from ~0.02 to ~0.001 (docs/results.md)
-  policy_kwargs: "dict(net_arch=[32, 32], activation_fn=nn.SiLU)"
+  policy_kwargs: "dict(net_arch=[32, 32], activation_fn=nn.SiLU)"  # smooth: ReLU's kinks kept the actor off the argmax
   terminal_weight: 1.0
   noise_type: 'normal'
   noise_std: 0.1
