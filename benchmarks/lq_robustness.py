@@ -38,6 +38,7 @@ from stable_baselines3.common.env_util import make_vec_env
 
 from sb3_ct import CTDDPG, CTSPG, DAU
 from sb3_ct.common.evaluation import evaluate_integral_return
+from sb3_ct.common.noise import make_action_noise
 from sb3_ct.envs import LQVecEnv
 from sb3_ct.envs.lq import MODEL_AGNOSTIC, LQProblem
 from sb3_ct.envs.wrappers import TimeFeatureKind
@@ -192,14 +193,12 @@ class GapAlongTraining(BaseCallback):
 
 def variant_hyperparams(config: str, env_id: str, h: float, settings: dict[str, Any]) -> dict[str, Any]:
     """
-    The entry with a variant's settings over it. A variant that sets its own exploration (``action_noise``, or
-    ``exploration_std`` for the package's default Gaussian) replaces the entry's noise as the train command does
-    (:func:`~sb3_ct.zoo.experiment_manager.replace_entry_noise`): with the ``sb3_ct/LQ-v0`` entry's white noise,
-    ``exploration_std=0.2`` is i.i.d. Gaussian noise of 0.2 (the entry's ``exploration_intensity`` goes).
+    The entry with a variant's settings over it. A variant that sets its own ``action_noise`` replaces the entry's
+    noise as the train command does (:func:`~sb3_ct.zoo.experiment_manager.replace_entry_noise`).
     """
     entry = zoo_entry(config, env_id, h)
-    if "action_noise" in settings or "exploration_std" in settings:
-        replace_entry_noise(entry, settings.get("action_noise", "default"))
+    if "action_noise" in settings:
+        replace_entry_noise(entry, settings["action_noise"])
     return {**entry, **settings}
 
 
@@ -210,8 +209,8 @@ def zoo_entry(config: str, env_id: str, h: float) -> dict[str, Any]:
     hyperparams["policy_kwargs"] = parse_policy_kwargs(hyperparams["policy_kwargs"])
     if isinstance(hyperparams.get("window_length"), list):
         hyperparams["window_length"] = tuple(hyperparams["window_length"])
-    for key in ("noise_type", "noise_std"):  # the package's default noise is the entry's (normal, 0.1)
-        hyperparams.pop(key, None)
+    if hyperparams.get("noise_type") is not None:  # the entry's noise, sized by the algorithm
+        hyperparams["action_noise"] = make_action_noise(hyperparams.pop("noise_type"), hyperparams.pop("noise_std"))
     return hyperparams
 
 

@@ -8,15 +8,15 @@ the true gain when no learning loop is involved.
 Each replicate collects a data set with the policy held at the true gain 2.5 (``LinearQuadraticPolicy`` with
 ``gain_init=2.5``, no gradient step; 16 paths, Gaussian exploration of ``--exploration-std`` in the scaled box, as
 ``benchmarks/model_aware_gain.py``'s one-step command), then fits CT-DDPG's critic on it twice, unweighted and with
-``residual_weighting=True``: one-step windows, ``"window_start"``, no target network (``tau = 1``), the actor frozen
-at 2.5, batches of ``--batch-size`` windows for ``--fit-steps`` gradient steps with the learning rate decayed
-linearly from 3e-3 to 1e-5. The critic starts at the true parameters, and the fit is run long enough to leave them:
-the ``gain_trace`` column (the critic's gain every 500 steps) shows it settle at the data's own fixed point.
-``--start-gain`` and ``--start-value-time-slope`` start it elsewhere in the family (does the fit come back to
-the data's fixed point?), ``--optimizer natural_adam`` fits the critic with ``NaturalAdam`` in place of Adam,
-``--paths`` and ``--env-seed`` choose the data (the same as ``model_aware_gain.py``'s ``--n-paths`` and
-``--env-seed`` give that run's Brownian draws), ``--fits`` which fits to run. Compare
-the sd over replicates with ``benchmarks/probes/model_aware_gain_floor.py``'s one-step fixed point (the same estimator
+``sb3_ct.experimental.ResidualWeightedCTDDPG``: one-step windows, ``"window_start"``, no target network (``tau = 1``),
+the actor frozen at 2.5, batches of ``--batch-size`` windows for ``--fit-steps`` gradient steps with the learning rate
+decayed linearly from 3e-3 to 1e-5. The critic starts at the true parameters, and the fit is run long enough to leave
+them: the ``gain_trace`` column (the critic's gain every 500 steps) shows it settle at the data's own fixed point.
+``--start-gain`` and ``--start-value-time-slope`` start it elsewhere in the family (does the fit come back to the
+data's fixed point?), ``--optimizer natural_adam`` fits the critic with ``NaturalAdam`` in place of Adam, ``--paths``
+and ``--env-seed`` choose the data (the same as ``model_aware_gain.py``'s ``--n-paths`` and ``--env-seed`` give that
+run's Brownian draws), ``--fits`` which fits to run.
+Compare the sd over replicates with ``benchmarks/probes/model_aware_gain_floor.py``'s one-step fixed point (the same estimator
 solved exactly in a linear family) and with the learning runs of ``benchmarks/model_aware_gain.py``.
 """
 
@@ -32,10 +32,11 @@ import torch as th
 from stable_baselines3.common.utils import LinearSchedule
 
 from sb3_ct import CTDDPG
-from sb3_ct.common.optimizers import NaturalAdam
+from sb3_ct.common.noise import GaussianActionNoise
 from sb3_ct.ctddpg.lq_policies import LinearQuadraticPolicy
 from sb3_ct.envs import LQVecEnv
 from sb3_ct.envs.lq import MODEL_AWARE
+from sb3_ct.experimental import NaturalAdam, ResidualWeightedCTDDPG
 
 TRUE_GAIN = MODEL_AWARE["B"] / MODEL_AWARE["D"] ** 2
 TRUE_VALUE_TIME_SLOPE = -(MODEL_AWARE["B"] ** 2) / MODEL_AWARE["D"] ** 2
@@ -55,7 +56,7 @@ def natural_adam_for_the_critic(model: CTDDPG, damping: float | None = None) -> 
 
 def make_model(env: LQVecEnv, transitions: int, weighted: bool, exploration_std: float, seed: int) -> CTDDPG:
     """CT-DDPG with the model-aware policy held at the true gain: it collects data without a gradient step."""
-    return CTDDPG(
+    return (ResidualWeightedCTDDPG if weighted else CTDDPG)(
         LinearQuadraticPolicy,
         env,
         learning_rate=LinearSchedule(*FIT_LEARNING_RATES, 1.0),
@@ -64,12 +65,11 @@ def make_model(env: LQVecEnv, transitions: int, weighted: bool, exploration_std:
         discount_rate=0.0,
         terminal_weight=1.0,
         learning_starts=0,  # SB3 acts uniformly at random before learning_starts
-        exploration_std=exploration_std,
+        action_noise=GaussianActionNoise(exploration_std),
         policy_kwargs=dict(target=MODEL_AWARE["w"], gain_init=TRUE_GAIN),
         buffer_size=transitions + 1,
         gradient_steps=0,
         tau=1.0,
-        residual_weighting=weighted,
         critic_warmup_steps=2**62,  # the actor never steps
         seed=seed,
     )
@@ -188,7 +188,7 @@ def make_parser() -> argparse.ArgumentParser:
         "--optimizer",
         choices=["adam", "natural_adam"],
         default="adam",
-        help="the critic's optimizer during the fit (NaturalAdam: sb3_ct.common.optimizers)",
+        help="the critic's optimizer during the fit (NaturalAdam: sb3_ct.experimental)",
     )
     parser.add_argument("--damping", type=float, default=1e-4, help="NaturalAdam's damping")
     parser.add_argument("--output", type=Path, default=None)

@@ -43,13 +43,15 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.utils import LinearSchedule
 
 from sb3_ct import CTDDPG
-from sb3_ct.common.optimizers import NaturalAdam
+from sb3_ct.common.noise import GaussianActionNoise, OrnsteinUhlenbeckTimeNoise
 from sb3_ct.common.policies import make_optimizer
-from sb3_ct.ctddpg.ctddpg import DEFAULT_EXPLORATION_STD, DEFAULT_RESIDUAL_VARIANCE_FLOOR, OU_SIGMA, OU_THETA
 from sb3_ct.ctddpg.lq_policies import LinearQuadraticPolicy
 from sb3_ct.envs import LQVecEnv
 from sb3_ct.envs.lq import MODEL_AWARE, LQProblem
+from sb3_ct.experimental import NaturalAdam, ResidualWeightedCTDDPG
+from sb3_ct.experimental.residual_weighting import DEFAULT_RESIDUAL_VARIANCE_FLOOR
 
+OU_THETA = 7.5  # OrnsteinUhlenbeckTimeNoise's default rate per second
 N_PATHS = 16  # lq_section51.py's paths; --n-paths changes it
 LEARNING_STARTS_VECTOR_STEPS = 100
 OPTIMIZERS: dict[str, type[th.optim.Optimizer]] = dict(adam=th.optim.Adam, natural_adam=NaturalAdam)
@@ -153,7 +155,15 @@ def effective_exploration_std(args: argparse.Namespace) -> float:
     """The exploration noise's (stationary) std in the scaled action space."""
     if args.exploration_std is not None:
         return args.exploration_std
-    return DEFAULT_EXPLORATION_STD if args.action_noise == "default" else OU_SIGMA / math.sqrt(2 * OU_THETA)
+    return 0.1 if args.action_noise == "default" else OrnsteinUhlenbeckTimeNoise().sigma / math.sqrt(2 * OU_THETA)
+
+
+def make_action_noise(args: argparse.Namespace) -> GaussianActionNoise | OrnsteinUhlenbeckTimeNoise:
+    """``--action-noise``: Gaussian of ``--exploration-std`` (default 0.1), or the physical-time OU of that std."""
+    std = effective_exploration_std(args)
+    if args.action_noise == "default":
+        return GaussianActionNoise(std)
+    return OrnsteinUhlenbeckTimeNoise(sigma=std * math.sqrt(2 * OU_THETA), theta=OU_THETA)
 
 
 def run(seed: int, args: argparse.Namespace) -> list[dict]:
@@ -168,7 +178,8 @@ def run(seed: int, args: argparse.Namespace) -> list[dict]:
         optimizer_kwargs["adam_steps"] = critic_updates_before(args.natural_adam_from, args.gradient_steps)
     policy_optimizer = OPTIMIZERS[args.optimizer]
     env = LQVecEnv(num_envs=args.n_paths, h=args.h, seed=seed, action_bound=args.action_bound, **MODEL_AWARE)
-    model = CTDDPG(
+    weighting = dict(residual_variance_floor=args.residual_variance_floor) if args.residual_weighting else {}
+    model = (ResidualWeightedCTDDPG if args.residual_weighting else CTDDPG)(
         LinearQuadraticPolicy,
         env,
         learning_rate=LinearSchedule(args.learning_rate, args.final_learning_rate, 1.0),
@@ -178,8 +189,7 @@ def run(seed: int, args: argparse.Namespace) -> list[dict]:
         discount_rate=problem.beta,
         terminal_weight=1.0,
         learning_starts=LEARNING_STARTS_VECTOR_STEPS * args.n_paths,
-        action_noise=args.action_noise,
-        exploration_std=args.exploration_std,
+        action_noise=make_action_noise(args),
         policy_kwargs=dict(
             target=MODEL_AWARE["w"],
             optimizer_class=policy_optimizer,
@@ -189,10 +199,9 @@ def run(seed: int, args: argparse.Namespace) -> list[dict]:
         batch_size=args.batch_size,
         gradient_steps=args.gradient_steps,
         tau=args.tau,
-        residual_weighting=args.residual_weighting,
-        residual_variance_floor=args.residual_variance_floor,
         centred_test_function=args.centred_test_function,
         seed=seed,
+        **weighting,
     )
     # SB3 seeds the env with the model's seed on construction: the paths' own seed goes in after it
     env.seed(env_seed)
@@ -298,7 +307,7 @@ def make_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--residual-weighting",
         action="store_true",
-        help="weight the residuals by their inverse variance, learned (CT-DDPG's residual_weighting)",
+        help="weight the residuals by their inverse variance, learned (sb3_ct.experimental.ResidualWeightedCTDDPG)",
     )
     parser.add_argument("--residual-variance-floor", type=float, default=DEFAULT_RESIDUAL_VARIANCE_FLOOR)
     parser.add_argument(

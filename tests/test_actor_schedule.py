@@ -7,6 +7,7 @@ from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.logger import configure
 
 from sb3_ct import CTDDPG, CTSPG, DAU
+from sb3_ct.common.noise import GaussianActionNoise
 
 
 def actor_vector(model) -> th.Tensor:
@@ -103,7 +104,12 @@ def centred_model_and_batch(tiny_kwargs, n_rows: int, seed: int):
     """A briefly trained CT-DDPG with the centred test function (noise std 0.5), and ``n_rows`` of its buffer's
     states with the policy's actions ``mu`` and actions drawn from the current policy's behaviour law."""
     model = CTDDPG(
-        "MlpPolicy", lq_env(), centred_test_function=True, exploration_std=0.5, critic_warmup_steps=0, **tiny_kwargs
+        "MlpPolicy",
+        lq_env(),
+        centred_test_function=True,
+        action_noise=GaussianActionNoise(0.5),
+        critic_warmup_steps=0,
+        **tiny_kwargs,
     )
     model.learn(200)
     th.manual_seed(seed)

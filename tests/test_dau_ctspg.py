@@ -9,6 +9,7 @@ from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckActionNoise
 
 from sb3_ct import CTSPG, DAU
+from sb3_ct.common.noise import GaussianActionNoise, OrnsteinUhlenbeckTimeNoise, WhiteActionNoise
 
 
 def filled(model, steps=300):
@@ -36,10 +37,11 @@ def test_dau_target_is_the_one_step_formula(tiny_kwargs):
 
 def test_dau_exploration_options(tiny_kwargs):
     env = make_vec_env("sb3_ct/ModelAgnosticLQ-v0", n_envs=1, env_kwargs=dict(h=0.01))
-    assert isinstance(DAU("MlpPolicy", env, **tiny_kwargs).action_noise, NormalActionNoise)
-    noise = DAU("MlpPolicy", env, action_noise="ou", **tiny_kwargs).action_noise
+    default = DAU("MlpPolicy", env, **tiny_kwargs).action_noise
+    assert isinstance(default, NormalActionNoise) and np.allclose(default._sigma, 0.1) and default._sigma.shape == (1,)
+    noise = DAU("MlpPolicy", env, action_noise=OrnsteinUhlenbeckTimeNoise(), **tiny_kwargs).action_noise
     assert isinstance(noise, OrnsteinUhlenbeckActionNoise)
-    assert noise._dt == 0.01 and noise._theta == 7.5
+    assert noise._dt == 0.01 and noise._theta == 7.5 and noise._sigma.shape == (1,)
     with pytest.raises(ValueError, match="lr_scaling"):
         DAU("MlpPolicy", env, lr_scaling="sqrt", **tiny_kwargs)
 
@@ -99,8 +101,10 @@ def test_ctddpg_ou_exploration_is_in_physical_time(tiny_kwargs):
     from sb3_ct import CTDDPG
 
     env = make_vec_env("sb3_ct/Pendulum-v1", n_envs=2, env_kwargs=dict(h=0.002))
-    model = CTDDPG("MlpPolicy", env, action_noise="ou", exploration_std=0.1, **tiny_kwargs)
+    spec = OrnsteinUhlenbeckTimeNoise(sigma=0.1 * math.sqrt(2 * 7.5))
+    model = CTDDPG("MlpPolicy", env, action_noise=spec, **tiny_kwargs)
     assert isinstance(model.action_noise, OrnsteinUhlenbeckActionNoise) and model.action_noise._dt == 0.002
+    assert spec.dt is None and spec.action_dim is None  # the algorithm uses a bound copy
     # the stationary std of the Euler-stepped process is sigma / sqrt(2 theta - theta^2 h), here 0.1 within 1%
     draws = np.array([model.action_noise() for _ in range(200_000)])[20_000:]
     assert draws.std() == pytest.approx(0.1, rel=0.05)
@@ -111,19 +115,21 @@ def test_ctddpg_ou_exploration_is_in_physical_time(tiny_kwargs):
     model.replay_buffer.reset()
     model.set_env(make_vec_env("sb3_ct/Pendulum-v1", n_envs=2, env_kwargs=dict(h=0.01)))
     assert model.dt == 0.01 and all(noise._dt == 0.01 for noise in model.action_noise.noises)
-    gaussian = CTDDPG("MlpPolicy", env, exploration_std=0.3, **tiny_kwargs).action_noise
+    gaussian = CTDDPG("MlpPolicy", env, action_noise=GaussianActionNoise(0.3), **tiny_kwargs).action_noise
     assert isinstance(gaussian, NormalActionNoise) and np.allclose(gaussian._sigma, 0.3)
-    with pytest.raises(ValueError, match="Ornstein-Uhlenbeck"):
-        CTDDPG("MlpPolicy", env, action_noise="gaussian", **tiny_kwargs)
-    with pytest.raises(ValueError, match="exploration_std"):
-        CTDDPG("MlpPolicy", env, exploration_std=-1.0, **tiny_kwargs)
+    with pytest.raises(ValueError, match="an SB3 ActionNoise or None"):
+        CTDDPG("MlpPolicy", env, action_noise="ou", **tiny_kwargs)
+    with pytest.raises(ValueError, match="sigma and theta must be > 0"):
+        OrnsteinUhlenbeckTimeNoise(sigma=-1.0)
+    with pytest.raises(RuntimeError, match="no action dimension"):
+        OrnsteinUhlenbeckTimeNoise()()
 
 
 def test_white_noise_exploration_follows_the_step_size(tiny_kwargs, tmp_path):
     from sb3_ct import CTDDPG, DAU
 
     env = make_vec_env("sb3_ct/Pendulum-v1", n_envs=2, env_kwargs=dict(h=0.01))
-    model = CTDDPG("MlpPolicy", env, action_noise="white", exploration_intensity=0.02, **tiny_kwargs)
+    model = CTDDPG("MlpPolicy", env, action_noise=WhiteActionNoise(intensity=0.02), **tiny_kwargs)
     # std intensity / sqrt(h): the integral of the perturbation over a second has std 0.02 at any h
     assert isinstance(model.action_noise, NormalActionNoise) and np.allclose(model.action_noise._sigma, 0.2)
     model.learn(100)  # the noise is vectorized over the 2 envs
@@ -136,15 +142,15 @@ def test_white_noise_exploration_follows_the_step_size(tiny_kwargs, tmp_path):
     # a saved model keeps its intensity, and the std follows the env it is loaded with
     model.save(tmp_path / "white")
     loaded = CTDDPG.load(tmp_path / "white", env=make_vec_env("sb3_ct/Pendulum-v1", n_envs=2, env_kwargs=dict(h=0.04)))
-    assert loaded.exploration_intensity == 0.02
     assert np.array([loaded.action_noise() for _ in range(20_000)]).std() == pytest.approx(0.1, rel=0.03)
-    default = DAU("MlpPolicy", env, action_noise="white", **tiny_kwargs).action_noise
-    assert np.allclose(default._sigma, 0.1)  # 0.01 per square root of a second at h = 0.01
-    with pytest.raises(ValueError, match="needs action_noise='white'"):
-        CTDDPG("MlpPolicy", env, exploration_intensity=0.01, **tiny_kwargs)
-    with pytest.raises(ValueError, match="not exploration_std"):
-        CTDDPG("MlpPolicy", env, action_noise="white", exploration_intensity=0.01, exploration_std=0.1, **tiny_kwargs)
-    with pytest.raises(ValueError, match="not exploration_std"):  # not silently ignored with the default intensity
-        CTDDPG("MlpPolicy", env, action_noise="white", exploration_std=0.2, **tiny_kwargs)
-    with pytest.raises(ValueError, match="exploration_intensity must be a number > 0"):
-        CTDDPG("MlpPolicy", env, action_noise="white", exploration_intensity=0.0, **tiny_kwargs)
+    dau = DAU("MlpPolicy", env, action_noise=WhiteActionNoise(intensity=[0.01]), **tiny_kwargs).action_noise
+    assert np.allclose(dau._sigma, 0.1)  # 0.01 per square root of a second at h = 0.01
+    # drawn directly, it needs its size and step
+    direct = WhiteActionNoise(intensity=0.03, action_dim=3, dt=0.0009)
+    assert direct().shape == (3,) and np.allclose(direct._sigma, 1.0)
+    with pytest.raises(RuntimeError, match="no step size"):
+        WhiteActionNoise(intensity=0.03, action_dim=3)()
+    with pytest.raises(ValueError, match="intensity must be > 0"):
+        WhiteActionNoise(intensity=0.0)
+    with pytest.raises(ValueError, match="sized for 3 actions"):
+        CTDDPG("MlpPolicy", env, action_noise=WhiteActionNoise(intensity=0.02, action_dim=3), **tiny_kwargs)

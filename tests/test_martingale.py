@@ -113,6 +113,7 @@ def test_first_step_mode_adds_the_first_steps_loss_and_refuses_residual_weightin
     from sb3_ct import CTDDPG
     from sb3_ct.envs import LQVecEnv
     from sb3_ct.envs.lq import MODEL_AWARE
+    from sb3_ct.experimental import ResidualWeightedCTDDPG
 
     env = LQVecEnv(num_envs=2, h=0.05, seed=0, **MODEL_AWARE)
     kwargs = dict(window_length=4, learning_starts=40, batch_size=8, policy_kwargs=dict(net_arch=[8]), seed=0)
@@ -128,8 +129,8 @@ def test_first_step_mode_adds_the_first_steps_loss_and_refuses_residual_weightin
     # the value network's target is the window's, as with "window_start"
     model.advantage_gradient = "window_start"
     th.testing.assert_close(target.detach(), model.martingale_target(windows, model.actor(states)).detach())
-    with pytest.raises(ValueError, match=r"residual_weighting=True.*'first_step'"):
-        CTDDPG("MlpPolicy", env, advantage_gradient="first_step", residual_weighting=True, **kwargs)
+    with pytest.raises(ValueError, match=r"residual weighting.*'first_step'"):
+        ResidualWeightedCTDDPG("MlpPolicy", env, advantage_gradient="first_step", **kwargs)
 
 
 def test_later_step_draws_are_uniform_and_weighted_to_the_full_sum():

@@ -7,7 +7,13 @@ from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckA
 
 import sb3_ct.common.off_policy as off_policy
 from sb3_ct import CTDDPG
-from sb3_ct.common.noise import VectorizedNormalActionNoise, vectorize_action_noise
+from sb3_ct.common.noise import (
+    GaussianActionNoise,
+    VectorizedNormalActionNoise,
+    WhiteActionNoise,
+    make_action_noise,
+    vectorize_action_noise,
+)
 
 
 def test_draws_the_numbers_of_sb3s_vectorized_noise():
@@ -53,3 +59,13 @@ def test_training_run_is_the_same_as_with_sb3s_noise_wrapper(monkeypatch):
     with monkeypatch.context() as patched:
         reference = _collected_actions(patched, replace=False)
     np.testing.assert_array_equal(fast, reference)
+
+
+def test_entry_noise_types_build_the_package_noises():
+    normal = make_action_noise("normal", 0.2)  # size-free: the algorithm sizes it
+    assert isinstance(normal, GaussianActionNoise) and normal.action_dim is None
+    white = make_action_noise(" white ", 0.05, action_dim=2).bound(2, 0.0025)
+    assert isinstance(white, WhiteActionNoise) and np.allclose(white._sigma, [1.0, 1.0])
+    assert isinstance(make_action_noise("ornstein-uhlenbeck", 0.1, action_dim=3), OrnsteinUhlenbeckActionNoise)
+    with pytest.raises(ValueError, match="Unknown noise_type 'brown'"):
+        make_action_noise("brown", 0.1, action_dim=1)

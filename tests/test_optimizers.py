@@ -1,4 +1,4 @@
-"""sb3_ct.common.optimizers.NaturalAdam: Adam's step where the second moment is a scalar, Fisher scoring's rate along
+"""sb3_ct.experimental.NaturalAdam: Adam's step where the second moment is a scalar, Fisher scoring's rate along
 a direction of small curvature, its state saved with the model."""
 
 import copy
@@ -6,13 +6,13 @@ import copy
 import pytest
 import torch as th
 
-from sb3_ct import CTDDPG
 from sb3_ct.common import optimizers
-from sb3_ct.common.optimizers import NaturalAdam, fused_adam_supported
+from sb3_ct.common.optimizers import fused_adam_supported
 from sb3_ct.common.policies import make_optimizer
 from sb3_ct.ctddpg.lq_policies import LinearQuadraticPolicy
 from sb3_ct.envs import LQVecEnv
 from sb3_ct.envs.lq import MODEL_AWARE
+from sb3_ct.experimental import NaturalAdam, ResidualWeightedCTDDPG
 
 
 def trajectories(
@@ -172,12 +172,11 @@ def test_bad_arguments_are_refused(kwargs, message):
 
 def test_ctddpg_takes_it_as_the_policy_optimizer_and_saves_it(tmp_path):
     env = LQVecEnv(num_envs=2, h=1e-2, seed=0, action_bound=5.0, **MODEL_AWARE)
-    model = CTDDPG(
+    model = ResidualWeightedCTDDPG(
         LinearQuadraticPolicy,
         env,
         window_length=1,
         advantage_gradient="window_start",
-        residual_weighting=True,
         learning_starts=50,
         policy_kwargs=dict(target=MODEL_AWARE["w"], optimizer_class=NaturalAdam),
         seed=0,
@@ -190,6 +189,6 @@ def test_ctddpg_takes_it_as_the_policy_optimizer_and_saves_it(tmp_path):
     variance_state = model.policy.residual_variance.optimizer.state_dict()["state"]
     assert all(state["exp_avg_sq"].ndim <= 2 and state["exp_avg_sq"].shape != (6, 6) for state in variance_state.values())
     model.save(tmp_path / "model")
-    loaded = CTDDPG.load(tmp_path / "model", env=env)
+    loaded = ResidualWeightedCTDDPG.load(tmp_path / "model", env=env)
     assert isinstance(loaded.critic.optimizer, NaturalAdam)
     assert th.equal(loaded.critic.optimizer.state_dict()["state"][0]["exp_avg_sq"], critic_state[0]["exp_avg_sq"])

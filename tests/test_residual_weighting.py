@@ -1,4 +1,4 @@
-"""CT-DDPG's residual_weighting: inverse-variance weights of the martingale residuals, with a learned variance."""
+"""sb3_ct.experimental's residual weighting: inverse-variance weights of the martingale residuals, with a learned variance."""
 
 import numpy as np
 import pytest
@@ -7,9 +7,14 @@ from gymnasium import spaces
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.torch_layers import FlattenExtractor
 
-from sb3_ct import CTDDPG, DAU
-from sb3_ct.common.martingale import inverse_variance_weights, residual_variance_loss
+from sb3_ct import CTDDPG
 from sb3_ct.common.policies import ResidualVarianceNetwork
+from sb3_ct.experimental import (
+    ResidualWeightedCTDDPG,
+    ResidualWeightedDAU,
+    inverse_variance_weights,
+    residual_variance_loss,
+)
 
 
 def test_weights_are_inverse_variances_with_a_floor_and_mean_one():
@@ -50,7 +55,7 @@ def test_the_variance_network_learns_the_residuals_relative_variance():
 
 def test_residual_weighting_trains_logs_and_survives_save_load(tmp_path, tiny_kwargs):
     env = make_vec_env("sb3_ct/ModelAgnosticLQ-v0", n_envs=2, env_kwargs=dict(h=0.05))
-    model = CTDDPG("MlpPolicy", env, window_length=(2, 5), residual_weighting=True, residual_variance_floor=0.2, **tiny_kwargs)
+    model = ResidualWeightedCTDDPG("MlpPolicy", env, window_length=(2, 5), residual_variance_floor=0.2, **tiny_kwargs)
     assert model.policy.residual_variance is not None
     before = [parameter.detach().clone() for parameter in model.policy.residual_variance.parameters()]
     model.learn(300)
@@ -59,8 +64,8 @@ def test_residual_weighting_trains_logs_and_survives_save_load(tmp_path, tiny_kw
     ess = model.logger.name_to_value["train/residual_weight_ess"]
     assert 0.0 < ess <= 1.0
     model.save(tmp_path / "weighted")
-    loaded = CTDDPG.load(tmp_path / "weighted", env=env)
-    assert loaded.residual_weighting and loaded.residual_variance_floor == 0.2
+    loaded = ResidualWeightedCTDDPG.load(tmp_path / "weighted", env=env)
+    assert loaded.residual_variance_floor == 0.2
     for key, value in model.policy.state_dict().items():
         th.testing.assert_close(loaded.policy.state_dict()[key], value)
     saved_state = model.policy.residual_variance.optimizer.state_dict()["state"]
@@ -73,15 +78,15 @@ def test_residual_weighting_trains_logs_and_survives_save_load(tmp_path, tiny_kw
 def test_without_weighting_there_is_no_variance_network(tiny_kwargs):
     env = make_vec_env("sb3_ct/ModelAgnosticLQ-v0", n_envs=1, env_kwargs=dict(h=0.05))
     assert CTDDPG("MlpPolicy", env, **tiny_kwargs).policy.residual_variance is None
-    assert DAU("MlpPolicy", env, residual_weighting=True, **tiny_kwargs).policy.residual_variance is not None
+    assert ResidualWeightedDAU("MlpPolicy", env, **tiny_kwargs).policy.residual_variance is not None
 
 
 def test_bad_residual_weighting_settings_say_what_to_do(tiny_kwargs):
     env = make_vec_env("sb3_ct/ModelAgnosticLQ-v0", n_envs=1, env_kwargs=dict(h=0.05))
     with pytest.raises(ValueError, match="use 'window_start'"):
-        CTDDPG("MlpPolicy", env, advantage_gradient="first_step", residual_weighting=True, **tiny_kwargs)
+        ResidualWeightedCTDDPG("MlpPolicy", env, advantage_gradient="first_step", **tiny_kwargs)
     with pytest.raises(ValueError, match="residual_variance_floor must be a number > 0"):
-        CTDDPG("MlpPolicy", env, residual_weighting=True, residual_variance_floor=0.0, **tiny_kwargs)
+        ResidualWeightedCTDDPG("MlpPolicy", env, residual_variance_floor=0.0, **tiny_kwargs)
 
 
 def test_the_weighted_martingale_loss_with_equal_weights_is_the_papers(tiny_kwargs):

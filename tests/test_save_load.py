@@ -4,6 +4,7 @@ import torch as th
 from stable_baselines3.common.env_util import make_vec_env
 
 from sb3_ct import CTDDPG, CTSPG, DAU
+from sb3_ct.common.noise import OrnsteinUhlenbeckTimeNoise
 
 
 @pytest.mark.parametrize("algorithm", [CTDDPG, CTSPG])
@@ -54,7 +55,7 @@ def test_load_without_env(algorithm, tmp_path, tiny_kwargs):
 
 def test_dau_options_survive_save_load(tmp_path, tiny_kwargs):
     env = make_vec_env("sb3_ct/ModelAgnosticLQ-v0", n_envs=4, env_kwargs=dict(h=0.05))
-    model = DAU("MlpPolicy", env, lr_scaling="dt", action_noise="ou", **tiny_kwargs)
+    model = DAU("MlpPolicy", env, lr_scaling="dt", action_noise=OrnsteinUhlenbeckTimeNoise(), **tiny_kwargs)
     model.learn(200)
     model.save(tmp_path / "dau")
     loaded = DAU.load(tmp_path / "dau", env=env)

@@ -16,6 +16,7 @@ from sweep_workers import run_tuning_workers
 from torch import nn
 
 from sb3_ct import CTDDPG, CTSPG, DAU
+from sb3_ct.common.noise import GaussianActionNoise, WhiteActionNoise
 from sb3_ct.envs import ENV_IDS
 from sb3_ct.zoo.experiment_manager import keep_entry_policy_kwargs, register, replace_entry_noise
 from sb3_ct.zoo.hyperparams_opt import convert_ct_params
@@ -327,33 +328,33 @@ def test_cli_errors_say_what_to_use_instead(tmp_path):
     assert "forward_reward_weight" in result.stderr  # the task's own keywords are listed
 
 
-def test_command_line_action_noise_replaces_the_entrys_noise_type(tmp_path):
-    # the entry asks for noise_type normal / noise_std 0.1; rl_zoo3 alone would build that over action_noise
-    white = [*FAST[:-2], "action_noise:'white'", "exploration_intensity:0.02", "--eval-freq", "-1"]
+def test_command_line_noise_replaces_the_entrys_noise(tmp_path):
+    # the entry asks for noise_type normal / noise_std 0.1; the command line's white noise replaces it
+    white = [*FAST[:-2], "noise_type:white", "noise_std:0.02", "--eval-freq", "-1"]
     args = ["--algo", "ctddpg", "--env", ENV, "-n", "60", "-f", "logs", "--env-kwargs", "h:0.001", *white]
     result = run("sb3_ct.zoo.train", *args, cwd=tmp_path)
     assert result.returncode == 0, result.stderr[-3000:]
-    assert "action_noise='white' from the command line replaces the entry's noise_type='normal'" in result.stdout
     run_dir = tmp_path / "logs" / "ctddpg" / "sb3_ct-ModelAgnosticLQ-v0_1"
     model = CTDDPG.load(run_dir / "sb3_ct-ModelAgnosticLQ-v0.zip")
     # the white noise's std at h = 1e-3, not the entry's 0.1
+    assert isinstance(model.action_noise, WhiteActionNoise)
     np.testing.assert_allclose(model.action_noise._sigma, 0.02 / math.sqrt(0.001), rtol=1e-6)
     saved = dict(yaml.unsafe_load((run_dir / "sb3_ct-ModelAgnosticLQ-v0" / "config.yml").read_text()))
-    assert saved["action_noise"] == "white" and "noise_type" not in saved
-    # no noise on the white-noise entry of sb3_ct/LQ-v0: its intensity and its centring go with the noise
+    assert saved["noise_type"] == "white" and saved["noise_std"] == 0.02
+    # no noise on the white-noise entry of sb3_ct/LQ-v0: its centring goes with the noise
     lq = ["--algo", "ctddpg", "--env", "sb3_ct/LQ-v0", "-n", "60", "-f", "lq", *FAST[:-2], "action_noise:None"]
     result = run("sb3_ct.zoo.train", *lq, "--eval-freq", "-1", cwd=tmp_path)
     assert result.returncode == 0, result.stderr[-3000:]
-    assert "exploration_intensity=0.02, centred_test_function=True" in result.stdout
+    assert "noise_type='white', noise_std=0.02, centred_test_function=True" in result.stdout
     model = CTDDPG.load(tmp_path / "lq" / "ctddpg" / "sb3_ct-LQ-v0_1" / "sb3_ct-LQ-v0.zip")
     assert model.action_noise is None and not model.centred_test_function
     # both on the command line, or both in an entry: an error that says what to do
-    both = [*FAST[:-2], "action_noise:'white'", "noise_type:'normal'", "--eval-freq", "-1"]
+    both = [*FAST[:-2], "action_noise:None", "noise_type:'normal'", "--eval-freq", "-1"]
     result = run("sb3_ct.zoo.train", "--algo", "ctddpg", "--env", ENV, "-n", "60", *both, cwd=tmp_path)
     assert result.returncode != 0 and "are both set on the command line" in result.stderr
     assert "noise_type:None" in result.stderr
     config = tmp_path / "both.yml"
-    entry = {"n_timesteps": 60, "policy": "MlpPolicy", "action_noise": "white", "noise_type": "normal", "noise_std": 0.1}
+    entry = {"n_timesteps": 60, "policy": "MlpPolicy", "action_noise": None, "noise_type": "normal", "noise_std": 0.1}
     config.write_text(yaml.safe_dump({ENV: entry}))
     result = run("sb3_ct.zoo.train", "--algo", "ctddpg", "--env", ENV, "-conf", str(config), cwd=tmp_path)
     assert result.returncode != 0 and f"are both set in the entry of {config}" in result.stderr
@@ -361,21 +362,22 @@ def test_command_line_action_noise_replaces_the_entrys_noise_type(tmp_path):
 
 def test_a_replacing_noise_takes_the_entrys_noise_settings_with_it():
     centring = {"centred_test_function": True}
-    white_entry = {"action_noise": "white", "exploration_intensity": 0.02, **centring, "tau": 0.005}
-    # a trial's Gaussian noise: the intensity belongs to the white noise, the centring works with any Gaussian
+    white_entry = {"noise_type": "white", "noise_std": 0.02, **centring, "tau": 0.005}
+    # a trial's Gaussian noise: the centring works with any Gaussian
     hyperparams = dict(white_entry)
-    removed = replace_entry_noise(hyperparams, "default")
-    assert removed == {"exploration_intensity": 0.02}
-    assert hyperparams == {"action_noise": "default", **centring, "tau": 0.005}
+    gaussian = GaussianActionNoise(0.1)
+    assert replace_entry_noise(hyperparams, gaussian) == {"noise_type": "white", "noise_std": 0.02}
+    assert hyperparams == {"action_noise": gaussian, **centring, "tau": 0.005}
     # no noise: nothing to centre on either
     hyperparams = dict(white_entry)
-    assert replace_entry_noise(hyperparams, None) == {"exploration_intensity": 0.02, **centring}
+    assert replace_entry_noise(hyperparams, None) == {"noise_type": "white", "noise_std": 0.02, **centring}
     assert hyperparams == {"action_noise": None, "tau": 0.005}
     # keys given with the new noise stay
-    hyperparams = {"noise_type": "normal", "noise_std": 0.1, "exploration_intensity": 0.05}
-    removed = replace_entry_noise(hyperparams, "white", keep=("exploration_intensity",))
-    assert removed == {"noise_type": "normal", "noise_std": 0.1}
-    assert hyperparams == {"exploration_intensity": 0.05, "action_noise": "white"}
+    hyperparams = dict(white_entry)
+    assert replace_entry_noise(hyperparams, None, keep=("centred_test_function",)) == {
+        "noise_type": "white",
+        "noise_std": 0.02,
+    }
 
 
 def test_string_env_kwargs_as_bare_words(tmp_path):

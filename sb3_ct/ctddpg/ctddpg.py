@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from typing import Any, ClassVar
 
 import numpy as np
@@ -20,26 +19,17 @@ from stable_baselines3.common.type_aliases import GymEnv, Schedule
 from stable_baselines3.td3.policies import Actor
 
 from sb3_ct.common.buffers import WindowSamples
-from sb3_ct.common.martingale import (
-    inverse_variance_weights,
-    residual_variance_loss,
-    sample_later_steps,
-)
+from sb3_ct.common.martingale import sample_later_steps
+from sb3_ct.common.noise import GaussianActionNoise, bind_action_noise, set_noise_step_size
 from sb3_ct.common.off_policy import ContinuousTimeAlgorithm, WindowLength
 from sb3_ct.common.policies import ValueNetwork, frozen
 from sb3_ct.ctddpg.lq_policies import LinearQuadraticPolicy
 from sb3_ct.ctddpg.policies import AdvantageValueCritic, CTDDPGPolicy, MlpPolicy
 
-DEFAULT_EXPLORATION_STD = 0.1
-# white-noise exploration: per-step draws of std intensity / sqrt(h); 0.01 is the default noise's 0.1 at h = 0.01
-DEFAULT_EXPLORATION_INTENSITY = 0.01
-# Ornstein-Uhlenbeck exploration in physical time, DAU's original (Tallec, Blier, Ollivier 2019):
-# d eps = -theta eps dt + sigma dW, stepped with dt = h, so its correlation time 1/theta does not depend on h
-OU_THETA = 7.5
-OU_SIGMA = 1.5
+# the paper's exploration, sigma_explore = 0.1 per step in the scaled action (sized by the algorithm)
+PAPER_EXPLORATION = GaussianActionNoise(std=0.1)
 DEFAULT_CRITIC_WARMUP_STEPS = 500
 DEFAULT_PRE_TANH_PENALTY = 1e-3
-DEFAULT_RESIDUAL_VARIANCE_FLOOR = 0.1
 # a scaled action beyond this is counted as at the bound (tanh' < 0.02)
 SATURATION_THRESHOLD = 0.99
 
@@ -66,9 +56,9 @@ class CTDDPG(ContinuousTimeAlgorithm):
     :param tau: soft update coefficient of the target value network
     :param train_freq: update the model every ``train_freq`` steps (the paper's ``m``), or a tuple like ``(5, "step")``
     :param gradient_steps: gradient steps after each rollout; ``-1``: as many as env steps in the rollout
-    :param action_noise: exploration added to the scaled action: ``"default"`` (Gaussian, std 0.1), ``"white"``
-        (Gaussian of std ``exploration_intensity / sqrt(h)``, the same perturbation per second at any ``h``), ``"ou"``
-        (Ornstein-Uhlenbeck in physical time), ``None``, or an SB3 ``ActionNoise``
+    :param action_noise: exploration added to the scaled action, an SB3 ``ActionNoise`` or ``None``; default
+        ``GaussianActionNoise(std=0.1)``, the paper's. The noises of :mod:`sb3_ct.common.noise` are sized to the
+        action space and follow the env's ``h`` (``WhiteActionNoise``: the same perturbation per second at any ``h``)
     :param replay_buffer_class: :class:`SequenceReplayBuffer` (default) or a subclass
     :param replay_buffer_kwargs: keyword arguments to pass to the replay buffer on creation
     :param train_time: seconds of experience between updates (default ``None``: ``train_freq``); overrides
@@ -93,13 +83,6 @@ class CTDDPG(ContinuousTimeAlgorithm):
         paper's schedule)
     :param pre_tanh_penalty: weight ``lambda`` of ``h lambda mean(u^2)`` on the actor's pre-tanh output ``u``, which
         keeps it out of the tanh's saturation (default 1e-3; 0: the paper's actor)
-    :param exploration_std: std of the ``"default"`` Gaussian, or the ``"ou"`` process's stationary std (default
-        ``None``: 0.1 and 0.39)
-    :param exploration_intensity: the ``"white"`` noise's intensity per square root of a second (default ``None``: 0.01)
-    :param residual_weighting: weight each window's squared residual by the inverse of its learned variance
-        (default ``False``; the model-aware benchmark's setting)
-    :param residual_variance_floor: floor under the learned variance in those weights, as a fraction of the batch's
-        median (default 0.1: no window weighs more than 11 median windows)
     :param actor_average_rate: Polyak rate per gradient step of a moving average of the actor's weights that
         deterministic predictions use (default ``None``: the live actor); spans about ``1 / rate`` steps
     :param dt: step size ``h`` in seconds; overrides the env's ``dt``
@@ -133,7 +116,7 @@ class CTDDPG(ContinuousTimeAlgorithm):
         tau: float = 0.005,
         train_freq: int | tuple[int, str] = 1,
         gradient_steps: int = 1,
-        action_noise: ActionNoise | str | None = "default",
+        action_noise: ActionNoise | None = PAPER_EXPLORATION,
         replay_buffer_class: type[ReplayBuffer] | None = None,
         replay_buffer_kwargs: dict[str, Any] | None = None,
         train_time: float | None = None,
@@ -147,10 +130,6 @@ class CTDDPG(ContinuousTimeAlgorithm):
         centred_test_function: bool = False,
         critic_warmup_steps: int = DEFAULT_CRITIC_WARMUP_STEPS,
         pre_tanh_penalty: float = DEFAULT_PRE_TANH_PENALTY,
-        exploration_std: float | None = None,
-        exploration_intensity: float | None = None,
-        residual_weighting: bool = False,
-        residual_variance_floor: float = DEFAULT_RESIDUAL_VARIANCE_FLOOR,
         actor_average_rate: float | None = None,
         dt: float | None = None,
         stats_window_size: int = 100,
@@ -193,62 +172,16 @@ class CTDDPG(ContinuousTimeAlgorithm):
         if not (isinstance(pre_tanh_penalty, (int, float)) and pre_tanh_penalty >= 0):
             raise ValueError(f"pre_tanh_penalty (lambda) must be a number >= 0, 0 for none, got {pre_tanh_penalty!r}.")
         self.pre_tanh_penalty = float(pre_tanh_penalty)
-        if not (exploration_std is None or (isinstance(exploration_std, (int, float)) and exploration_std > 0)):
-            raise ValueError(f"exploration_std must be a number > 0, or None for the default, got {exploration_std!r}.")
-        self.exploration_std = exploration_std
-        self.exploration_intensity = self._check_exploration_intensity(exploration_intensity, action_noise)
         self.later_step_samples = self._check_later_step_samples(later_step_samples, advantage_gradient)
-        self.action_noise = self._make_action_noise(action_noise)
+        self.action_noise = self._bind_action_noise(action_noise)
         self.centred_test_function = bool(centred_test_function)
         if self.centred_test_function and getattr(self, "action_space", None) is not None:
             self._exploration_std()  # a clear error now rather than at the first gradient step
-        self.residual_weighting = bool(residual_weighting)
-        self.residual_variance_floor = self._check_residual_weighting(residual_variance_floor, advantage_gradient)
-        if self.residual_weighting:
-            self.policy_kwargs = {**self.policy_kwargs, "residual_variance": True}
         self.actor_average_rate = self._check_actor_average_rate(actor_average_rate)
         if self.actor_average_rate is not None:
             self.policy_kwargs = {**self.policy_kwargs, "actor_average": True}
         if _init_setup_model:
             self._setup_model()
-
-    def _check_exploration_intensity(self, exploration_intensity: float | None, action_noise: Any) -> float | None:
-        if action_noise != "white":
-            if exploration_intensity is not None:
-                raise ValueError(
-                    f"exploration_intensity sets the white noise's intensity and needs action_noise='white', got "
-                    f"action_noise={action_noise!r}: pass action_noise='white', or exploration_std for the fixed-std "
-                    "noises."
-                )
-            return None
-        if self.exploration_std is not None:  # it would be ignored
-            raise ValueError(
-                "action_noise='white' takes its standard deviation from exploration_intensity / sqrt(h): pass "
-                "exploration_intensity (or None for the default), not exploration_std."
-            )
-        if exploration_intensity is None:
-            return DEFAULT_EXPLORATION_INTENSITY
-        if not (isinstance(exploration_intensity, (int, float)) and exploration_intensity > 0):
-            raise ValueError(
-                f"exploration_intensity must be a number > 0 (per square root of a second), or None for "
-                f"{DEFAULT_EXPLORATION_INTENSITY}, got {exploration_intensity!r}."
-            )
-        return float(exploration_intensity)
-
-    def _check_residual_weighting(self, residual_variance_floor: float, advantage_gradient: str) -> float:
-        if not (isinstance(residual_variance_floor, (int, float)) and residual_variance_floor > 0):
-            raise ValueError(
-                "residual_variance_floor must be a number > 0 (the floor under the learned variance as a fraction of "
-                f"the batch's median; 0.1 caps a window's weight at 11 times the median window's), got "
-                f"{residual_variance_floor!r}."
-            )
-        if self.residual_weighting and advantage_gradient == "first_step":
-            raise ValueError(
-                f"residual_weighting=True weights one residual per window, and advantage_gradient={advantage_gradient!r} "
-                "fits the advantage to a second residual: use 'window_start' (or 'window') with it, or "
-                "residual_weighting=False."
-            )
-        return float(residual_variance_floor)
 
     @staticmethod
     def _check_actor_average_rate(actor_average_rate: float | None) -> float | None:
@@ -275,43 +208,20 @@ class CTDDPG(ContinuousTimeAlgorithm):
             )
         return later_step_samples
 
-    def _make_action_noise(self, action_noise: ActionNoise | str | None) -> ActionNoise | None:
-        if not isinstance(action_noise, str):
-            return action_noise
-        if action_noise not in ("default", "ou", "white"):
+    def _bind_action_noise(self, action_noise: ActionNoise | None) -> ActionNoise | None:
+        if not (action_noise is None or isinstance(action_noise, ActionNoise)):
             raise ValueError(
-                f"action_noise must be 'default' (i.i.d. Gaussian), 'ou' (Ornstein-Uhlenbeck in physical time), "
-                f"'white' (i.i.d. Gaussian of std exploration_intensity / sqrt(h)), None or an ActionNoise instance, "
-                f"got {action_noise!r}."
+                f"action_noise must be an SB3 ActionNoise or None, got {action_noise!r}: for example "
+                "sb3_ct.common.noise.GaussianActionNoise(std=0.1) or WhiteActionNoise(intensity=0.02)."
             )
         if getattr(self, "action_space", None) is None:
-            return None  # loading: the saved noise is restored
-        ones = np.ones(get_action_dim(self.action_space))
-        if action_noise == "default":
-            std = DEFAULT_EXPLORATION_STD if self.exploration_std is None else self.exploration_std
-            return NormalActionNoise(0 * ones, std * ones)
-        assert self.dt is not None
-        if action_noise == "white":
-            return NormalActionNoise(0 * ones, self._white_noise_std() * ones)
-        sigma = OU_SIGMA if self.exploration_std is None else self.exploration_std * np.sqrt(2 * OU_THETA)
-        return OrnsteinUhlenbeckActionNoise(mean=0 * ones, sigma=sigma * ones, theta=OU_THETA, dt=self.dt)
+            return action_noise  # loading: the saved noise is restored
+        return bind_action_noise(action_noise, get_action_dim(self.action_space), self.dt)
 
     def _follow_env_step_size(self) -> None:
         super()._follow_env_step_size()
         assert self.dt is not None
-        # an Ornstein-Uhlenbeck process in physical time steps with the env's h, a white noise's std follows it
-        noise = self.action_noise
-        processes = [noise.base_noise, *noise.noises] if isinstance(noise, VectorizedActionNoise) else [noise]
-        for process in processes:
-            if isinstance(process, OrnsteinUhlenbeckActionNoise):
-                process._dt = self.dt
-            elif isinstance(process, NormalActionNoise) and self.exploration_intensity is not None:
-                process._sigma = np.full_like(process._sigma, self._white_noise_std())
-
-    def _white_noise_std(self) -> float:
-        """``exploration_intensity / sqrt(h)``: the per-step std of ``action_noise="white"`` at the current ``h``."""
-        assert self.exploration_intensity is not None and self.dt is not None
-        return self.exploration_intensity / math.sqrt(self.dt)
+        set_noise_step_size(self.action_noise, self.dt)  # the noises given per second step with the new h
 
     def _advantage_rates(self, windows: WindowSamples, start_policy_actions: th.Tensor) -> th.Tensor:
         """
@@ -390,7 +300,7 @@ class CTDDPG(ContinuousTimeAlgorithm):
     def _exploration_std(self) -> th.Tensor:
         """Per action dimension, the stationary standard deviation of the exploration noise (scaled actions)."""
         noise = self.action_noise
-        process = noise.noises[0] if isinstance(noise, VectorizedActionNoise) else noise
+        process = noise.base_noise if isinstance(noise, VectorizedActionNoise) else noise
         if isinstance(process, NormalActionNoise):
             std = process._sigma
         elif isinstance(process, OrnsteinUhlenbeckActionNoise):
@@ -398,7 +308,7 @@ class CTDDPG(ContinuousTimeAlgorithm):
         else:
             raise ValueError(
                 "centred_test_function=True draws the test function's reference actions from the exploration noise's "
-                f"law and needs action_noise 'default', 'ou' or a NormalActionNoise, got {noise!r}: pass one of these, "
+                f"law and needs a Gaussian or Ornstein-Uhlenbeck action_noise, got {noise!r}: pass one of these, "
                 "or centred_test_function=False."
             )
         return th.as_tensor(std, dtype=th.float32, device=self.device)
@@ -430,10 +340,7 @@ class CTDDPG(ContinuousTimeAlgorithm):
     def train(self, gradient_steps: int, batch_size: int = 256) -> None:
         assert self.dt is not None
         self.policy.set_training_mode(True)
-        optimizers = [self.actor.optimizer, self.critic.optimizer]
-        if self.policy.residual_variance is not None:
-            optimizers.append(self.policy.residual_variance.optimizer)
-        self._update_learning_rate(optimizers)
+        self._update_learning_rate(self._optimizers())
         logs: dict[str, list[float]] = {
             "martingale_loss": [],
             "terminal_loss": [],
@@ -458,14 +365,8 @@ class CTDDPG(ContinuousTimeAlgorithm):
 
             # Critic: L_M + alpha L_C on (psi, theta)                        (Algorithm 1)
             target, advantage_loss = self._split_targets(windows, self.martingale_target(windows, policy_actions))
-            log_variances, weights = None, None
-            if self.residual_weighting:
-                assert self.policy.residual_variance is not None
-                # one pass serves the weights (detached) and, after the critic's step, the variance's own fit
-                log_variances = self.policy.residual_variance(states, windows.actions[:, 0])
-                weights = self._residual_weights(log_variances, logs)
             martingale_loss, terminal_loss, residuals = self._value_losses(
-                self.critic.value, states, target, terminal, weights=weights
+                self.critic.value, states, target, terminal, weights=self._window_weights(windows, logs)
             )
             critic_loss = martingale_loss + advantage_loss + self.terminal_weight * terminal_loss
             if advantage_loss_key is not None:
@@ -474,8 +375,7 @@ class CTDDPG(ContinuousTimeAlgorithm):
             self.critic.optimizer.zero_grad()
             critic_loss.backward()
             self.critic.optimizer.step()
-            if log_variances is not None:
-                self._fit_residual_variance(log_variances, residuals, logs)
+            self._after_critic_step(residuals, logs)
 
             with th.no_grad():
                 at_bound = policy_actions.abs() > SATURATION_THRESHOLD
@@ -521,27 +421,13 @@ class CTDDPG(ContinuousTimeAlgorithm):
         assert self.actor_average_rate is not None
         self._polyak_update(average, self.actor, 1.0 - (1.0 - self.actor_average_rate) ** gradient_steps)
 
-    def _residual_weights(self, log_variances: th.Tensor, logs: dict[str, list[float]]) -> th.Tensor:
-        """The windows' inverse-variance weights from the residual-variance network's output, without gradient."""
-        with th.no_grad():
-            weights = inverse_variance_weights(log_variances, self.residual_variance_floor)
-        # the share of the batch the weighted fit effectively uses: 1 for equal weights
-        logs.setdefault("residual_weight_ess", []).append((weights.sum() ** 2 / (weights**2).sum() / len(weights)).item())
-        return weights
+    def _optimizers(self) -> list[th.optim.Optimizer]:
+        """The optimizers whose learning rate follows the schedule."""
+        return [self.actor.optimizer, self.critic.optimizer]
 
-    def _fit_residual_variance(self, log_variances: th.Tensor, residuals: th.Tensor, logs: dict[str, list[float]]) -> None:
-        """One step of the residual-variance network on this batch's residuals (computed before the critic's step)."""
-        network = self.policy.residual_variance
-        assert network is not None
-        loss = residual_variance_loss(log_variances, residuals)
-        self._check_finite(loss, "residual-variance loss")
-        network.optimizer.zero_grad()
-        loss.backward()
-        network.optimizer.step()
-        logs.setdefault("residual_variance_loss", []).append(loss.item())
+    def _window_weights(self, windows: WindowSamples, logs: dict[str, list[float]]) -> th.Tensor | None:
+        """``(B,)`` weights of the windows' squared residuals in ``L_M``; ``None``: equal weights (the paper's)."""
+        return None
 
-    def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
-        state_dicts, tensors = super()._get_torch_save_params()
-        if self.policy.residual_variance is not None:
-            state_dicts.append("policy.residual_variance.optimizer")
-        return state_dicts, tensors
+    def _after_critic_step(self, residuals: th.Tensor, logs: dict[str, list[float]]) -> None:
+        """Called after each critic step with the ``(B,)`` residuals (detached) of the batch it stepped on."""

@@ -10,7 +10,12 @@ from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
 
 from sb3_ct.common.schedules import StepScaledSchedule
-from sb3_ct.ctddpg.ctddpg import CTDDPG, DEFAULT_CRITIC_WARMUP_STEPS, DEFAULT_PRE_TANH_PENALTY, DEFAULT_RESIDUAL_VARIANCE_FLOOR
+from sb3_ct.ctddpg.ctddpg import (
+    CTDDPG,
+    DEFAULT_CRITIC_WARMUP_STEPS,
+    DEFAULT_PRE_TANH_PENALTY,
+    PAPER_EXPLORATION,
+)
 from sb3_ct.ctddpg.policies import CTDDPGPolicy
 
 
@@ -30,16 +35,12 @@ class DAU(CTDDPG):
       why the paper says DAU's policy learning rate vanishes as ``h -> 0``); the original also uses
       RMSprop with ``alpha = 1 - h``: pass
       ``policy_kwargs=dict(optimizer_class=th.optim.RMSprop, optimizer_kwargs=dict(alpha=1 - h))``;
-    - ``action_noise="ou"``: Ornstein-Uhlenbeck exploration in physical time
-      (``theta = 7.5``, ``sigma = 1.5``, increments ``sigma sqrt(h)``).
+    - ``action_noise=OrnsteinUhlenbeckTimeNoise()`` (:mod:`sb3_ct.common.noise`): Ornstein-Uhlenbeck
+      exploration in physical time (``theta = 7.5``, ``sigma = 1.5``, increments ``sigma sqrt(h)``).
 
     Parameters are CT-DDPG's (see :class:`~sb3_ct.ctddpg.CTDDPG`) without the window options, plus:
 
     :param lr_scaling: ``None`` (default, the paper's baseline) or ``"dt"`` (the original's scaling)
-    :param action_noise: ``"default"`` (Gaussian 0.1, as CT-DDPG), ``"ou"`` (the original's), ``"white"``
-        (Gaussian of std ``exploration_intensity / sqrt(h)``), ``None`` or any SB3 ``ActionNoise``
-    :param exploration_std: the noise's standard deviation (see :class:`~sb3_ct.ctddpg.CTDDPG`)
-    :param exploration_intensity: the white noise's intensity (see :class:`~sb3_ct.ctddpg.CTDDPG`)
     """
 
     def __init__(
@@ -53,7 +54,7 @@ class DAU(CTDDPG):
         tau: float = 0.005,
         train_freq: int | tuple[int, str] = 1,
         gradient_steps: int = 1,
-        action_noise: ActionNoise | str | None = "default",
+        action_noise: ActionNoise | None = PAPER_EXPLORATION,
         replay_buffer_class: type[ReplayBuffer] | None = None,
         replay_buffer_kwargs: dict[str, Any] | None = None,
         train_time: float | None = None,
@@ -63,10 +64,6 @@ class DAU(CTDDPG):
         terminal_weight: float = 0.002,
         critic_warmup_steps: int = DEFAULT_CRITIC_WARMUP_STEPS,
         pre_tanh_penalty: float = DEFAULT_PRE_TANH_PENALTY,
-        exploration_std: float | None = None,
-        exploration_intensity: float | None = None,
-        residual_weighting: bool = False,
-        residual_variance_floor: float = DEFAULT_RESIDUAL_VARIANCE_FLOOR,
         actor_average_rate: float | None = None,
         dt: float | None = None,
         stats_window_size: int = 100,
@@ -101,10 +98,6 @@ class DAU(CTDDPG):
             terminal_weight=terminal_weight,
             critic_warmup_steps=critic_warmup_steps,
             pre_tanh_penalty=pre_tanh_penalty,
-            exploration_std=exploration_std,
-            exploration_intensity=exploration_intensity,
-            residual_weighting=residual_weighting,
-            residual_variance_floor=residual_variance_floor,
             actor_average_rate=actor_average_rate,
             dt=dt,
             stats_window_size=stats_window_size,

@@ -44,6 +44,7 @@ from rl_zoo3.utils import ALGOS, get_callback_list
 from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_ct.common.evaluation import IntegralReturnEvalCallback
+from sb3_ct.common.noise import make_action_noise
 from sb3_ct.envs import NAMESPACE
 from sb3_ct.envs.robotics import native_step_size
 from sb3_ct.zoo.hyperparams_opt import HYPERPARAMS_CONVERTER as OWN_CONVERTERS
@@ -88,18 +89,15 @@ def keep_entry_policy_kwargs(entry: dict[str, Any], sampled: dict[str, Any]) -> 
 def replace_entry_noise(hyperparams: dict[str, Any], action_noise: Any, keep: Container[str] = ()) -> dict[str, Any]:
     """
     Put ``action_noise`` (a trial's, or the command line's) in place of the entry's exploration noise, in place:
-    the entry's ``noise_type`` / ``noise_std`` go (rl_zoo3 would build their noise over ``action_noise``), its
-    ``exploration_intensity`` unless the new noise is ``"white"`` (the only one that takes it), and without any
-    noise its ``centred_test_function`` (which centres the test function on the noise's law).
+    the entry's ``noise_type`` / ``noise_std`` go (rl_zoo3 would build their noise over ``action_noise``), and
+    without any noise its ``centred_test_function`` (which centres the test function on the noise's law).
 
     :param hyperparams: the entry's hyperparameters
-    :param action_noise: the new ``action_noise`` (a string the algorithm takes, an SB3 ``ActionNoise`` or ``None``)
+    :param action_noise: the new ``action_noise`` (an SB3 ``ActionNoise`` or ``None``)
     :param keep: keys not to remove (set on the command line with the new noise)
     :return: the removed keys and their values
     """
     dropped = ["noise_type", "noise_std"]
-    if not (isinstance(action_noise, str) and action_noise == "white"):
-        dropped.append("exploration_intensity")
     if action_noise is None:
         dropped.append("centred_test_function")
     removed = {key: hyperparams.pop(key) for key in dropped if key in hyperparams and key not in keep}
@@ -246,7 +244,7 @@ class ContinuousTimeExperimentManager(ExperimentManager):
     def _resolve_action_noise(self, hyperparams: dict[str, Any]) -> None:
         """
         ``action_noise`` and ``noise_type`` in one set of hyperparameters: rl_zoo3 builds ``noise_type``'s noise over
-        whatever ``action_noise`` says, so ``-params action_noise:"'white'"`` on an entry with ``noise_type`` would
+        whatever ``action_noise`` says, so ``-params action_noise:None`` on an entry with ``noise_type`` would
         train with the entry's noise, silently. An ``action_noise`` from the command line replaces the entry's noise
         (:func:`replace_entry_noise`, said so); both in the entry, or both on the command line, are an error.
         """
@@ -257,7 +255,7 @@ class ContinuousTimeExperimentManager(ExperimentManager):
                 replaced = ", ".join(f"{key}={value!r}" for key, value in removed.items())
                 print(f"action_noise={command_line['action_noise']!r} from the command line replaces the entry's {replaced}")
             return
-        if hyperparams.get("action_noise") is None or hyperparams.get("noise_type") is None:
+        if "action_noise" not in hyperparams or hyperparams.get("noise_type") is None:
             return
         where = "on the command line" if "noise_type" in command_line else f"in the entry of {self.config}"
         raise ValueError(
@@ -346,6 +344,11 @@ class ContinuousTimeExperimentManager(ExperimentManager):
                 f"The entry for {self.env_name.gym_id} asks for {hyperparams['noise_type']} action noise, which needs a "
                 f"continuous (Box) action space, not {env.action_space}: remove noise_type, or pick another env."
             )
+        if str(hyperparams.get("noise_type", "")).strip() == "white":  # the package's; rl_zoo3 builds the others
+            assert isinstance(env.action_space, spaces.Box)
+            hyperparams["action_noise"] = make_action_noise("white", hyperparams.pop("noise_std"), env.action_space.shape[0])
+            del hyperparams["noise_type"]
+            self.n_actions = env.action_space.shape[0]
         return super()._preprocess_action_noise(hyperparams, saved_hyperparams, env)
 
     # ---- evaluation and tuning -------------------------------------------------------------------------------

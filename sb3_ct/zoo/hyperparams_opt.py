@@ -12,9 +12,9 @@ from __future__ import annotations
 
 from typing import Any
 
-import numpy as np
 import optuna
-from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckActionNoise
+
+from sb3_ct.common.noise import make_action_noise
 
 NET_WIDTHS = (32, 64, 256, 400)
 NOISE_TYPES = ("normal", "ornstein-uhlenbeck", None)
@@ -82,10 +82,8 @@ def with_action_noise(hyperparams: dict[str, Any], n_actions: int) -> dict[str, 
     """
     noise_type = hyperparams.pop("noise_type", None)
     noise_std = hyperparams.pop("noise_std", 0.0)
-    if noise_type == "normal":
-        hyperparams["action_noise"] = NormalActionNoise(np.zeros(n_actions), noise_std * np.ones(n_actions))
-    elif noise_type == "ornstein-uhlenbeck":
-        hyperparams["action_noise"] = OrnsteinUhlenbeckActionNoise(np.zeros(n_actions), noise_std * np.ones(n_actions))
+    if noise_type is not None:
+        hyperparams["action_noise"] = make_action_noise(noise_type, noise_std, n_actions)
     return hyperparams
 
 

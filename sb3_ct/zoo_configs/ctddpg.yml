@@ -111,8 +111,8 @@ sb3_ct/LQ-v0:
   terminal_weight: 1.0
   window_length: [2, 10]
   advantage_gradient: 'first_step'
-  action_noise: 'white'
-  exploration_intensity: 0.02  # per square root of a second: std 0.2 at h = 1e-2, 0.63 at 1e-3
+  noise_type: 'white'
+  noise_std: 0.02  # white noise's intensity per square root of a second: std 0.2 at h = 1e-2, 0.63 at 1e-3
   centred_test_function: true
   actor_average_rate: !!float 3e-4  # predictions from the actor averaged over about 3k of the 45k gradient steps
   env_kwargs:
