@@ -10,7 +10,7 @@ import yaml
 from sweep_workers import check_every_cell_ran_once, run_workers
 
 from sb3_ct import CTDDPG
-from sb3_ct.experiments.sweep import COLUMNS, SweepSpec, cell_hyperparameters, main
+from sb3_ct.experiments.sweep import COLUMNS, SweepSpec, cell_hyperparameters, cell_settings, main
 
 FAST = {"learning_starts": 60, "batch_size": 16, "n_envs": 1, "policy_kwargs": "dict(net_arch=[8])"}
 SPEC = {
@@ -368,3 +368,56 @@ def test_plot_keeps_the_chosen_algorithms_with_distinct_colours(tmp_path):
     main([str(path), "--algorithms", "ctddpg", "ddpg", "--baseline", "ddpg"])
     assert "sac" not in (tmp_path / "figures" / "summary.md").read_text()
     assert "| t | 0.1 | 0 | ctddpg | 1 | +0.000 ± — |" in (tmp_path / "figures" / "paired.md").read_text()
+
+
+def test_sweep_evaluations_score_the_deterministic_policy_on_a_separate_env(tmp_path):
+    fast = {**FAST, "learning_starts": 100}
+    spec = {
+        "tasks": ["sb3_ct/Pendulum-v1"],
+        "algorithms": ["ctddpg", "ddpg"],
+        "budget": {"seconds": 20},  # 400 steps at h = 0.05
+        "evaluation": {"every_seconds": 5, "episodes": 1},
+        "hyperparams": {"ctddpg": fast, "ddpg": fast},
+    }
+    output = tmp_path / "out"
+    main([str(write_spec(tmp_path, spec)), "--output", str(output), "--no-progress"])
+    table = pd.read_csv(output / "results.csv")
+    evaluations = table[table["kind"] == "eval"]
+    for _, rows in evaluations.groupby("algorithm"):
+        # every 5 s of experience (100 steps), a whole 10 s episode of the deterministic policy (200 steps)
+        assert rows["env_steps"].tolist() == [100, 200, 300, 400] and rows["episode"].tolist() == [1, 2, 3, 4]
+        assert rows["wall_seconds"].is_monotonic_increasing and rows["undiscounted_return"].notna().all()
+        assert (rows["plain_return"] / rows["undiscounted_return"]).round(6).eq(1 / 0.05).all()
+    assert set(table["kind"]) == {"train", "eval"} and len(table[table["kind"] == "train"]) == 4  # 2 episodes each
+    # the evaluation keys the cells; a sweep without it keeps its keys
+    settings = set(table["settings"])
+    without = {key: value for key, value in spec.items() if key != "evaluation"}
+    other = cell_settings(SweepSpec.from_dict(without).cells[0], SweepSpec.from_dict(without))
+    assert other not in settings
+    with pytest.raises(ValueError, match=r"evaluation in .* must be"):
+        SweepSpec.from_dict({**spec, "evaluation": {"every_seconds": 5}})
+    # the plot reads them against physical seconds, the report in evaluations
+    plot(table_path := output / "results.csv", tmp_path)
+    assert (tmp_path / "figures" / "sweep_eval_undiscounted_return.png").is_file()
+    assert "last 20% of evaluations" in (tmp_path / "figures" / "robustness.md").read_text()
+    assert table_path.is_file()
+
+
+def plot(results: Path, folder: Path) -> None:
+    from sb3_ct.experiments.plotting import main as plot_main
+
+    plot_main(
+        [
+            str(results),
+            "--output",
+            str(folder / "figures"),
+            "--kind",
+            "eval",
+            "--value",
+            "undiscounted_return",
+            "--threshold",
+            "-100",
+            "--smoothing",
+            "2",
+        ]
+    )

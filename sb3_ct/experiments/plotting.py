@@ -90,9 +90,29 @@ def select_algorithms(table: pd.DataFrame, algorithms: list[str] | None) -> pd.D
     return table[table["algorithm"].isin(algorithms)]
 
 
-def plot_sweep(table: pd.DataFrame, path: str | Path, value: str = "integral_return", smoothing: int | None = None) -> Path:
+def select_kind(table: pd.DataFrame, kind: str) -> pd.DataFrame:
     """
-    The paper's grid: a panel per task x (h, sigma), mean ``value`` against episodes, std band over seeds.
+    A sweep table's rows of one kind: ``"train"`` (training episodes; also every row of a table without a ``kind``
+    column) or ``"eval"`` (the sweep's evaluations), with ``experience_seconds`` (env steps over all envs times ``h``).
+    """
+    kinds = table["kind"].fillna("train") if "kind" in table.columns else pd.Series("train", index=table.index)
+    if kind not in set(kinds):
+        raise ValueError(f"No rows of kind {kind!r} in the table; it has {sorted(set(kinds))}.")
+    rows = table[kinds == kind].copy()
+    rows["experience_seconds"] = rows["env_steps"] * rows["h"]
+    return rows
+
+
+def plot_sweep(
+    table: pd.DataFrame,
+    path: str | Path,
+    value: str = "integral_return",
+    smoothing: int | None = None,
+    x: str = "episode",
+) -> Path:
+    """
+    The paper's grid: a panel per task x (h, sigma), mean ``value`` against ``x`` (episodes, or
+    ``experience_seconds``), std band over seeds.
 
     :param table: a sweep's tidy table (``sb3_ct.experiments.sweep`` columns)
     :param path: the PNG (or PDF) file to write
@@ -101,9 +121,9 @@ def plot_sweep(table: pd.DataFrame, path: str | Path, value: str = "integral_ret
     :return: the path written
     """
     plt = _pyplot()
-    statistics = seed_statistics(table, value)
+    statistics = seed_statistics(table, value, x)
     if smoothing is None:
-        smoothing = max(5, int(statistics["episode"].max()) // 30)
+        smoothing = max(5, int(statistics["episode"].max()) // 30) if x == "episode" else 1
     # the native (largest) h first, as in the paper's figures
     panels = statistics[CELL_KEYS].drop_duplicates().sort_values(CELL_KEYS, ascending=[True, False, True]).to_numpy().tolist()
     # one colour per algorithm in every panel, also where a panel lacks some algorithms
@@ -115,9 +135,9 @@ def plot_sweep(table: pd.DataFrame, path: str | Path, value: str = "integral_ret
     for ax, (task, h, sigma) in zip(axes.ravel(), panels, strict=False):
         panel = statistics[(statistics.task == task) & (statistics.h == h) & (statistics.sigma == sigma)]
         for algorithm, frame in panel.groupby("algorithm"):
-            _band(ax, frame.sort_values("episode"), "episode", str(algorithm), smoothing, colours[str(algorithm)])
+            _band(ax, frame.sort_values(x), x, str(algorithm), smoothing, colours[str(algorithm)])
         ax.set_title(f"{task.split('/')[-1]}, h={h:g}, sigma={sigma:g}", fontsize=9)
-        ax.set_xlabel("training episode")
+        ax.set_xlabel("training episode" if x == "episode" else x.replace("_", " "))
         ax.set_ylabel(value.replace("_", " "))
     for ax in axes.ravel()[len(panels) :]:
         ax.axis("off")
@@ -369,10 +389,11 @@ def robustness_markdown(
 ) -> str:
     """:func:`robustness` as one Markdown table, cells in rows, the native (largest) ``h`` first."""
     summary = _cells_in_rows(robustness(table, threshold, value, fraction, smoothing))
+    rows = "evaluations" if "kind" in table.columns and (table["kind"] == "eval").all() else "training episodes"
     lines = [
-        f"Success: final {value.replace('_', ' ')} (mean over the last {fraction:.0%} of training episodes) "
+        f"Success: final {value.replace('_', ' ')} (mean over the last {fraction:.0%} of {rows}) "
         f">= {threshold:g}. Time to {threshold:g}: median over the seeds that reach it of where the moving "
-        f"average over {smoothing} training episodes first does; experience in physical seconds summed over all envs.",
+        f"average over {smoothing} {rows} first does; experience in physical seconds summed over all envs.",
         "",
         "| task | h | sigma | algorithm | successes | final mean ± std | final min | reached | experience s | wall s |",
         "|---|---|---|---|---|---|---|---|---|---|",
@@ -452,13 +473,20 @@ def main(argv: list[str] | None = None) -> None:
     )
     parser.add_argument("--algorithms", nargs="+", default=None, help="keep only these algorithms (default: all)")
     parser.add_argument(
+        "--kind", choices=["train", "eval"], default="train", help="training episodes, or the sweep's evaluations"
+    )
+    parser.add_argument("--smoothing", type=int, default=10, help="moving average (rows) for the time to --threshold")
+    parser.add_argument(
         "--labels", nargs="+", default=[], metavar="NAME=LABEL", help="display names in the figures: ctddpg_later_2=CT-DDPG"
     )
     args = parser.parse_args(argv)
-    table = select_algorithms(pd.read_csv(args.results), args.algorithms)
+    table = select_kind(select_algorithms(pd.read_csv(args.results), args.algorithms), args.kind)
     labels = dict(label.split("=", 1) for label in args.labels)
     output = args.output or args.results.parent / "figures"
-    path = plot_sweep(table, output / f"sweep_{args.value}.png", value=args.value)
+    if args.kind == "eval":  # evaluations against physical seconds of experience
+        path = plot_sweep(table, output / f"sweep_eval_{args.value}.png", value=args.value, x="experience_seconds")
+    else:
+        path = plot_sweep(table, output / f"sweep_{args.value}.png", value=args.value)
     if table["h"].nunique() > 1:
         against_h = output / f"final_{args.value}_against_h.png"
         plot_final_against_h(table, against_h, args.value, args.fraction, labels)
@@ -468,7 +496,7 @@ def main(argv: list[str] | None = None) -> None:
     print(summary)
     print(f"Wrote {path} and {output / 'summary.md'}")
     if args.threshold is not None:
-        report = robustness_markdown(table, args.threshold, args.value, args.fraction)
+        report = robustness_markdown(table, args.threshold, args.value, args.fraction, args.smoothing)
         (output / "robustness.md").write_text(report)
         print(report)
         print(f"Wrote {output / 'robustness.md'}")

@@ -16,6 +16,7 @@ A sweep file::
     n_step: 5                          # the n of ddpg_nstep (SB3's n_steps)
     step_size_hyperparams: {x0.2: {train_freq: 5}}   # optional, every algorithm at that step size
     hyperparams: {ctddpg: {learning_starts: 1000}}   # optional overrides of zoo_configs/, per algorithm
+    evaluation: {every_seconds: 250, episodes: 2}    # optional: deterministic episodes on a separate eval env
 
 ``ddpg_nstep`` is SB3's DDPG with ``n_steps = n_step`` and ``ctspg_window`` is CT-SPG with
 ``L ~ U[2, 10]`` (``ctspg`` has ``L = 1``), the paper's two variants (``ctspg_window_full`` takes the paper's full
@@ -39,7 +40,8 @@ each cell runs on exactly one of them, a cell whose worker died is handed out ag
 go to the storage, from which every worker (or ``--collect``, which runs nothing) writes the whole
 ``results.csv`` (:mod:`sb3_ct.experiments.shared_sweep`). ``results.csv`` (and ``results.parquet`` where
 pyarrow is installed) collects every cell: algorithm, task, h, sigma, seed, episode, env_steps,
-wall_seconds, integral_return, undiscounted_return, plain_return, settings.
+wall_seconds, integral_return, undiscounted_return, plain_return, settings, kind (``"train"``: a training
+episode; ``"eval"``: the mean of one evaluation's deterministic episodes, where the sweep file asks for them).
 
 A task whose environment takes no ``sigma`` kwarg (the LQ problems: their noise is part of the model)
 runs once per step size, algorithm and seed, recorded with ``sigma = 0``, whatever ``noise_levels`` say.
@@ -60,6 +62,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
+import numpy as np
 import pandas as pd
 import yaml
 
@@ -113,6 +116,7 @@ SWEEP_KEYS = {
     "n_step",
     "hyperparams",
     "step_size_hyperparams",
+    "evaluation",
     "name",
 }
 COLUMNS = [
@@ -128,6 +132,7 @@ COLUMNS = [
     "undiscounted_return",
     "plain_return",
     "settings",
+    "kind",
 ]
 
 
@@ -158,6 +163,8 @@ class SweepSpec:
     hyperparams: dict[str, dict[str, Any]]
     step_size_hyperparams: dict[tuple[str, float], dict[str, Any]] = field(default_factory=dict)
     """Overrides for every algorithm of the cells of one ``(task, h)``."""
+    evaluation: dict[str, float] = field(default_factory=dict)
+    """``{every_seconds: T, episodes: N}``: deterministic episodes on a separate eval env every ``T`` s per env."""
 
     @classmethod
     def from_file(cls, path: str | os.PathLike) -> SweepSpec:
@@ -204,6 +211,16 @@ class SweepSpec:
                 "write each key exactly as in step_sizes (for example 'x0.2')."
             )
         noise_levels = [float(sigma) for sigma in raw.get("noise_levels", [0.0])]
+        evaluation = dict(raw.get("evaluation") or {})
+        if evaluation and (
+            set(evaluation) != {"every_seconds", "episodes"}
+            or not evaluation["every_seconds"] > 0
+            or not (isinstance(evaluation["episodes"], int) and evaluation["episodes"] >= 1)
+        ):
+            raise ValueError(
+                f"evaluation in {source} must be {{every_seconds: T, episodes: N}} (T > 0 seconds of experience per "
+                f"env between evaluations, N >= 1 episodes), got {evaluation!r}."
+            )
         cells = []
         step_size_hyperparams: dict[tuple[str, float], dict[str, Any]] = {}
         for task, step_size in itertools.product(tasks, step_sizes):
@@ -220,6 +237,7 @@ class SweepSpec:
             int(raw.get("n_step", 5)),
             dict(raw.get("hyperparams", {})),
             step_size_hyperparams,
+            evaluation,
         )
         check_cells(spec, source)
         return spec
@@ -316,6 +334,8 @@ def cell_settings(cell: Cell, spec: SweepSpec) -> str:
     config_name, hyperparams, n_envs = cell_hyperparameters(cell, spec)
     settings = dict(config=config_name, hyperparams=hyperparams, n_envs=n_envs, budget=spec.budget)
     settings.update(noise_scaling=spec.noise_scaling)
+    if spec.evaluation:  # only where set: the keys of sweeps without evaluation stay as they were
+        settings.update(evaluation=spec.evaluation)
     text = json.dumps(settings, sort_keys=True, default=repr)
     return hashlib.sha1(text.encode()).hexdigest()[:12]
 
@@ -379,7 +399,78 @@ def build_cell(cell: Cell, spec: SweepSpec, output: Path) -> tuple[BaseAlgorithm
         env = model.get_env()
         assert env is not None and isinstance(model, OffPolicyAlgorithm)
         model.set_env(with_integral_return(env, cell.h, -math.log(model.gamma) / cell.h))
-    return model, manager.callbacks, total
+    callbacks = list(manager.callbacks)
+    if spec.evaluation:
+        callbacks.append(cell_evaluation(manager, spec, cell.h, output / "runs" / cell.name / "evaluations"))
+    return model, callbacks, total
+
+
+class _EvaluationClock:
+    """Wall seconds since training started, read at each evaluation of the sweep's eval callback."""
+
+    def __init__(self) -> None:
+        import time
+
+        self.start = time.perf_counter()
+        self.times: list[float] = []
+
+    def __call__(self, *_: Any) -> bool:
+        import time
+
+        self.times.append(time.perf_counter() - self.start)
+        return True
+
+
+def cell_evaluation(manager: Any, spec: SweepSpec, h: float, log_path: Path) -> BaseCallback:
+    """
+    The sweep's evaluation of a cell: ``episodes`` deterministic episodes on a separate eval env, built by the
+    experiment manager as ``sb3-ct-train --eval-freq`` builds it, every ``every_seconds`` of experience per env;
+    ``evaluations.npz`` goes to ``log_path``.
+    """
+    import contextlib
+    import io
+
+    from stable_baselines3.common.callbacks import ConvertCallback
+
+    from sb3_ct.common.evaluation import IntegralReturnEvalCallback
+
+    with contextlib.redirect_stdout(io.StringIO()):
+        eval_env = manager.create_envs(1, eval_env=True, no_log=True)
+    clock = _EvaluationClock()
+
+    callback = IntegralReturnEvalCallback(
+        eval_env,
+        n_eval_episodes=int(spec.evaluation["episodes"]),
+        eval_freq=max(1, round(spec.evaluation["every_seconds"] / h)),  # vector steps: seconds per env
+        callback_after_eval=ConvertCallback(clock),
+        log_path=str(log_path),
+        verbose=0,
+    )
+    callback.clock = clock  # type: ignore[attr-defined]
+    return callback
+
+
+def evaluation_rows(callbacks: list[BaseCallback]) -> list[dict[str, Any]]:
+    """The rows of a cell's evaluations (``kind="eval"``): one per evaluation, the means over its episodes."""
+    from sb3_ct.common.evaluation import IntegralReturnEvalCallback
+
+    rows = []
+    for callback in callbacks:
+        if not (isinstance(callback, IntegralReturnEvalCallback) and hasattr(callback, "clock")):
+            continue
+        for index, steps in enumerate(callback.evaluations_timesteps):
+            rows.append(
+                dict(
+                    episode=index + 1,
+                    env_steps=int(steps),
+                    wall_seconds=callback.clock.times[index],  # type: ignore[attr-defined]
+                    integral_return=float(np.mean(callback.evaluations_results[index])),
+                    undiscounted_return=float(np.mean(callback.evaluations_undiscounted[index])),
+                    plain_return=float(np.mean(callback.evaluations_plain[index])),
+                    kind="eval",
+                )
+            )
+    return rows
 
 
 def run_cell(cell: Cell, spec: SweepSpec, output: Path) -> Path:
@@ -391,7 +482,10 @@ def run_cell(cell: Cell, spec: SweepSpec, output: Path) -> Path:
     model, callbacks, total = build_cell(cell, spec, output)
     recorder = IntegralReturnCallback()
     model.learn(total, callback=[recorder, *callbacks])
-    table = pd.DataFrame(recorder.episodes).rename(columns={"timesteps": "env_steps"})
+    table = pd.DataFrame(recorder.episodes).rename(columns={"timesteps": "env_steps"}).assign(kind="train")
+    evaluations = evaluation_rows(callbacks)
+    if evaluations:
+        table = pd.concat([table, pd.DataFrame(evaluations)], ignore_index=True)
     for key, value in asdict(cell).items():
         table[key] = value
     table["settings"] = cell_settings(cell, spec)
