@@ -421,3 +421,28 @@ def plot(results: Path, folder: Path) -> None:
             "2",
         ]
     )
+
+
+def test_settings_pairs_and_an_n_step_in_seconds():
+    spec = SweepSpec.from_dict(
+        {
+            "tasks": ["sb3_ct/Pendulum-v1"],
+            "settings": [["native", 0.0], ["x0.2", 1.5]],
+            "algorithms": ["ddpg_nstep"],
+            "n_step_seconds": 0.3,
+            "budget": {"env_steps": 100},
+        }
+    )
+    assert [(cell.h, cell.sigma) for cell in spec.cells] == [(0.05, 0.0), (0.01, 1.5)]  # no other pairs
+    n_steps = [cell_hyperparameters(cell, spec)[1]["n_steps"] for cell in spec.cells]
+    assert n_steps == [6, 30]  # 0.3 s at each h
+    with pytest.raises(ValueError, match="use one or the other"):
+        SweepSpec.from_dict(
+            {
+                "tasks": ["sb3_ct/Pendulum-v1"],
+                "settings": [["native", 0.0]],
+                "noise_levels": [1.0],
+                "algorithms": ["ddpg"],
+                "budget": {"env_steps": 100},
+            }
+        )

@@ -424,3 +424,18 @@ def test_a_trial_whose_actor_never_moved_is_pruned(tmp_path):
     assert [trial.state for trial in study.trials] == [optuna.trial.TrialState.PRUNED] * 2
     assert all("never took a step" in trial.user_attrs["pruned_because"] for trial in study.trials)
     assert "learn() ended before its actor's first update" in result.stdout
+
+
+def test_the_mujoco_entry_trains_at_a_small_step_with_noise(tmp_path):
+    # the loop end to end on the robotic entry's recipe in seconds (no learning threshold): at h = 0.01 its windows
+    # of 0.02-0.1 s are 2-10 steps, an update every 0.05 s is every 5 steps, the white noise's std is 0.22
+    args = ["--algo", "ctddpg", "--env", "sb3_ct/HalfCheetah-v5", "-n", "4000", "-f", "logs", "--eval-freq", "-1"]
+    env_kwargs = ["--env-kwargs", "h:0.01", "sigma:1.0", "noise_scaling:brownian"]
+    params = ["-params", "learning_starts:1000", "critic_warmup_steps:20"]  # the actor steps within the run
+    result = run("sb3_ct.zoo.train", *args, *env_kwargs, *params, cwd=tmp_path)
+    assert result.returncode == 0, result.stderr[-3000:]
+    model = CTDDPG.load(tmp_path / "logs" / "ctddpg" / "sb3_ct-HalfCheetah-v5_1" / "sb3_ct-HalfCheetah-v5.zip")
+    assert model.dt == 0.01 and model._window_range == (2, 10) and model.train_freq.frequency == 5
+    assert model.buffer_size == 2_000_000 and model.actor_updates > 0  # 20,000 s of experience at h = 0.01
+    noise = model.action_noise.base_noise  # vectorized over the 8 envs
+    assert isinstance(noise, WhiteActionNoise) and np.allclose(noise._sigma, 0.22)

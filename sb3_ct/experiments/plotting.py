@@ -255,8 +255,14 @@ def plot_final_against_h(
             low, high = int(frame["n"].min()), int(frame["n"].max())
             seeds = f"{low}" if low == high else f"{low}-{high}"
             ax.errorbar(
-                frame["h"], frame["mean"], yerr=frame["std"].fillna(0.0), marker="o", capsize=3, lw=1.6,
-                color=colours[str(algorithm)], label=f"{labels.get(str(algorithm), algorithm)} ({seeds} seeds)",
+                frame["h"],
+                frame["mean"],
+                yerr=frame["std"].fillna(0.0),
+                marker="o",
+                capsize=3,
+                lw=1.6,
+                color=colours[str(algorithm)],
+                label=f"{labels.get(str(algorithm), algorithm)} ({seeds} seeds)",
             )
         ax.set_xscale("log")
         step_sizes = sorted(panel["h"].unique())

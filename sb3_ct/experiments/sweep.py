@@ -13,7 +13,8 @@ A sweep file::
     algorithms: [ctddpg, dau, ctspg, ctspg_window, ddpg, ddpg_nstep, sac]
     seeds: [0, 1, 2]
     budget: {env_steps: 20000}         # per cell; or {seconds: 200} of physical time per env
-    n_step: 5                          # the n of ddpg_nstep (SB3's n_steps)
+    n_step: 5                          # the n of ddpg_nstep (SB3's n_steps); or n_step_seconds: 0.3 (n = 0.3 / h)
+    # settings: [[native, 0.0], [x0.2, 2.0]]   # optional: (step size, sigma) pairs in place of the product above
     step_size_hyperparams: {x0.2: {train_freq: 5}}   # optional, every algorithm at that step size
     hyperparams: {ctddpg: {learning_starts: 1000}}   # optional overrides of zoo_configs/, per algorithm
     evaluation: {every_seconds: 250, episodes: 2}    # optional: deterministic episodes on a separate eval env
@@ -87,23 +88,23 @@ PACKAGE_ALGORITHMS = (
     "ctspg_window_full",
 )
 # Sweep names of an algorithm with settings changed: (the zoo_configs file they read, the settings)
-VARIANTS: dict[str, tuple[str, Callable[[SweepSpec], dict[str, Any]]]] = {
-    "ddpg_nstep": ("ddpg", lambda spec: {"n_steps": spec.n_step}),  # the paper's DDPG-TD(L)
-    "ctspg_window": ("ctspg", lambda spec: {"window_length": (2, 10)}),  # the paper's CT-SPG with L > 1
+VARIANTS: dict[str, tuple[str, Callable[[SweepSpec, float], dict[str, Any]]]] = {
+    "ddpg_nstep": ("ddpg", lambda spec, h: {"n_steps": spec.n_steps_at(h)}),  # the paper's DDPG-TD(L)
+    "ctspg_window": ("ctspg", lambda spec, h: {"window_length": (2, 10)}),  # the paper's CT-SPG with L > 1
     # L > 1 with the paper's full gradient ("as in Algorithm 1")
-    "ctspg_window_full": ("ctspg", lambda spec: {"window_length": (2, 10), "advantage_gradient": "window"}),
+    "ctspg_window_full": ("ctspg", lambda spec, h: {"window_length": (2, 10), "advantage_gradient": "window"}),
     # CT-DDPG's actor as the paper has it: no critic warm-up, no pre-tanh penalty
-    "ctddpg_paper": ("ctddpg", lambda spec: {"critic_warmup_steps": 0, "pre_tanh_penalty": 0.0}),
-    "ctddpg_no_penalty": ("ctddpg", lambda spec: {"pre_tanh_penalty": 0.0}),  # the critic warm-up alone
-    "ctddpg_no_warmup": ("ctddpg", lambda spec: {"critic_warmup_steps": 0}),  # the pre-tanh penalty alone
+    "ctddpg_paper": ("ctddpg", lambda spec, h: {"critic_warmup_steps": 0, "pre_tanh_penalty": 0.0}),
+    "ctddpg_no_penalty": ("ctddpg", lambda spec, h: {"pre_tanh_penalty": 0.0}),  # the critic warm-up alone
+    "ctddpg_no_warmup": ("ctddpg", lambda spec, h: {"critic_warmup_steps": 0}),  # the pre-tanh penalty alone
     # the paper's windows of 2-10 steps at every h, in place of an entry's window in seconds
-    "ctddpg_step_window": ("ctddpg", lambda spec: {"window_time": None, "window_length": (2, 10)}),
+    "ctddpg_step_window": ("ctddpg", lambda spec, h: {"window_time": None, "window_length": (2, 10)}),
     # the target's later steps evaluated on a uniform draw of 1 or 2 per window (2: Pendulum's entry), or all of them
-    "ctddpg_later_1": ("ctddpg", lambda spec: {"later_step_samples": 1}),
-    "ctddpg_later_2": ("ctddpg", lambda spec: {"later_step_samples": 2}),
-    "ctddpg_all_later_steps": ("ctddpg", lambda spec: {"later_step_samples": None}),
+    "ctddpg_later_1": ("ctddpg", lambda spec, h: {"later_step_samples": 1}),
+    "ctddpg_later_2": ("ctddpg", lambda spec, h: {"later_step_samples": 2}),
+    "ctddpg_all_later_steps": ("ctddpg", lambda spec, h: {"later_step_samples": None}),
     # the gradient of L_M through every advantage rate of the window: Algorithm 1 read literally
-    "ctddpg_window_gradient": ("ctddpg", lambda spec: {"advantage_gradient": "window", "later_step_samples": None}),
+    "ctddpg_window_gradient": ("ctddpg", lambda spec, h: {"advantage_gradient": "window", "later_step_samples": None}),
 }
 SWEEP_KEYS = {
     "tasks",
@@ -114,6 +115,8 @@ SWEEP_KEYS = {
     "seeds",
     "budget",
     "n_step",
+    "n_step_seconds",
+    "settings",
     "hyperparams",
     "step_size_hyperparams",
     "evaluation",
@@ -163,8 +166,14 @@ class SweepSpec:
     hyperparams: dict[str, dict[str, Any]]
     step_size_hyperparams: dict[tuple[str, float], dict[str, Any]] = field(default_factory=dict)
     """Overrides for every algorithm of the cells of one ``(task, h)``."""
+    n_step_seconds: float | None = None
+    """The n of ``ddpg_nstep`` as a duration: ``round(n_step_seconds / h)`` steps at each ``h`` (over ``n_step``)."""
     evaluation: dict[str, float] = field(default_factory=dict)
     """``{every_seconds: T, episodes: N}``: deterministic episodes on a separate eval env every ``T`` s per env."""
+
+    def n_steps_at(self, h: float) -> int:
+        """``ddpg_nstep``'s n at step size ``h``."""
+        return self.n_step if self.n_step_seconds is None else max(1, round(self.n_step_seconds / h))
 
     @classmethod
     def from_file(cls, path: str | os.PathLike) -> SweepSpec:
@@ -202,7 +211,12 @@ class SweepSpec:
         noise_scaling = raw.get("noise_scaling", "per_step")
         if noise_scaling not in ("per_step", "brownian"):
             raise ValueError(f"noise_scaling in {source} must be 'per_step' or 'brownian', got {noise_scaling!r}.")
-        step_sizes = list(raw.get("step_sizes", ["native"]))
+        if "settings" in raw and ({"step_sizes", "noise_levels"} & set(raw)):
+            raise ValueError(
+                f"{source} gives settings (pairs [step size, sigma]) and step_sizes / noise_levels: use one or the other."
+            )
+        pairs = [(step, float(sigma)) for step, sigma in raw["settings"]] if "settings" in raw else None
+        step_sizes = list(dict.fromkeys(step for step, _ in pairs)) if pairs else list(raw.get("step_sizes", ["native"]))
         by_step_size = dict(raw.get("step_size_hyperparams") or {})
         unmatched = [key for key in by_step_size if key not in step_sizes]
         if unmatched:
@@ -226,8 +240,9 @@ class SweepSpec:
         for task, step_size in itertools.product(tasks, step_sizes):
             h = resolve_step_size(task, step_size, source)
             step_size_hyperparams[(task, h)] = dict(by_step_size.get(step_size) or {})
+            levels = noise_levels if pairs is None else [sigma for step, sigma in pairs if step == step_size]
             for sigma, algorithm, seed in itertools.product(
-                noise_levels if takes_noise_level(task) else [0.0], algorithms, raw.get("seeds", [0])
+                levels if takes_noise_level(task) else [0.0], algorithms, raw.get("seeds", [0])
             ):
                 cells.append(Cell(task, h, sigma, algorithm, int(seed)))
         spec = cls(
@@ -237,6 +252,7 @@ class SweepSpec:
             int(raw.get("n_step", 5)),
             dict(raw.get("hyperparams", {})),
             step_size_hyperparams,
+            None if raw.get("n_step_seconds") is None else float(raw["n_step_seconds"]),
             evaluation,
         )
         check_cells(spec, source)
@@ -286,8 +302,8 @@ def cell_overrides(cell: Cell, spec: SweepSpec) -> tuple[str, dict[str, Any]]:
     being its variant's settings, then ``step_size_hyperparams`` of its step size, then ``hyperparams`` of
     its algorithm (the more specific wins). They reach the entry as ``sb3-ct-train --hyperparams`` would.
     """
-    config_name, variant_settings = VARIANTS.get(cell.algorithm, (cell.algorithm, lambda spec: {}))
-    overrides = dict(variant_settings(spec))
+    config_name, variant_settings = VARIANTS.get(cell.algorithm, (cell.algorithm, lambda spec, h: {}))
+    overrides = dict(variant_settings(spec, cell.h))
     overrides.update(spec.step_size_hyperparams.get((cell.task, cell.h), {}))
     overrides.update(spec.hyperparams.get(cell.algorithm, {}))
     return config_name, overrides
@@ -475,13 +491,15 @@ def evaluation_rows(callbacks: list[BaseCallback]) -> list[dict[str, Any]]:
 
 def run_cell(cell: Cell, spec: SweepSpec, output: Path) -> Path:
     """
-    Train one cell (built by :func:`build_cell`) and write its episodes to ``output/cells/<cell>.csv`` (atomically).
+    Train one cell (built by :func:`build_cell`), write its episodes to ``output/cells/<cell>.csv`` (atomically) and
+    its model to ``output/runs/<cell>/model.zip``.
     """
     from sb3_ct.common.callbacks import IntegralReturnCallback
 
     model, callbacks, total = build_cell(cell, spec, output)
     recorder = IntegralReturnCallback()
     model.learn(total, callback=[recorder, *callbacks])
+    model.save(output / "runs" / cell.name / "model.zip")  # the trained model, for sb3-ct-enjoy or a later probe
     table = pd.DataFrame(recorder.episodes).rename(columns={"timesteps": "env_steps"}).assign(kind="train")
     evaluations = evaluation_rows(callbacks)
     if evaluations:
