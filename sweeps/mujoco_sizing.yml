@@ -10,13 +10,17 @@ noise_scaling: brownian
 algorithms: [td3, ddpg, ctddpg, dau, ctddpg_paper, ctddpg_all_later_steps, ctddpg_window_gradient]
 seeds: [0]
 budget: {seconds: 3000}            # 60k env steps (and updates) at h = 0.05
+# CT-DDPG's and DAU's entries as they were when this ran (the paper's settings in steps), given here explicitly
 hyperparams:
   td3: {n_envs: 1, learning_starts: 10000, policy_kwargs: "dict(net_arch=[256, 256])"}
   ddpg: {n_envs: 1, learning_starts: 10000, policy_kwargs: "dict(net_arch=[256, 256])"}
-  ctddpg: {n_envs: 1, learning_starts: 10000, policy_kwargs: "dict(net_arch=[256, 256])", later_step_samples: 2}
+  ctddpg: &steps {n_envs: 1, learning_starts: 10000, policy_kwargs: "dict(net_arch=[256, 256])", later_step_samples: 2,
+                  window_time: null, window_length: [2, 10], train_time: null, train_freq: 1, buffer_time: null,
+                  buffer_size: 1000000, noise_type: 'normal', noise_std: 0.1}
   # screening the cause of CT-DDPG's miss: one-step windows (DAU), and the paper's actor (no warm-up, no penalty)
-  dau: {n_envs: 1, learning_starts: 10000, policy_kwargs: "dict(net_arch=[256, 256])"}
-  ctddpg_paper: {n_envs: 1, learning_starts: 10000, policy_kwargs: "dict(net_arch=[256, 256])", later_step_samples: 2}
+  dau: {n_envs: 1, learning_starts: 10000, policy_kwargs: "dict(net_arch=[256, 256])", train_time: null, train_freq: 1,
+        buffer_time: null, buffer_size: 1000000, noise_type: 'normal', noise_std: 0.1}
+  ctddpg_paper: *steps
   # every later step of the window evaluated, and the paper's literal gradient through all of them
-  ctddpg_all_later_steps: {n_envs: 1, learning_starts: 10000, policy_kwargs: "dict(net_arch=[256, 256])"}
-  ctddpg_window_gradient: {n_envs: 1, learning_starts: 10000, policy_kwargs: "dict(net_arch=[256, 256])"}
+  ctddpg_all_later_steps: {<<: *steps, later_step_samples: null}
+  ctddpg_window_gradient: {<<: *steps, later_step_samples: null}
