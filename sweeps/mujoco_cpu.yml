@@ -6,7 +6,7 @@
 #   sb3-ct-plot results/mujoco_cpu/results.csv --kind eval --value undiscounted_return --threshold 75 --smoothing 3
 name: mujoco_cpu
 tasks: [sb3_ct/HalfCheetah-v5]
-settings: [[native, 0.0], [x0.2, 1.0]]
+settings: [[native, 0.0], [x0.2, 2.0]]  # sigma 2 costs the native-h TD3 policy 21 % at h = 0.01 (docs/results.md)
 noise_scaling: brownian
 algorithms: [ctddpg, ddpg, td3, sac, ddpg_nstep, dau]
 seeds: [0, 1, 2]
