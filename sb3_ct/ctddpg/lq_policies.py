@@ -123,7 +123,7 @@ class LinearQuadraticPolicy(CTDDPGPolicy):
     :param optimizer_class: The optimizer to use
     :param optimizer_kwargs: Additional keyword arguments, excluding the learning rate
     :param residual_variance: also build the residual-variance network (an MLP of the observation and the action;
-        the algorithm sets it for ``residual_weighting=True``)
+        :class:`~sb3_ct.experimental.ResidualWeightedCTDDPG` sets it)
     :param residual_variance_net_arch: its hidden layer sizes (default ``[64, 64]``)
     :param actor_average: also keep a moving average of the actor (the algorithm sets it for
         ``actor_average_rate``)

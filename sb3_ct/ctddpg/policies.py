@@ -67,8 +67,8 @@ class CTDDPGPolicy(BasePolicy):
     :param optimizer_kwargs: Additional keyword arguments, excluding the learning rate,
         to pass to the optimizer
     :param residual_variance: also build the residual-variance network ``log s^2(x~, a)``
-        (:class:`~sb3_ct.common.policies.ResidualVarianceNetwork`, with its own optimizer): the algorithm sets it
-        for ``residual_weighting=True``
+        (:class:`~sb3_ct.common.policies.ResidualVarianceNetwork`, with its own optimizer), which
+        :class:`~sb3_ct.experimental.ResidualWeightedCTDDPG` sets
     :param residual_variance_net_arch: hidden layer sizes of the residual-variance network (default ``[64, 64]``)
     :param actor_average: also keep ``actor_average``, a moving average of the actor's weights (never trained
         directly) that deterministic predictions use: the algorithm sets it for ``actor_average_rate``
