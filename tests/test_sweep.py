@@ -228,6 +228,7 @@ def test_robustness_counts_successes_and_times_to_the_threshold():
     row = robustness(table, threshold=-5.0, fraction=0.2, smoothing=2).iloc[0]
     assert (row.n, row.successes, row.reached) == (2, 1, 1)
     assert row["min"] == pytest.approx(-8.0) and row["mean"] == pytest.approx((-1.5 + -8.0) / 2)
+    assert row["per_seed"] == "-1.50 / -8.00"  # every seed's final value
     # seed 0 scores -10 + (episode - 1): the moving average of 2 first reaches -5 at episode 7 ((-5 + -4) / 2)
     assert row.experience_seconds == pytest.approx(700 * 0.1) and row.wall_seconds == pytest.approx(14.0)
     assert "| t | 0.1 | 0 | ctddpg | 1/2 |" in robustness_markdown(table, threshold=-5.0)

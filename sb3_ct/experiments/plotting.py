@@ -378,6 +378,7 @@ def robustness(
             "mean": grouped["final"].mean(),
             "std": grouped["final"].std(),
             "min": grouped["final"].min(),
+            "per_seed": grouped["final"].apply(lambda finals: " / ".join(f"{final:.2f}" for final in finals)),
             "reached": grouped["experience_seconds"].count(),
             "experience_seconds": grouped["experience_seconds"].median(),
             "wall_seconds": grouped["wall_seconds"].median(),
@@ -401,7 +402,7 @@ def robustness_markdown(
         f">= {threshold:g}. Time to {threshold:g}: median over the seeds that reach it of where the moving "
         f"average over {smoothing} {rows} first does; experience in physical seconds summed over all envs.",
         "",
-        "| task | h | sigma | algorithm | successes | final mean ± std | final min | reached | experience s | wall s |",
+        "| task | h | sigma | algorithm | successes | final mean ± std | every seed | reached | experience s | wall s |",
         "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for row in summary.itertuples(index=False):
@@ -409,7 +410,7 @@ def robustness_markdown(
         timing = ("—", "—") if row.reached == 0 else (f"{row.experience_seconds:.0f}", f"{row.wall_seconds:.0f}")
         lines.append(
             f"| {row.task.split('/')[-1]} | {row.h:g} | {row.sigma:g} | {row.algorithm} | {row.successes}/{row.n} "
-            f"| {row.mean:.2f} ± {std:.2f} | {row.min:.2f} | {row.reached}/{row.n} | {timing[0]} | {timing[1]} |"
+            f"| {row.mean:.2f} ± {std:.2f} | {row.per_seed} | {row.reached}/{row.n} | {timing[0]} | {timing[1]} |"
         )
     return "\n".join(lines) + "\n"
 
