@@ -400,6 +400,7 @@ def test_sweep_evaluations_score_the_deterministic_policy_on_a_separate_env(tmp_
     # the plot reads them against physical seconds, the report in evaluations
     plot(table_path := output / "results.csv", tmp_path)
     assert (tmp_path / "figures" / "sweep_eval_undiscounted_return.png").is_file()
+    assert (tmp_path / "figures" / "benchmark_eval.png").is_file()
     assert "last 20% of evaluations" in (tmp_path / "figures" / "robustness.md").read_text()
     assert table_path.is_file()
 

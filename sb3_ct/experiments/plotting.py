@@ -148,6 +148,43 @@ def plot_sweep(
     return _save(fig, path)
 
 
+def plot_benchmark(
+    table: pd.DataFrame,
+    path: str | Path,
+    values: tuple[str, ...] = ("integral_return", "undiscounted_return"),
+    x: str = "experience_seconds",
+) -> Path:
+    """
+    The paper's Figure 3 layout: a row per setting ``(h, sigma)`` (native ``h`` first), a column per task and value,
+    mean against ``x`` with a std band over seeds.
+
+    :param table: a sweep's rows of one kind (:func:`select_kind`, which adds ``experience_seconds``)
+    :param path: the PNG (or PDF) file to write
+    :param values: the columns to plot, side by side for each task
+    """
+    plt = _pyplot()
+    settings = table[["h", "sigma"]].drop_duplicates().sort_values(["h", "sigma"], ascending=[False, True])
+    tasks = sorted(table["task"].unique())
+    algorithms = sorted(table["algorithm"].unique())
+    colours = algorithm_colours(algorithms)
+    columns = [(task, value) for task in tasks for value in values]
+    fig, axes = plt.subplots(len(settings), len(columns), figsize=(4.2 * len(columns), 3.2 * len(settings)), squeeze=False)
+    for row, (h, sigma) in enumerate(settings.itertuples(index=False)):
+        cell = table[(table["h"] == h) & (table["sigma"] == sigma)]
+        for column, (task, value) in enumerate(columns):
+            ax = axes[row, column]
+            statistics = seed_statistics(cell[cell["task"] == task], value, x)
+            for algorithm, frame in statistics.groupby("algorithm"):
+                _band(ax, frame.sort_values(x), x, str(algorithm), 1, colours[str(algorithm)])
+            ax.set_title(f"{task.split('/')[-1]}, h={h:g}, sigma={sigma:g}", fontsize=9)
+            ax.set_xlabel(x.replace("_", " "))
+            ax.set_ylabel(value.replace("_", " "))
+    handles = [plt.Line2D([], [], color=colours[algorithm], lw=1.6) for algorithm in algorithms]
+    fig.legend(handles, algorithms, loc="lower center", ncol=min(len(algorithms), 8), frameon=False)
+    fig.tight_layout(rect=(0, 0.45 / fig.get_figheight(), 1, 1))
+    return _save(fig, path)
+
+
 def plot_lq_curves(table: pd.DataFrame, j_star: float, path: str | Path, x: str = "env_steps", smoothing: int = 5) -> Path:
     """
     LQ learning curves (mean and std over seeds, one line per algorithm and ``h``) with ``J*`` as a line.
@@ -490,8 +527,9 @@ def main(argv: list[str] | None = None) -> None:
     table = select_kind(select_algorithms(pd.read_csv(args.results), args.algorithms), args.kind)
     labels = dict(label.split("=", 1) for label in args.labels)
     output = args.output or args.results.parent / "figures"
-    if args.kind == "eval":  # evaluations against physical seconds of experience
+    if args.kind == "eval":  # evaluations against physical seconds of experience, and the paper's Figure 3 layout
         path = plot_sweep(table, output / f"sweep_eval_{args.value}.png", value=args.value, x="experience_seconds")
+        print(f"Wrote {plot_benchmark(table, output / 'benchmark_eval.png')}")
     else:
         path = plot_sweep(table, output / f"sweep_{args.value}.png", value=args.value)
     if table["h"].nunique() > 1:
