@@ -348,7 +348,7 @@ def final_performance_markdown(table: pd.DataFrame, value: str = "integral_retur
         header = [f"h={h:g}, sigma={sigma:g}" for h, sigma in cells.itertuples(index=False)]
         lines = [
             f"**{task}**: mean ± std over seeds of each run's mean {value.replace('_', ' ')} over its last "
-            f"{fraction:.0%} of training episodes (n = seeds)",
+            f"{fraction:.0%} of {_row_kind(table)} (n = seeds)",
             "",
             "| algorithm | " + " | ".join(header) + " |",
             "|---|" + "---|" * len(header),
@@ -428,12 +428,17 @@ def _cells_in_rows(summary: pd.DataFrame) -> pd.DataFrame:
     return summary.sort_values(["task", "h", "sigma", "mean"], ascending=[True, False, True, False])
 
 
+def _row_kind(table: pd.DataFrame) -> str:
+    """What a table's rows are, for the reports' wording."""
+    return "evaluations" if "kind" in table.columns and (table["kind"] == "eval").all() else "training episodes"
+
+
 def robustness_markdown(
     table: pd.DataFrame, threshold: float, value: str = "integral_return", fraction: float = 0.2, smoothing: int = 10
 ) -> str:
     """:func:`robustness` as one Markdown table, cells in rows, the native (largest) ``h`` first."""
     summary = _cells_in_rows(robustness(table, threshold, value, fraction, smoothing))
-    rows = "evaluations" if "kind" in table.columns and (table["kind"] == "eval").all() else "training episodes"
+    rows = _row_kind(table)
     lines = [
         f"Success: final {value.replace('_', ' ')} (mean over the last {fraction:.0%} of {rows}) "
         f">= {threshold:g}. Time to {threshold:g}: median over the seeds that reach it of where the moving "
