@@ -422,7 +422,7 @@ def build_cell(cell: Cell, spec: SweepSpec, output: Path) -> tuple[BaseAlgorithm
 
 
 class _EvaluationClock:
-    """Wall seconds since training started, read at each evaluation of the sweep's eval callback."""
+    """Wall seconds since the cell's model was built (training starts right after), read at each evaluation."""
 
     def __init__(self) -> None:
         import time
