@@ -25,11 +25,8 @@ class NaturalAdam(th.optim.Optimizer):
     proportional to the loss's curvature: ``F^{-1}`` then undoes the curvature and every direction of the loss
     relaxes at the same rate, as with Fisher scoring. Adam divides by the square root of ``F``'s diagonal, so a
     direction along which the curvature is small against the noise moves in proportion to ``sqrt`` of its
-    curvature (the full-matrix square root, rotation-invariant, is no better). On the model-aware LQ problem the
-    critic's gain and its value's time slope form such a direction: from 0.18 under its data's fixed point (2.48)
-    the critic of ``LinearQuadraticPolicy`` came back to 2.377 in 8,000 steps with Adam and to 2.439 with this
-    optimizer (``damping=1e-4``; within 0.05 of the fixed point after 3,000 steps, where Adam was at 2.33;
-    docs/experiment-log.md#natural-gradient).
+    curvature (the full-matrix square root, rotation-invariant, is no better), as the model-aware LQ critic's gain and
+    value time slope do.
     The factor ``sqrt(tr(F) / d)`` makes ``lr`` a step in the parameters' units, as Adam's: for an isotropic ``F`` the
     step is Adam's ``m / sqrt(v)`` shrunk by ``1 + damping``; a group of one parameter, which has no direction to
     precondition, takes Adam's step. The price is noise: along that direction the step's noise grows as its pull
@@ -54,11 +51,8 @@ class NaturalAdam(th.optim.Optimizer):
     :param max_dense_parameters: the largest group (in parameters) preconditioned by the full matrix
     :param damping: ``F + damping (tr(F) / d) I`` is inverted (Tikhonov damping, as natural-gradient methods damp
         their curvature): a direction whose second moment is a small fraction of the mean moves at most about
-        ``1 / (2 sqrt(damping))`` times Adam's step (50 at the default). On the model-aware problem's critic 1e-3
-        was too much (2.333 in the comparison above, slower than Adam) and 1e-4 kept the speed-up (2.439)
-    :param adam_steps: the steps each group takes with Adam's update before the full matrix's (0: from the first).
-        On the model-aware problem with 128 paths, 3,899 (the critic's updates in its first 4,000 vector steps)
-        ended 9 of 10 seeds within 5 % of the true gain (docs/experiment-log.md#natural-gradient)
+        ``1 / (2 sqrt(damping))`` times Adam's step (50 at the default)
+    :param adam_steps: the steps each group takes with Adam's update before the full matrix's (0: from the first)
     :param fused: Adam's updates run torch's fused kernel, as ``th.optim.Adam(fused=True)`` does (the policies'
         default, see ``make_optimizer``); ``None``: where every parameter of the group is a floating-point tensor on
         a device with that kernel (decided at the group's first Adam step)

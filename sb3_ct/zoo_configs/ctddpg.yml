@@ -35,7 +35,7 @@ sb3_ct/Pendulum-v1:
   policy_kwargs: "dict(net_arch=[64, 64])"
   discount_rate: 0.8
   terminal_weight: 0.002
-  window_time: [0.02, 0.1]  # seconds, at every h: the paper's 2-10 steps at h = 0.01 (docs/results.md)
+  window_time: [0.02, 0.1]  # window duration in seconds (L = round(delta / h)): the paper's 2-10 steps at h = 0.01
   later_step_samples: 2  # 2 drawn later steps per window: a cheaper step, the same learning (docs/ctddpg.md)
   noise_type: 'normal'
   noise_std: 0.1
@@ -54,7 +54,7 @@ sb3_ct/HalfCheetah-v5:
   policy_kwargs: "dict(net_arch=[400, 400])"
   discount_rate: 0.8
   terminal_weight: 0.002
-  window_time: [0.02, 0.1]  # seconds, Pendulum's: L = 1-2 at h = 0.05, 2-10 at 0.01 (docs/results.md)
+  window_time: [0.02, 0.1]  # window duration in seconds, Pendulum's: L = 1-2 at h = 0.05, 2-10 at 0.01
   later_step_samples: 2
   noise_type: 'white'
   noise_std: 0.022  # intensity per square root of a second: std 0.1 at h = 0.05, 0.22 at 0.01
@@ -73,7 +73,7 @@ sb3_ct/Hopper-v5:
   policy_kwargs: "dict(net_arch=[400, 400])"
   discount_rate: 0.8
   terminal_weight: 0.002
-  window_time: [0.02, 0.1]  # seconds, Pendulum's: L = 1-2 at h = 0.05, 2-10 at 0.01 (docs/results.md)
+  window_time: [0.02, 0.1]  # window duration in seconds, Pendulum's: L = 1-2 at h = 0.05, 2-10 at 0.01
   later_step_samples: 2
   noise_type: 'white'
   noise_std: 0.022  # intensity per square root of a second: std 0.1 at h = 0.05, 0.22 at 0.01
@@ -92,14 +92,13 @@ sb3_ct/Walker2d-v5:
   policy_kwargs: "dict(net_arch=[400, 400])"
   discount_rate: 0.8
   terminal_weight: 0.002
-  window_time: [0.02, 0.1]  # seconds, Pendulum's: L = 1-2 at h = 0.05, 2-10 at 0.01 (docs/results.md)
+  window_time: [0.02, 0.1]  # window duration in seconds, Pendulum's: L = 1-2 at h = 0.05, 2-10 at 0.01
   later_step_samples: 2
   noise_type: 'white'
   noise_std: 0.022  # intensity per square root of a second: std 0.1 at h = 0.05, 0.22 at 0.01
 
 sb3_ct/LQ-v0:
-  # general 1-D LQ problems against J* (docs/results.md#lq-problems-against-j); how each key was chosen:
-  # docs/experiment-log.md#actor-average
+  # general 1-D LQ problems: the first-step advantage, white noise, a centred test function, an actor average
   n_seconds: 900  # seconds of experience over the 8 envs, at any h
   train_time: 0.01  # an update per 0.01 s of experience per env: the same gradient steps at every h
   buffer_size: 300000  # every transition at h = 1e-2, the last 300 s at h = 1e-3
