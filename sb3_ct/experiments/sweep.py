@@ -56,6 +56,7 @@ import functools
 import itertools
 import math
 import os
+import time
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field, replace
@@ -425,14 +426,10 @@ class _EvaluationClock:
     """Wall seconds since the cell's model was built (training starts right after), read at each evaluation."""
 
     def __init__(self) -> None:
-        import time
-
         self.start = time.perf_counter()
         self.times: list[float] = []
 
     def __call__(self, *_: Any) -> bool:
-        import time
-
         self.times.append(time.perf_counter() - self.start)
         return True
 
