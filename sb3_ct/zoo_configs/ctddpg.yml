@@ -60,7 +60,7 @@ sb3_ct/HalfCheetah-v5:
   noise_std: 0.022  # intensity per square root of a second: std 0.1 at h = 0.05, 0.22 at 0.01
 
 sb3_ct/Hopper-v5:
-  n_seconds: 50000  # seconds of experience over the 8 envs: 1M steps at HalfCheetah's h = 0.05
+  n_seconds: 50000  # seconds of experience over the 8 envs: 6.25M steps at the native h = 0.008
   policy: 'MlpPolicy'
   n_envs: 8
   learning_rate: !!float 3e-4
@@ -68,18 +68,18 @@ sb3_ct/Hopper-v5:
   buffer_time: 20000  # replay capacity in seconds of experience
   learning_starts: 10000  # env steps
   tau: 0.005
-  train_time: 0.05  # an update per 0.05 s of experience per env: the paper's m = 1 at h = 0.05, m = 5 at 0.01
+  train_time: 0.05  # an update per 0.05 s of experience per env: every 6 steps at the native h = 0.008
   gradient_steps: 1
   policy_kwargs: "dict(net_arch=[400, 400])"
   discount_rate: 0.8
   terminal_weight: 0.002
-  window_time: [0.02, 0.1]  # window duration in seconds, Pendulum's: L = 1-2 at h = 0.05, 2-10 at 0.01
+  window_time: [0.02, 0.1]  # window duration in seconds, Pendulum's: L = 2-12 at the native h = 0.008
   later_step_samples: 2
   noise_type: 'white'
-  noise_std: 0.022  # intensity per square root of a second: std 0.1 at h = 0.05, 0.22 at 0.01
+  noise_std: 0.022  # intensity per square root of a second: std 0.25 at the native h = 0.008
 
 sb3_ct/Walker2d-v5:
-  n_seconds: 50000  # seconds of experience over the 8 envs: 1M steps at HalfCheetah's h = 0.05
+  n_seconds: 50000  # seconds of experience over the 8 envs: 6.25M steps at the native h = 0.008
   policy: 'MlpPolicy'
   n_envs: 8
   learning_rate: !!float 3e-4
@@ -87,15 +87,15 @@ sb3_ct/Walker2d-v5:
   buffer_time: 20000  # replay capacity in seconds of experience
   learning_starts: 10000  # env steps
   tau: 0.005
-  train_time: 0.05  # an update per 0.05 s of experience per env: the paper's m = 1 at h = 0.05, m = 5 at 0.01
+  train_time: 0.05  # an update per 0.05 s of experience per env: every 6 steps at the native h = 0.008
   gradient_steps: 1
   policy_kwargs: "dict(net_arch=[400, 400])"
   discount_rate: 0.8
   terminal_weight: 0.002
-  window_time: [0.02, 0.1]  # window duration in seconds, Pendulum's: L = 1-2 at h = 0.05, 2-10 at 0.01
+  window_time: [0.02, 0.1]  # window duration in seconds, Pendulum's: L = 2-12 at the native h = 0.008
   later_step_samples: 2
   noise_type: 'white'
-  noise_std: 0.022  # intensity per square root of a second: std 0.1 at h = 0.05, 0.22 at 0.01
+  noise_std: 0.022  # intensity per square root of a second: std 0.25 at the native h = 0.008
 
 sb3_ct/LQ-v0:
   # general 1-D LQ problems: the first-step advantage, white noise, a centred test function, an actor average
