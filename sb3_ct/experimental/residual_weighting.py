@@ -1,8 +1,8 @@
 """
 Inverse-variance weighting of the martingale loss, for CT-DDPG and DAU: a weighted least-squares fit in which each
 window's squared residual counts by the inverse of its variance, learned by a second network. It won only inside
-the model-aware benchmark's configuration (docs/experiment-log.md#residual-weighting), so it is kept here, out of
-the algorithms' arguments.
+the model-aware benchmark's configuration (docs/experiment-log.md#weighting-the-residuals-by-their-variance), so
+it is kept here, out of the algorithms' arguments.
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ def inverse_variance_weights(log_variances: th.Tensor, variance_floor: float) ->
     action keep the fixed point (the residual has mean 0 given them, at the true ``V`` and ``q``), and the inverse
     of the residual's conditional variance makes the fit efficient: on the model-aware LQ problem it brings the
     gain's standard deviation at the one-step fixed point from about 3 times the Cramér-Rao floor to about the
-    floor (docs/experiment-log.md#residual-weighting). The floor keeps the windows of
+    floor (docs/experiment-log.md#weighting-the-residuals-by-their-variance). The floor keeps the windows of
     nearly no noise (there, near ``x = w`` or ``a = 0``) from taking the batch: with ``c = 0.1`` no window
     weighs more than 11 times the median window.
 

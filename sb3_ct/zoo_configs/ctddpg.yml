@@ -142,7 +142,7 @@ sb3_ct/ModelAwareLQ-v0:
   policy_kwargs: "dict(target=1.0)"
   n_envs: 16
   # one-step windows, wide noise, 10 updates a step, a decaying rate; measured at h = 0.01 only
-  # (docs/experiment-log.md#model-aware-entry)
+  # (docs/results.md#model-aware-lq)
   learning_rate: lin_3e-3
   batch_size: 256
   learning_starts: 1600
