@@ -1,9 +1,9 @@
-# Probe of why CT-DDPG learns HalfCheetah slowly at the native h: mujoco_cpu.yml's native cells of CT-DDPG with
-# every network's Adam rate at 1e-3 (TD3's MuJoCo rate) in place of the entry's 3e-4; 2 seeds.
+# Probe of why CT-DDPG learns HalfCheetah slowly: mujoco_cpu.yml's cells of CT-DDPG with every network's Adam
+# rate at 1e-3 (TD3's MuJoCo rate) in place of the entry's 3e-4; 2 seeds.
 #   sb3-ct-sweep sweeps/mujoco_learning_rate.yml --n-jobs 2
 name: mujoco_learning_rate
 tasks: [sb3_ct/HalfCheetah-v5]
-settings: [[native, 0.0]]
+settings: [[native, 0.0], [x0.2, 2.0]]
 noise_scaling: brownian
 algorithms: [ctddpg]
 seeds: [0, 1]
@@ -11,5 +11,6 @@ budget: {seconds: 3000}
 evaluation: {every_seconds: 150, episodes: 2}
 step_size_hyperparams:
   native: {learning_starts: 10000}
+  x0.2: {learning_starts: 50000, train_freq: 5}
 hyperparams:
   ctddpg: {n_envs: 1, policy_kwargs: "dict(net_arch=[256, 256])", learning_rate: !!float 1e-3}
