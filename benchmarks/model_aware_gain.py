@@ -51,6 +51,7 @@ from sb3_ct.envs.lq import MODEL_AWARE, LQProblem
 from sb3_ct.experimental import NaturalAdam, ResidualWeightedCTDDPG
 from sb3_ct.experimental.residual_weighting import DEFAULT_RESIDUAL_VARIANCE_FLOOR
 
+OU_DEFAULTS = OrnsteinUhlenbeckTimeNoise()  # the physical-time OU's default sigma and theta
 N_PATHS = 16  # lq_section51.py's paths; --n-paths changes it
 LEARNING_STARTS_VECTOR_STEPS = 100
 OPTIMIZERS: dict[str, type[th.optim.Optimizer]] = dict(adam=th.optim.Adam, natural_adam=NaturalAdam)
@@ -154,8 +155,7 @@ def effective_exploration_std(args: argparse.Namespace) -> float:
     """The exploration noise's (stationary) std in the scaled action space."""
     if args.exploration_std is not None:
         return args.exploration_std
-    ou = OrnsteinUhlenbeckTimeNoise()  # the physical-time process's defaults
-    return 0.1 if args.action_noise == "default" else ou.sigma / math.sqrt(2 * ou._theta)
+    return 0.1 if args.action_noise == "default" else OU_DEFAULTS.sigma / math.sqrt(2 * OU_DEFAULTS.theta)
 
 
 def make_action_noise(args: argparse.Namespace) -> GaussianActionNoise | OrnsteinUhlenbeckTimeNoise:
@@ -163,7 +163,7 @@ def make_action_noise(args: argparse.Namespace) -> GaussianActionNoise | Ornstei
     std = effective_exploration_std(args)
     if args.action_noise == "default":
         return GaussianActionNoise(std)
-    theta = OrnsteinUhlenbeckTimeNoise()._theta
+    theta = OU_DEFAULTS.theta
     return OrnsteinUhlenbeckTimeNoise(sigma=std * math.sqrt(2 * theta), theta=theta)
 
 

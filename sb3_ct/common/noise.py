@@ -155,7 +155,7 @@ class OrnsteinUhlenbeckTimeNoise(BoundActionNoise, OrnsteinUhlenbeckActionNoise)
     ):
         if np.any(np.asarray(sigma) <= 0) or not theta > 0:
             raise ValueError(f"sigma and theta must be > 0, got sigma={sigma!r}, theta={theta!r}.")
-        self.sigma, self.action_dim, self.dt = sigma, action_dim, dt
+        self.sigma, self.theta, self.action_dim, self.dt = sigma, theta, action_dim, dt
         OrnsteinUhlenbeckActionNoise.__init__(
             self, np.zeros(()), np.asarray(sigma, dtype=float), theta=theta, dt=1.0 if dt is None else dt
         )
