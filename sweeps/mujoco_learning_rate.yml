@@ -1,12 +1,12 @@
-# Probe of why CT-DDPG learns HalfCheetah slowly: mujoco_cpu.yml's cells of CT-DDPG with every network's Adam
-# rate at 1e-3 (TD3's MuJoCo rate) in place of the entry's 3e-4; 2 seeds.
+# The rate probe: mujoco_cpu.yml's cells of CT-DDPG and DDPG with every network's Adam rate at 1e-3 (SB3's
+# default for DDPG and TD3) in place of the entries' 3e-4; 5 seeds of CT-DDPG, 3 of DDPG (docs/results.md).
 #   sb3-ct-sweep sweeps/mujoco_learning_rate.yml --n-jobs 2
 name: mujoco_learning_rate
 tasks: [sb3_ct/HalfCheetah-v5]
 settings: [[native, 0.0], [x0.2, 2.0]]
 noise_scaling: brownian
-algorithms: [ctddpg]
-seeds: [0, 1]
+algorithms: [ctddpg, ddpg]
+seeds: [0, 1, 2, 3, 4]
 budget: {seconds: 3000}
 evaluation: {every_seconds: 150, episodes: 2}
 step_size_hyperparams:
@@ -14,3 +14,4 @@ step_size_hyperparams:
   x0.2: {learning_starts: 50000, train_freq: 5}
 hyperparams:
   ctddpg: {n_envs: 1, policy_kwargs: "dict(net_arch=[256, 256])", learning_rate: !!float 1e-3}
+  ddpg: {n_envs: 1, policy_kwargs: "dict(net_arch=[256, 256])", learning_rate: !!float 1e-3}
