@@ -1,11 +1,11 @@
-# The rate probe: mujoco_cpu.yml's cells of CT-DDPG and DDPG with every network's Adam rate at 1e-3 (SB3's
-# default for DDPG and TD3) in place of the entries' 3e-4; 5 seeds of CT-DDPG, 3 of DDPG (docs/results.md).
+# mujoco_cpu.yml's cells at one Adam rate of 1e-3 for every network (SB3's default for DDPG and TD3) in place of
+# the paper's 3e-4: CT-DDPG (whose MuJoCo entries take 1e-3), DDPG and DAU (docs/results.md#robotic-tasks-section-52).
 #   sb3-ct-sweep sweeps/mujoco_learning_rate.yml --n-jobs 2
 name: mujoco_learning_rate
 tasks: [sb3_ct/HalfCheetah-v5]
 settings: [[native, 0.0], [x0.2, 2.0]]
 noise_scaling: brownian
-algorithms: [ctddpg, ddpg]
+algorithms: [ctddpg, ddpg, dau]
 seeds: [0, 1, 2, 3, 4]
 budget: {seconds: 3000}
 evaluation: {every_seconds: 150, episodes: 2}
@@ -15,3 +15,4 @@ step_size_hyperparams:
 hyperparams:
   ctddpg: {n_envs: 1, policy_kwargs: "dict(net_arch=[256, 256])", learning_rate: !!float 1e-3}
   ddpg: {n_envs: 1, policy_kwargs: "dict(net_arch=[256, 256])", learning_rate: !!float 1e-3}
+  dau: {n_envs: 1, policy_kwargs: "dict(net_arch=[256, 256])", learning_rate: !!float 1e-3}
