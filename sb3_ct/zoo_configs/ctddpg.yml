@@ -44,7 +44,7 @@ sb3_ct/HalfCheetah-v5:
   n_seconds: 50000  # seconds of experience over the 8 envs: 1M steps at HalfCheetah's h = 0.05
   policy: 'MlpPolicy'
   n_envs: 8
-  learning_rate: !!float 3e-4
+  learning_rate: !!float 1e-3  # every network (the paper's 3e-4: a third of the return at 60k updates, docs/results.md)
   batch_size: 256
   buffer_time: 20000  # replay capacity in seconds of experience
   learning_starts: 10000  # env steps
@@ -63,7 +63,7 @@ sb3_ct/Hopper-v5:
   n_seconds: 50000  # seconds of experience over the 8 envs: 6.25M steps at the native h = 0.008
   policy: 'MlpPolicy'
   n_envs: 8
-  learning_rate: !!float 3e-4
+  learning_rate: !!float 1e-3  # every network (the paper's 3e-4: a third of the return at 60k updates, docs/results.md)
   batch_size: 256
   buffer_time: 20000  # replay capacity in seconds of experience
   learning_starts: 10000  # env steps
@@ -82,7 +82,7 @@ sb3_ct/Walker2d-v5:
   n_seconds: 50000  # seconds of experience over the 8 envs: 6.25M steps at the native h = 0.008
   policy: 'MlpPolicy'
   n_envs: 8
-  learning_rate: !!float 3e-4
+  learning_rate: !!float 1e-3  # every network (the paper's 3e-4: a third of the return at 60k updates, docs/results.md)
   batch_size: 256
   buffer_time: 20000  # replay capacity in seconds of experience
   learning_starts: 10000  # env steps
