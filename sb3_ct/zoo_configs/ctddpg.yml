@@ -44,7 +44,7 @@ sb3_ct/HalfCheetah-v5:
   n_seconds: 50000  # seconds of experience over the 8 envs: 1M steps at HalfCheetah's h = 0.05
   policy: 'MlpPolicy'
   n_envs: 8
-  learning_rate: !!float 1e-3  # every network (the paper's 3e-4: a third of the return at 60k updates, docs/results.md)
+  learning_rate: !!float 1e-3  # Adam rate of every network (the paper: 3e-4)
   batch_size: 256
   buffer_time: 20000  # replay capacity in seconds of experience
   learning_starts: 10000  # env steps
@@ -63,7 +63,7 @@ sb3_ct/Hopper-v5:
   n_seconds: 50000  # seconds of experience over the 8 envs: 6.25M steps at the native h = 0.008
   policy: 'MlpPolicy'
   n_envs: 8
-  learning_rate: !!float 1e-3  # every network (the paper's 3e-4: a third of the return at 60k updates, docs/results.md)
+  learning_rate: !!float 1e-3  # Adam rate of every network (the paper: 3e-4)
   batch_size: 256
   buffer_time: 20000  # replay capacity in seconds of experience
   learning_starts: 10000  # env steps
@@ -82,7 +82,7 @@ sb3_ct/Walker2d-v5:
   n_seconds: 50000  # seconds of experience over the 8 envs: 6.25M steps at the native h = 0.008
   policy: 'MlpPolicy'
   n_envs: 8
-  learning_rate: !!float 1e-3  # every network (the paper's 3e-4: a third of the return at 60k updates, docs/results.md)
+  learning_rate: !!float 1e-3  # Adam rate of every network (the paper: 3e-4)
   batch_size: 256
   buffer_time: 20000  # replay capacity in seconds of experience
   learning_starts: 10000  # env steps
@@ -141,8 +141,7 @@ sb3_ct/ModelAwareLQ-v0:
   policy: 'LinearQuadraticPolicy'
   policy_kwargs: "dict(target=1.0)"
   n_envs: 16
-  # one-step windows, wide noise, 10 updates a step, a decaying rate; measured at h = 0.01 only
-  # (docs/results.md#model-aware-lq)
+  # one-step windows, wide noise, 10 updates a step, a decaying rate; set for h = 0.01
   learning_rate: lin_3e-3
   batch_size: 256
   learning_starts: 1600

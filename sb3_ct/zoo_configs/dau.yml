@@ -41,7 +41,7 @@ sb3_ct/HalfCheetah-v5:
   n_seconds: 50000  # seconds of experience over the 8 envs: 1M steps at HalfCheetah's h = 0.05
   policy: 'MlpPolicy'
   n_envs: 8
-  learning_rate: !!float 3e-4  # the paper's; CT-DDPG's entries take 1e-3 (DAU at 1e-3: 3 seeds, undecided; docs/results.md)
+  learning_rate: !!float 3e-4  # Adam rate of every network, the paper's
   batch_size: 256
   buffer_time: 20000  # replay capacity in seconds of experience
   learning_starts: 10000  # env steps
@@ -58,7 +58,7 @@ sb3_ct/Hopper-v5:
   n_seconds: 50000  # seconds of experience over the 8 envs: 6.25M steps at the native h = 0.008
   policy: 'MlpPolicy'
   n_envs: 8
-  learning_rate: !!float 3e-4  # the paper's; CT-DDPG's entries take 1e-3 (DAU at 1e-3: 3 seeds, undecided; docs/results.md)
+  learning_rate: !!float 3e-4  # Adam rate of every network, the paper's
   batch_size: 256
   buffer_time: 20000  # replay capacity in seconds of experience
   learning_starts: 10000  # env steps
@@ -75,7 +75,7 @@ sb3_ct/Walker2d-v5:
   n_seconds: 50000  # seconds of experience over the 8 envs: 6.25M steps at the native h = 0.008
   policy: 'MlpPolicy'
   n_envs: 8
-  learning_rate: !!float 3e-4  # the paper's; CT-DDPG's entries take 1e-3 (DAU at 1e-3: 3 seeds, undecided; docs/results.md)
+  learning_rate: !!float 3e-4  # Adam rate of every network, the paper's
   batch_size: 256
   buffer_time: 20000  # replay capacity in seconds of experience
   learning_starts: 10000  # env steps
