@@ -232,6 +232,11 @@ def test_robustness_counts_successes_and_times_to_the_threshold():
     # seed 0 scores -10 + (episode - 1): the moving average of 2 first reaches -5 at episode 7 ((-5 + -4) / 2)
     assert row.experience_seconds == pytest.approx(700 * 0.1) and row.wall_seconds == pytest.approx(14.0)
     assert "| t | 0.1 | 0 | ctddpg | 1/2 |" in robustness_markdown(table, threshold=-5.0)
+    # another column's final mean ± std as the last column: seeds end at -3 and -16 on twice the return
+    table["undiscounted_return"] = 2 * table["integral_return"]
+    markdown = robustness_markdown(table, threshold=-5.0, fraction=0.2, smoothing=2, also="undiscounted_return")
+    assert "| wall s | final undiscounted return |\n|---|---|---|---|---|---|---|---|---|---|---|\n" in markdown
+    assert markdown.splitlines()[-1].endswith("| 14 | -9.50 ± 9.19 |")
 
 
 def test_only_runs_a_part_of_the_sweep(tmp_path):

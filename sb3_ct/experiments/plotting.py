@@ -434,26 +434,44 @@ def _row_kind(table: pd.DataFrame) -> str:
 
 
 def robustness_markdown(
-    table: pd.DataFrame, threshold: float, value: str = "integral_return", fraction: float = 0.2, smoothing: int = 10
+    table: pd.DataFrame,
+    threshold: float,
+    value: str = "integral_return",
+    fraction: float = 0.2,
+    smoothing: int = 10,
+    also: str | None = None,
 ) -> str:
-    """:func:`robustness` as one Markdown table, cells in rows, the native (largest) ``h`` first."""
+    """
+    :func:`robustness` as one Markdown table, cells in rows, the native (largest) ``h`` first.
+
+    :param also: another column whose final mean ± std over seeds is added as the last column (the integral
+        return beside a threshold on the undiscounted one); ``None``: none
+    """
     summary = _cells_in_rows(robustness(table, threshold, value, fraction, smoothing))
     rows = _row_kind(table)
+    header = "| task | h | sigma | algorithm | successes | final mean ± std | every seed | reached | experience s | wall s |"
+    if also is not None:
+        extra = final_performance(table, also, fraction).set_index(["algorithm", *CELL_KEYS])
+        header += f" final {also.replace('_', ' ')} |"
     lines = [
         f"Success: final {value.replace('_', ' ')} (mean over the last {fraction:.0%} of {rows}) "
         f">= {threshold:g}. Time to {threshold:g}: median over the seeds that reach it of where the moving "
         f"average over {smoothing} {rows} first does; experience in physical seconds summed over all envs.",
         "",
-        "| task | h | sigma | algorithm | successes | final mean ± std | every seed | reached | experience s | wall s |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        header,
+        "|---" * header.count(" |") + "|",
     ]
     for row in summary.itertuples(index=False):
         std = 0.0 if np.isnan(row.std) else row.std
         timing = ("—", "—") if row.reached == 0 else (f"{row.experience_seconds:.0f}", f"{row.wall_seconds:.0f}")
-        lines.append(
+        line = (
             f"| {row.task.split('/')[-1]} | {row.h:g} | {row.sigma:g} | {row.algorithm} | {row.successes}/{row.n} "
             f"| {row.mean:.2f} ± {std:.2f} | {row.per_seed} | {row.reached}/{row.n} | {timing[0]} | {timing[1]} |"
         )
+        if also is not None:
+            other = extra.loc[(row.algorithm, row.task, row.h, row.sigma)]
+            line += f" {other['mean']:.2f} ± {0.0 if np.isnan(other['std']) else other['std']:.2f} |"
+        lines.append(line)
     return "\n".join(lines) + "\n"
 
 
@@ -526,6 +544,9 @@ def main(argv: list[str] | None = None) -> None:
     )
     parser.add_argument("--smoothing", type=int, default=10, help="moving average (rows) for the time to --threshold")
     parser.add_argument(
+        "--also", default=None, help="add this column's final mean ± std to robustness.md (e.g. integral_return)"
+    )
+    parser.add_argument(
         "--labels", nargs="+", default=[], metavar="NAME=LABEL", help="display names in the figures: ctddpg_later_2=CT-DDPG"
     )
     args = parser.parse_args(argv)
@@ -546,7 +567,7 @@ def main(argv: list[str] | None = None) -> None:
     print(summary)
     print(f"Wrote {path} and {output / 'summary.md'}")
     if args.threshold is not None:
-        report = robustness_markdown(table, args.threshold, args.value, args.fraction, args.smoothing)
+        report = robustness_markdown(table, args.threshold, args.value, args.fraction, args.smoothing, args.also)
         (output / "robustness.md").write_text(report)
         print(report)
         print(f"Wrote {output / 'robustness.md'}")
