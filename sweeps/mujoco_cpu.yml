@@ -4,7 +4,8 @@
 # every network at the paper's Adam rate 3e-4 (mujoco_learning_rate.yml: the same cells at 1e-3); deterministic
 # evaluations on a separate env every 150 s (docs/results.md#robotic-tasks-section-52).
 #   sb3-ct-sweep sweeps/mujoco_cpu.yml --n-jobs 2
-#   sb3-ct-plot results/mujoco_cpu/results.csv --kind eval --value undiscounted_return --threshold 75 --smoothing 3 --also integral_return
+#   sb3-ct-plot results/mujoco_cpu/results.csv --kind eval --value undiscounted_return --threshold 75 --smoothing 3 \
+#     --also integral_return
 name: mujoco_cpu
 tasks: [sb3_ct/HalfCheetah-v5]
 settings: [[native, 0.0], [x0.2, 2.0]]  # sigma 2 costs the native-h TD3 policy 21 % at h = 0.01 (docs/results.md)

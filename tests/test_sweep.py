@@ -237,6 +237,8 @@ def test_robustness_counts_successes_and_times_to_the_threshold():
     markdown = robustness_markdown(table, threshold=-5.0, fraction=0.2, smoothing=2, also="undiscounted_return")
     assert "| wall s | final undiscounted return |\n|---|---|---|---|---|---|---|---|---|---|---|\n" in markdown
     assert markdown.splitlines()[-1].endswith("| 14 | -9.50 ± 9.19 |")
+    with pytest.raises(ValueError, match="not a column"):
+        robustness_markdown(table, threshold=-5.0, also="plain_return")
 
 
 def test_only_runs_a_part_of_the_sweep(tmp_path):

@@ -451,6 +451,8 @@ def robustness_markdown(
     rows = _row_kind(table)
     header = "| task | h | sigma | algorithm | successes | final mean ± std | every seed | reached | experience s | wall s |"
     if also is not None:
+        if also not in table.columns:
+            raise ValueError(f"also={also!r} is not a column of the table; its columns are {list(table.columns)}.")
         extra = final_performance(table, also, fraction).set_index(["algorithm", *CELL_KEYS])
         header += f" final {also.replace('_', ' ')} |"
     lines = [
