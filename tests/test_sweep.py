@@ -353,6 +353,8 @@ def test_paired_difference_subtracts_the_baseline_seed_by_seed():
     assert "| t | 0.1 | 0 | ctddpg | 3 | +0.033 ± 0.067 | -0.100 | +0.100 | 2/3 |" in paired_difference_markdown(
         table, "ddpg_nstep"
     )
+    assert "of training episodes) minus ddpg_nstep's" in paired_difference_markdown(table, "ddpg_nstep")
+    assert "of evaluations) minus" in paired_difference_markdown(table.assign(kind="eval"), "ddpg_nstep")
     with pytest.raises(ValueError, match="baseline 'sac'"):
         paired_difference(table, "sac")
 

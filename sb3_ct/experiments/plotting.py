@@ -512,7 +512,7 @@ def paired_difference_markdown(
     """:func:`paired_difference` as one Markdown table, cells in rows, the native (largest) ``h`` first."""
     summary = _cells_in_rows(paired_difference(table, baseline, value, fraction))
     lines = [
-        f"Final {value.replace('_', ' ')} (mean over the last {fraction:.0%} of training episodes) minus "
+        f"Final {value.replace('_', ' ')} (mean over the last {fraction:.0%} of {_row_kind(table)}) minus "
         f"{baseline}'s on the same seed: mean ± standard error over the seeds both ran, the range, and the "
         f"seeds where the algorithm is at least {baseline}.",
         "",
