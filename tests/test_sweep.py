@@ -239,6 +239,8 @@ def test_robustness_counts_successes_and_times_to_the_threshold():
     assert markdown.splitlines()[-1].endswith("| 14 | -9.50 ± 9.19 |")
     with pytest.raises(ValueError, match="not a column"):
         robustness_markdown(table, threshold=-5.0, also="plain_return")
+    with pytest.raises(ValueError, match="'plain_return' is not a column"):
+        robustness(table, threshold=-5.0, value="plain_return")
 
 
 def test_only_runs_a_part_of_the_sweep(tmp_path):

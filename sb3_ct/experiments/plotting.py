@@ -331,6 +331,8 @@ def final_per_seed(table: pd.DataFrame, value: str = "integral_return", fraction
     """Each run's mean ``value`` over its last ``fraction`` of training episodes, indexed by algorithm, cell and seed."""
     if not 0 < fraction <= 1:
         raise ValueError(f"fraction must be in (0, 1], got {fraction}.")
+    if value not in table.columns:
+        raise ValueError(f"{value!r} is not a column of the table; its columns are {list(table.columns)}.")
     keys = ["algorithm", *CELL_KEYS, "seed"]
     last_episode = table.groupby(keys)["episode"].transform("max")
     late = table[table["episode"] > (1 - fraction) * last_episode]
@@ -433,6 +435,11 @@ def _row_kind(table: pd.DataFrame) -> str:
     return "evaluations" if "kind" in table.columns and (table["kind"] == "eval").all() else "training episodes"
 
 
+def _plus_minus(mean: float, std: float) -> str:
+    """``mean ± std`` to two decimals, a std of one seed (NaN) as 0."""
+    return f"{mean:.2f} ± {0.0 if np.isnan(std) else std:.2f}"
+
+
 def robustness_markdown(
     table: pd.DataFrame,
     threshold: float,
@@ -451,8 +458,6 @@ def robustness_markdown(
     rows = _row_kind(table)
     header = "| task | h | sigma | algorithm | successes | final mean ± std | every seed | reached | experience s | wall s |"
     if also is not None:
-        if also not in table.columns:
-            raise ValueError(f"also={also!r} is not a column of the table; its columns are {list(table.columns)}.")
         extra = final_performance(table, also, fraction).set_index(["algorithm", *CELL_KEYS])
         header += f" final {also.replace('_', ' ')} |"
     lines = [
@@ -464,15 +469,14 @@ def robustness_markdown(
         "|---" * header.count(" |") + "|",
     ]
     for row in summary.itertuples(index=False):
-        std = 0.0 if np.isnan(row.std) else row.std
         timing = ("—", "—") if row.reached == 0 else (f"{row.experience_seconds:.0f}", f"{row.wall_seconds:.0f}")
         line = (
             f"| {row.task.split('/')[-1]} | {row.h:g} | {row.sigma:g} | {row.algorithm} | {row.successes}/{row.n} "
-            f"| {row.mean:.2f} ± {std:.2f} | {row.per_seed} | {row.reached}/{row.n} | {timing[0]} | {timing[1]} |"
+            f"| {_plus_minus(row.mean, row.std)} | {row.per_seed} | {row.reached}/{row.n} | {timing[0]} | {timing[1]} |"
         )
         if also is not None:
             other = extra.loc[(row.algorithm, row.task, row.h, row.sigma)]
-            line += f" {other['mean']:.2f} ± {0.0 if np.isnan(other['std']) else other['std']:.2f} |"
+            line += f" {_plus_minus(other['mean'], other['std'])} |"
         lines.append(line)
     return "\n".join(lines) + "\n"
 
