@@ -237,20 +237,26 @@ class IntegralReturnEvalCallback(EvalCallback):
         with warnings.catch_warnings():
             warnings.filterwarnings("ignore", message="Training and eval env are not of the same type")
             super()._init_callback()
-        training_env = self.training_env
-        while isinstance(training_env, VecIntegralReturn):
-            training_env = training_env.venv
+        training_env = self._training_env_below_recorder()
         if not isinstance(training_env, type(self.eval_env)):
             warnings.warn(f"Training and eval env are not of the same type {training_env} != {self.eval_env}")
         # fail now, not mid-run
         check_eval_spaces(self.model, self.eval_env)
         integral_return_rates(self.model, self.eval_env, discount_rate=self.discount_rate)
 
+    def _training_env_below_recorder(self) -> VecEnv:
+        """The training env under the integral-return recorder that the package's algorithms wrap it in."""
+        training_env = self.training_env
+        while isinstance(training_env, VecIntegralReturn):
+            training_env = training_env.venv
+        return training_env
+
     def _on_step(self) -> bool:
         if not (self.eval_freq > 0 and self.n_calls % self.eval_freq == 0):
             return True
         if self.model.get_vec_normalize_env() is not None:
-            sync_envs_normalization(self.training_env, self.eval_env)
+            # SB3 walks both wrapper chains side by side: the recorder has no counterpart on the eval env
+            sync_envs_normalization(self._training_env_below_recorder(), self.eval_env)
         episodes = evaluate_integral_return(
             self.model,
             self.eval_env,

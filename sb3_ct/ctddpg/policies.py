@@ -5,10 +5,12 @@ from __future__ import annotations
 import copy
 from typing import Any
 
+import numpy as np
 import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.policies import BasePolicy, ContinuousCritic
-from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, FlattenExtractor
+from stable_baselines3.common.preprocessing import get_action_dim
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, FlattenExtractor, create_mlp
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from stable_baselines3.td3.policies import Actor
 from torch import nn
@@ -48,6 +50,38 @@ class AdvantageValueCritic(nn.Module):
         self.training = mode
 
 
+class SharedTrunkValue(nn.Module):
+    """``V_theta(x~) = head(trunk(x~))``: the value head of a critic whose first layers the advantage rate shares."""
+
+    def __init__(self, trunk: nn.Module, head: nn.Module):
+        super().__init__()
+        self.trunk = trunk
+        self.head = head
+
+    def forward(self, obs: th.Tensor) -> th.Tensor:
+        """:return: ``(B,)`` values"""
+        return self.head(self.trunk(obs.flatten(1).float())).squeeze(-1)
+
+    def set_training_mode(self, mode: bool) -> None:
+        self.train(mode)
+
+
+class SharedTrunkAdvantage(nn.Module):
+    """``qbar_psi(x~, a) = head([trunk(x~), a])``: the advantage-rate head over the value's first layers."""
+
+    def __init__(self, trunk: nn.Module, head: nn.Module):
+        super().__init__()
+        self.trunk = trunk
+        self.head = head
+
+    def q1_forward(self, obs: th.Tensor, actions: th.Tensor) -> th.Tensor:
+        """:return: ``(B, 1)`` raw advantage rates, as SB3's ``ContinuousCritic.q1_forward``"""
+        return self.head(th.cat([self.trunk(obs.flatten(1).float()), actions], dim=1))
+
+    def set_training_mode(self, mode: bool) -> None:
+        self.train(mode)
+
+
 class CTDDPGPolicy(BasePolicy):
     """
     Policy class for CT-DDPG (and DAU): actor ``mu_phi``, advantage rate ``qbar_psi``,
@@ -72,6 +106,8 @@ class CTDDPGPolicy(BasePolicy):
     :param residual_variance_net_arch: hidden layer sizes of the residual-variance network (default ``[64, 64]``)
     :param actor_average: also keep ``actor_average``, a moving average of the actor's weights (never trained
         directly) that deterministic predictions use: the algorithm sets it for ``actor_average_rate``
+    :param shared_critic_layers: hidden layers that the value and advantage-rate networks share (default 0: two
+        separate networks); the action joins the advantage's head after them, and both losses train them
     """
 
     actor: Actor
@@ -95,7 +131,9 @@ class CTDDPGPolicy(BasePolicy):
         residual_variance: bool = False,
         residual_variance_net_arch: list[int] | None = None,
         actor_average: bool = False,
+        shared_critic_layers: int = 0,
     ):
+        self.shared_critic_layers = int(shared_critic_layers)
         self.use_residual_variance = bool(residual_variance)
         self.use_actor_average = bool(actor_average)
         self.residual_variance_net_arch = [64, 64] if residual_variance_net_arch is None else list(residual_variance_net_arch)
@@ -124,6 +162,13 @@ class CTDDPGPolicy(BasePolicy):
         self.advantage_kwargs = {**base_kwargs, "net_arch": advantage_arch, "n_critics": 1}
         self.value_kwargs = {**base_kwargs, "net_arch": value_arch}
         self.residual_variance_kwargs = {**base_kwargs, "net_arch": self.residual_variance_net_arch}
+        shared = self.shared_critic_layers
+        if shared < 0 or shared >= len(value_arch) or advantage_arch[:shared] != value_arch[:shared]:
+            raise ValueError(
+                f"shared_critic_layers={shared_critic_layers} must be an int from 0 to one less than the critic's hidden "
+                f"layers, which the value and advantage networks must have alike (net_arch vf={value_arch}, "
+                f"qf={advantage_arch})."
+            )
         self._build(lr_schedule)
 
     def _build(self, lr_schedule: Schedule) -> None:
@@ -136,9 +181,9 @@ class CTDDPGPolicy(BasePolicy):
             self.actor_average.requires_grad_(False)
         lr = lr_schedule(1)
         self.actor.optimizer = make_optimizer(self.optimizer_class, self.actor.parameters(), lr, self.optimizer_kwargs)
-        self.critic = AdvantageValueCritic(self.make_advantage(), self.make_value())
+        self.critic = AdvantageValueCritic(*self.make_critic_networks())
         self.critic.optimizer = make_optimizer(self.optimizer_class, self.critic.parameters(), lr, self.optimizer_kwargs)
-        self.value_target = self.make_value()
+        self.value_target = copy.deepcopy(self.critic.value) if self.shared_critic_layers else self.make_value()
         self.value_target.load_state_dict(self.critic.value.state_dict())
         # Target networks are never trained directly
         self.value_target.set_training_mode(False)
@@ -164,6 +209,7 @@ class CTDDPGPolicy(BasePolicy):
                 residual_variance=self.use_residual_variance,
                 residual_variance_net_arch=self.residual_variance_net_arch,
                 actor_average=self.use_actor_average,
+                shared_critic_layers=self.shared_critic_layers,
             )
         )
         return data
@@ -179,6 +225,24 @@ class CTDDPGPolicy(BasePolicy):
     def make_value(self) -> ValueNetwork:
         kwargs = self._update_features_extractor(self.value_kwargs)
         return ValueNetwork(**kwargs).to(self.device)
+
+    def make_critic_networks(self) -> tuple[nn.Module, nn.Module]:
+        """The advantage-rate and value networks: separate, or over ``shared_critic_layers`` common hidden layers."""
+        if not self.shared_critic_layers:
+            return self.make_advantage(), self.make_value()
+        shared, arch = self.shared_critic_layers, self.value_kwargs["net_arch"]
+        n_inputs = int(np.prod(self.observation_space.shape))  # type: ignore[arg-type]
+        trunk = nn.Sequential(*create_mlp(n_inputs, -1, arch[:shared], self.activation_fn)).to(self.device)
+        value_head = nn.Sequential(*create_mlp(arch[shared - 1], 1, arch[shared:], self.activation_fn))
+        advantage_arch = self.advantage_kwargs["net_arch"]
+        action_dim = get_action_dim(self.action_space)
+        advantage_head = nn.Sequential(
+            *create_mlp(arch[shared - 1] + action_dim, 1, advantage_arch[shared:], self.activation_fn)
+        )
+        return (
+            SharedTrunkAdvantage(trunk, advantage_head).to(self.device),
+            SharedTrunkValue(trunk, value_head).to(self.device),
+        )
 
     def make_residual_variance(self) -> ResidualVarianceNetwork:
         kwargs = self._update_features_extractor(self.residual_variance_kwargs)
