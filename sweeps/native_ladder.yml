@@ -5,7 +5,7 @@ name: native_ladder
 tasks: [sb3_ct/HalfCheetah-v5]
 settings: [[native, 0.0]]
 noise_scaling: brownian
-algorithms: [ctddpg_shared_trunk, ctddpg_obs_norm]
+algorithms: [ctddpg_shared_trunk, ctddpg_obs_norm, ctddpg_layer_norm]
 seeds: [0, 1, 2]
 budget: {seconds: 3000}
 evaluation: {every_seconds: 150, episodes: 2}
@@ -14,3 +14,4 @@ step_size_hyperparams:
 hyperparams:
   ctddpg_shared_trunk: {n_envs: 1, policy_kwargs: "dict(net_arch=[256, 256], shared_critic_layers=1)", learning_rate: !!float 1e-3}
   ctddpg_obs_norm: {n_envs: 1, policy_kwargs: "dict(net_arch=[256, 256])", learning_rate: !!float 1e-3}
+  ctddpg_layer_norm: {n_envs: 1, policy_kwargs: "dict(net_arch=[256, 256], critic_layer_norm=True)", learning_rate: !!float 1e-3}

@@ -108,6 +108,8 @@ class CTDDPGPolicy(BasePolicy):
         directly) that deterministic predictions use: the algorithm sets it for ``actor_average_rate``
     :param shared_critic_layers: hidden layers that the value and advantage-rate networks share (default 0: two
         separate networks); the action joins the advantage's head after them, and both losses train them
+    :param critic_layer_norm: a LayerNorm after every hidden layer of the value and advantage-rate networks
+        (default ``False``)
     """
 
     actor: Actor
@@ -132,8 +134,10 @@ class CTDDPGPolicy(BasePolicy):
         residual_variance_net_arch: list[int] | None = None,
         actor_average: bool = False,
         shared_critic_layers: int = 0,
+        critic_layer_norm: bool = False,
     ):
         self.shared_critic_layers = int(shared_critic_layers)
+        self.critic_layer_norm = bool(critic_layer_norm)
         self.use_residual_variance = bool(residual_variance)
         self.use_actor_average = bool(actor_average)
         self.residual_variance_net_arch = [64, 64] if residual_variance_net_arch is None else list(residual_variance_net_arch)
@@ -210,6 +214,7 @@ class CTDDPGPolicy(BasePolicy):
                 residual_variance_net_arch=self.residual_variance_net_arch,
                 actor_average=self.use_actor_average,
                 shared_critic_layers=self.shared_critic_layers,
+                critic_layer_norm=self.critic_layer_norm,
             )
         )
         return data
@@ -220,11 +225,25 @@ class CTDDPGPolicy(BasePolicy):
 
     def make_advantage(self) -> ContinuousCritic:
         kwargs = self._update_features_extractor(self.advantage_kwargs)
-        return ContinuousCritic(**kwargs).to(self.device)
+        advantage = ContinuousCritic(**kwargs)
+        if self.critic_layer_norm:
+            n_inputs = kwargs["features_dim"] + get_action_dim(self.action_space)
+            network = self._critic_mlp(n_inputs, 1, self.advantage_kwargs["net_arch"])
+            advantage.q_networks[0] = network
+            advantage.add_module("qf0", network)
+        return advantage.to(self.device)
 
     def make_value(self) -> ValueNetwork:
         kwargs = self._update_features_extractor(self.value_kwargs)
-        return ValueNetwork(**kwargs).to(self.device)
+        value = ValueNetwork(**kwargs)
+        if self.critic_layer_norm:
+            value.value_net = self._critic_mlp(value.features_dim, 1, self.value_kwargs["net_arch"])
+        return value.to(self.device)
+
+    def _critic_mlp(self, n_inputs: int, n_outputs: int, net_arch: list[int]) -> nn.Sequential:
+        """An MLP of the critic, with ``critic_layer_norm``'s LayerNorms where they are asked for."""
+        norm = [nn.LayerNorm] if self.critic_layer_norm else None
+        return nn.Sequential(*create_mlp(n_inputs, n_outputs, net_arch, self.activation_fn, post_linear_modules=norm))
 
     def make_critic_networks(self) -> tuple[nn.Module, nn.Module]:
         """The advantage-rate and value networks: separate, or over ``shared_critic_layers`` common hidden layers."""
@@ -232,13 +251,11 @@ class CTDDPGPolicy(BasePolicy):
             return self.make_advantage(), self.make_value()
         shared, arch = self.shared_critic_layers, self.value_kwargs["net_arch"]
         n_inputs = int(np.prod(self.observation_space.shape))  # type: ignore[arg-type]
-        trunk = nn.Sequential(*create_mlp(n_inputs, -1, arch[:shared], self.activation_fn)).to(self.device)
-        value_head = nn.Sequential(*create_mlp(arch[shared - 1], 1, arch[shared:], self.activation_fn))
+        trunk = self._critic_mlp(n_inputs, -1, arch[:shared]).to(self.device)
+        value_head = self._critic_mlp(arch[shared - 1], 1, arch[shared:])
         advantage_arch = self.advantage_kwargs["net_arch"]
         action_dim = get_action_dim(self.action_space)
-        advantage_head = nn.Sequential(
-            *create_mlp(arch[shared - 1] + action_dim, 1, advantage_arch[shared:], self.activation_fn)
-        )
+        advantage_head = self._critic_mlp(arch[shared - 1] + action_dim, 1, advantage_arch[shared:])
         return (
             SharedTrunkAdvantage(trunk, advantage_head).to(self.device),
             SharedTrunkValue(trunk, value_head).to(self.device),

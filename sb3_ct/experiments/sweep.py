@@ -85,6 +85,7 @@ PACKAGE_ALGORITHMS = (
     "ctddpg_window_gradient",
     "ctddpg_shared_trunk",
     "ctddpg_obs_norm",
+    "ctddpg_layer_norm",
     "dau",
     "ctspg",
     "ctspg_window",
@@ -112,6 +113,8 @@ VARIANTS: dict[str, tuple[str, Callable[[SweepSpec, float], dict[str, Any]]]] = 
     "ctddpg_shared_trunk": ("ctddpg", lambda spec, h: {"policy_kwargs": "dict(net_arch=[400, 400], shared_critic_layers=1)"}),
     # observations normalized by running statistics (SB3's VecNormalize, rewards as they are)
     "ctddpg_obs_norm": ("ctddpg", lambda spec, h: {"normalize": "{'norm_obs': True, 'norm_reward': False}"}),
+    # a LayerNorm after every hidden layer of the value and advantage-rate networks (policy_kwargs as above)
+    "ctddpg_layer_norm": ("ctddpg", lambda spec, h: {"policy_kwargs": "dict(net_arch=[400, 400], critic_layer_norm=True)"}),
 }
 SWEEP_KEYS = {
     "tasks",
