@@ -137,3 +137,20 @@ def test_an_eval_env_with_other_spaces_than_the_models_is_refused():
         evaluate_integral_return(model, other_time, 1)
     with pytest.raises(ValueError, match="action space"):
         model.learn(10, callback=IntegralReturnEvalCallback(wider, eval_freq=5))
+
+
+def test_eval_callback_syncs_vecnormalize_under_the_integral_return_recorder():
+    # the package's algorithms wrap their training env in the recorder; SB3's sync walks both wrapper chains side
+    # by side, and the eval env has no recorder: the callback syncs the chain below it
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    env = VecNormalize(make_vec_env("sb3_ct/Pendulum-v1", n_envs=1, seed=0, env_kwargs=dict(h=0.05)), norm_reward=False)
+    eval_env = VecNormalize(
+        make_vec_env("sb3_ct/Pendulum-v1", n_envs=1, seed=1, env_kwargs=dict(h=0.05)), training=False, norm_reward=False
+    )
+    model = CTDDPG("MlpPolicy", env, learning_starts=50, batch_size=16, policy_kwargs=dict(net_arch=[8]), seed=0)
+    callback = IntegralReturnEvalCallback(eval_env, n_eval_episodes=1, eval_freq=100, verbose=0)
+    model.learn(200, callback=callback)
+    assert len(callback.evaluations_results) == 0 and callback.last_mean_reward < 0  # evaluated, without a log path
+    assert eval_env.obs_rms.count == env.obs_rms.count > 1  # the eval env normalizes with the training statistics
+    np.testing.assert_allclose(eval_env.obs_rms.mean, env.obs_rms.mean)

@@ -495,24 +495,31 @@ def evaluation_rows(callbacks: list[BaseCallback]) -> list[dict[str, Any]]:
     return rows
 
 
-def run_cell(cell: Cell, spec: SweepSpec, output: Path) -> Path:
+def run_cell(
+    cell: Cell, spec: SweepSpec, output: Path, change_model: Callable[[BaseAlgorithm], str] | None = None
+) -> Path:
     """
     Train one cell (built by :func:`build_cell`), write its episodes to ``output/cells/<cell>.csv`` (atomically) and
     its model to ``output/runs/<cell>/model.zip``.
+
+    :param change_model: a probe's change of the built model before it trains (``benchmarks/probes/``); it returns
+        a name for the change, which the cell's settings key then ends with, and the model is not saved
     """
     from sb3_ct.common.callbacks import IntegralReturnCallback
 
     model, callbacks, total = build_cell(cell, spec, output)
+    change = change_model(model) if change_model is not None else None
     recorder = IntegralReturnCallback()
     model.learn(total, callback=[recorder, *callbacks])
-    model.save(output / "runs" / cell.name / "model.zip")  # the trained model, for sb3-ct-enjoy or a later probe
+    if change is None:
+        model.save(output / "runs" / cell.name / "model.zip")  # the trained model, for sb3-ct-enjoy or a later probe
     table = pd.DataFrame(recorder.episodes).rename(columns={"timesteps": "env_steps"}).assign(kind="train")
     evaluations = evaluation_rows(callbacks)
     if evaluations:
         table = pd.concat([table, pd.DataFrame(evaluations)], ignore_index=True)
     for key, value in asdict(cell).items():
         table[key] = value
-    table["settings"] = cell_settings(cell, spec)
+    table["settings"] = cell_settings(cell, spec) + ("" if change is None else f"+{change}")
     table = table.reindex(columns=COLUMNS)
     path = output / "cells" / f"{cell.name}.csv"
     path.parent.mkdir(parents=True, exist_ok=True)
