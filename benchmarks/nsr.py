@@ -42,7 +42,7 @@ from sb3_ct.common.callbacks import (
     noise_to_signal_ratio,
     value_gradient_samples,
 )
-from sb3_ct.common.off_policy import steps_of_duration
+from sb3_ct.common.timing import steps_of_duration
 from sb3_ct.experiments.plotting import plot_nsr, plot_nsr_by_step_size
 
 NATIVE_H = 0.05

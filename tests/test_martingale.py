@@ -111,6 +111,7 @@ def test_first_step_of_two_steps_hand_computed():
 
 def test_first_step_mode_adds_the_first_steps_loss_and_refuses_residual_weighting():
     from sb3_ct import CTDDPG
+    from sb3_ct.common.martingale import target_and_first_step_loss
     from sb3_ct.envs import LQVecEnv
     from sb3_ct.envs.lq import MODEL_AWARE
     from sb3_ct.experimental import ResidualWeightedCTDDPG
@@ -122,7 +123,7 @@ def test_first_step_mode_adds_the_first_steps_loss_and_refuses_residual_weightin
     windows = model.replay_buffer.sample_windows(8, 4)
     states = windows.observations[:, 0]
     targets = model.martingale_target(windows, model.actor(states))
-    target, first_step_loss = model._split_targets(windows, targets)
+    target, first_step_loss = target_and_first_step_loss(windows, targets, model.value_target)
     with th.no_grad():
         expected = ((model.value_target(states) - targets[:, 1]) ** 2).mean()
     th.testing.assert_close(first_step_loss.detach(), expected)

@@ -185,8 +185,8 @@ def test_ctddpg_takes_it_as_the_policy_optimizer_and_saves_it(tmp_path):
     # the critic's 6 parameters get the full matrix; the residual-variance MLP, above 64, Adam's diagonal step
     critic_state = model.critic.optimizer.state_dict()["state"]
     assert critic_state[0]["exp_avg_sq"].shape == (6, 6)
-    assert model.policy.residual_variance is not None
-    variance_state = model.policy.residual_variance.optimizer.state_dict()["state"]
+    assert model.residual_variance is not None
+    variance_state = model.residual_variance.optimizer.state_dict()["state"]
     assert all(state["exp_avg_sq"].ndim <= 2 and state["exp_avg_sq"].shape != (6, 6) for state in variance_state.values())
     model.save(tmp_path / "model")
     loaded = ResidualWeightedCTDDPG.load(tmp_path / "model", env=env)

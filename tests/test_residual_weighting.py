@@ -8,8 +8,8 @@ from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.torch_layers import FlattenExtractor
 
 from sb3_ct import CTDDPG
-from sb3_ct.common.policies import ResidualVarianceNetwork
 from sb3_ct.experimental import (
+    ResidualVarianceNetwork,
     ResidualWeightedCTDDPG,
     ResidualWeightedDAU,
     inverse_variance_weights,
@@ -56,10 +56,10 @@ def test_the_variance_network_learns_the_residuals_relative_variance():
 def test_residual_weighting_trains_logs_and_survives_save_load(tmp_path, tiny_kwargs):
     env = make_vec_env("sb3_ct/ModelAgnosticLQ-v0", n_envs=2, env_kwargs=dict(h=0.05))
     model = ResidualWeightedCTDDPG("MlpPolicy", env, window_length=(2, 5), residual_variance_floor=0.2, **tiny_kwargs)
-    assert model.policy.residual_variance is not None
-    before = [parameter.detach().clone() for parameter in model.policy.residual_variance.parameters()]
+    assert model.residual_variance is not None
+    before = [parameter.detach().clone() for parameter in model.residual_variance.parameters()]
     model.learn(300)
-    after = list(model.policy.residual_variance.parameters())
+    after = list(model.residual_variance.parameters())
     assert any(not th.equal(b, a) for b, a in zip(before, after, strict=True))  # the variance is fitted
     ess = model.logger.name_to_value["train/residual_weight_ess"]
     assert 0.0 < ess <= 1.0
@@ -68,8 +68,8 @@ def test_residual_weighting_trains_logs_and_survives_save_load(tmp_path, tiny_kw
     assert loaded.residual_variance_floor == 0.2
     for key, value in model.policy.state_dict().items():
         th.testing.assert_close(loaded.policy.state_dict()[key], value)
-    saved_state = model.policy.residual_variance.optimizer.state_dict()["state"]
-    loaded_state = loaded.policy.residual_variance.optimizer.state_dict()["state"]
+    saved_state = model.residual_variance.optimizer.state_dict()["state"]
+    loaded_state = loaded.residual_variance.optimizer.state_dict()["state"]
     assert saved_state.keys() == loaded_state.keys()
     th.testing.assert_close(loaded_state[0]["exp_avg"], saved_state[0]["exp_avg"])
     loaded.learn(100, reset_num_timesteps=False)
@@ -77,8 +77,8 @@ def test_residual_weighting_trains_logs_and_survives_save_load(tmp_path, tiny_kw
 
 def test_without_weighting_there_is_no_variance_network(tiny_kwargs):
     env = make_vec_env("sb3_ct/ModelAgnosticLQ-v0", n_envs=1, env_kwargs=dict(h=0.05))
-    assert CTDDPG("MlpPolicy", env, **tiny_kwargs).policy.residual_variance is None
-    assert ResidualWeightedDAU("MlpPolicy", env, **tiny_kwargs).policy.residual_variance is not None
+    assert not hasattr(CTDDPG("MlpPolicy", env, **tiny_kwargs), "residual_variance")
+    assert ResidualWeightedDAU("MlpPolicy", env, **tiny_kwargs).residual_variance is not None
 
 
 def test_bad_residual_weighting_settings_say_what_to_do(tiny_kwargs):
@@ -89,17 +89,25 @@ def test_bad_residual_weighting_settings_say_what_to_do(tiny_kwargs):
         ResidualWeightedCTDDPG("MlpPolicy", env, residual_variance_floor=0.0, **tiny_kwargs)
 
 
-def test_the_weighted_martingale_loss_with_equal_weights_is_the_papers(tiny_kwargs):
+def test_the_weighted_martingale_loss_weights_each_windows_squared_residual(tiny_kwargs):
+    # the one extension point of the train step: _critic_losses, the paper's equal weights in CT-DDPG
     env = make_vec_env("sb3_ct/ModelAgnosticLQ-v0", n_envs=1, env_kwargs=dict(h=0.05))
-    model = CTDDPG("MlpPolicy", env, **tiny_kwargs)
-    states = th.as_tensor(np.stack([env.observation_space.sample() for _ in range(8)]))
+    plain, weighted = (cls("MlpPolicy", env, window_length=2, **tiny_kwargs) for cls in (CTDDPG, ResidualWeightedCTDDPG))
+    for model in (plain, weighted):
+        model.learn(80)
+    windows = plain.replay_buffer.sample_windows(8, 2)
+    states = windows.observations[:, 0]
     target = th.randn(8)
-    plain, _, residuals = model._value_losses(model.critic.value, states, target, None)
-    equal, _, _ = model._value_losses(model.critic.value, states, target, None, weights=th.ones(8))
-    th.testing.assert_close(plain, equal)
-    weights = th.arange(1.0, 9.0)
-    weighted, _, _ = model._value_losses(model.critic.value, states, target, None, weights=weights)
-    th.testing.assert_close(weighted, (weights * residuals**2).mean())
+    martingale, terminal = plain._critic_losses(windows, target, None, {})
+    th.testing.assert_close(martingale, ((plain.critic.value(states) - target) ** 2).mean())
+    assert terminal.item() == 0.0
     with th.no_grad():
-        th.testing.assert_close(residuals, model.critic.value(states) - target)
-    assert weighted.requires_grad and not residuals.requires_grad
+        log_variances = weighted.residual_variance(states, windows.actions[:, 0])
+    before = [parameter.detach().clone() for parameter in weighted.residual_variance.parameters()]
+    logs: dict = {}
+    martingale, _ = weighted._critic_losses(windows, target, None, logs)
+    weights = inverse_variance_weights(log_variances, weighted.residual_variance_floor)
+    th.testing.assert_close(martingale, (weights * (weighted.critic.value(states) - target) ** 2).mean())
+    assert martingale.requires_grad and set(logs) == {"residual_weight_ess", "residual_variance_loss"}
+    after = list(weighted.residual_variance.parameters())
+    assert any(not th.equal(b, a) for b, a in zip(before, after, strict=True))  # one step of the variance's fit

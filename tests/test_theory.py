@@ -90,7 +90,7 @@ def test_value_gradient_with_a_fixed_window_and_the_target_synced():
     np.random.seed(1)
     th.manual_seed(1)
     for gradient in gradients:
-        _, windows, _ = model._sample_windows_and_terminals(64, 4)
+        _, windows, _ = model.sample_windows_and_terminals(64, 4)
         assert windows.mask.shape[1] == 4
         start = windows.observations[:, 0]
         with th.no_grad():

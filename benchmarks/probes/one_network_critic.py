@@ -67,7 +67,8 @@ def one_network_critic(model: CTDDPG) -> str:
     policy = model.policy
     q_network = policy.make_advantage()
     critic = AdvantageValueCritic(OneNetworkAdvantage(q_network, model.dt), OneNetworkValue(q_network, policy.actor))  # type: ignore[arg-type]
-    critic.optimizer = make_optimizer(policy.optimizer_class, q_network.parameters(), model.lr_schedule(1), policy.optimizer_kwargs)
+    rate = model.lr_schedule(1)
+    critic.optimizer = make_optimizer(policy.optimizer_class, q_network.parameters(), rate, policy.optimizer_kwargs)
     target = copy.deepcopy(critic.value)  # Q' and mu', Polyak-averaged together by the value target's update
     target.set_training_mode(False)
     target.requires_grad_(False)

@@ -85,7 +85,7 @@ def value_gradient_samples(
     try:
         gradients = []
         for _ in range(n_batches):
-            _, windows, _ = model._sample_windows_and_terminals(batch_size, window_length)
+            _, windows, _ = model.sample_windows_and_terminals(batch_size, window_length)
             states = windows.observations[:, 0]
             with th.no_grad():
                 target = model.window_start_target(windows)

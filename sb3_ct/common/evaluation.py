@@ -26,7 +26,7 @@ from stable_baselines3.common.callbacks import BaseCallback, EvalCallback
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, sync_envs_normalization
 
 from sb3_ct.common.integral_return import INTEGRAL_EPISODE_KEY, VecIntegralReturn
-from sb3_ct.common.off_policy import DISCOUNT_RATE_ATTRIBUTE, env_attribute
+from sb3_ct.common.timing import DISCOUNT_RATE_ATTRIBUTE, env_attribute
 
 
 def integral_return_rates(

@@ -1,8 +1,10 @@
-"""The windowed martingale target shared by every algorithm of the package, and the weights of its residuals."""
+"""The martingale loss of every algorithm of the package: the windowed target, its estimators and the value losses."""
 
 from __future__ import annotations
 
 import torch as th
+
+from sb3_ct.common.buffers import TerminalSamples, WindowSamples
 
 
 def windowed_martingale_target(
@@ -157,3 +159,87 @@ def restrict_advantage_gradient(advantage_rates: th.Tensor, advantage_gradient: 
     if advantage_gradient == "window":
         return advantage_rates
     return th.cat([advantage_rates[:, :1], advantage_rates[:, 1:].detach()], dim=1)
+
+
+def advantage_gradient_for(advantage_gradient: str, window_length: int) -> str:
+    """``advantage_gradient`` on windows of ``window_length`` steps: ``"first_step"`` fits one-step windows as
+    ``"window_start"`` does (to their whole residual)."""
+    if advantage_gradient == "first_step" and window_length <= 1:
+        return "window_start"
+    return advantage_gradient
+
+
+def window_targets(
+    windows: WindowSamples,
+    advantage_rates: th.Tensor,
+    value_target: th.nn.Module,
+    advantage_gradient: str,
+    dt: float,
+    discount_rate: float,
+) -> th.Tensor:
+    """
+    The martingale targets of ``advantage_gradient``'s estimator from the windows' advantage rates of the taken
+    actions (with their gradients), every bootstrap from the target value network: ``(B,)`` window targets
+    (``"window_start"``, ``"window"``, and ``"first_step"`` on one-step windows) or ``(B, 2)`` window and first-step
+    targets (``"first_step"``, :func:`first_step_martingale_targets`), for :func:`target_and_first_step_loss`.
+
+    :param windows: the sampled windows
+    :param advantage_rates: ``(B, L)`` advantage rates ``q`` of the windows' steps
+    :param value_target: the target value network ``V'``
+    :param advantage_gradient: one of :data:`ADVANTAGE_GRADIENTS`
+    :param dt: step size ``h`` in seconds
+    :param discount_rate: discount rate ``beta`` (per second)
+    """
+    estimator = advantage_gradient_for(advantage_gradient, windows.mask.shape[1])
+    batch = len(windows.mask)
+    states = [windows.next_observations]
+    if estimator == "first_step":
+        states.append(windows.observations[:, 1])
+    with th.no_grad():  # one pass of the target network over every state it bootstraps from
+        values = value_target(th.cat(states))
+    data = (windows.rewards, restrict_advantage_gradient(advantage_rates, estimator), windows.mask, values[:batch])
+    ends = (windows.terminated, windows.terminal_rewards)
+    if estimator == "first_step":
+        return first_step_martingale_targets(*data, values[batch:], *ends, dt=dt, discount_rate=discount_rate)
+    return windowed_martingale_target(*data, *ends, dt=dt, discount_rate=discount_rate)
+
+
+def target_and_first_step_loss(
+    windows: WindowSamples, targets: th.Tensor, value_target: th.nn.Module
+) -> tuple[th.Tensor, th.Tensor]:
+    """
+    The window-start target of ``L_M`` and the advantage's loss beyond it: for ``"first_step"``
+    ``mean_batch (V'(x_k) - G_1)^2`` with ``G_1`` of :func:`first_step_martingale_targets` and ``V'`` the target value
+    network (no gradient), the same network as the bootstraps; ``theta`` learns from the full window (in ``L_M``) alone.
+
+    :param windows: the sampled windows
+    :param targets: the targets of :func:`window_targets`
+    :param value_target: the target value network ``V'``
+    :return: ``(B,)`` targets of ``V(x_k)`` and the advantage's extra loss (0 but for ``"first_step"`` on windows of
+        more than one step)
+    """
+    if targets.ndim == 1:
+        return targets, th.zeros((), device=targets.device)
+    with th.no_grad():
+        start_values = value_target(windows.observations[:, 0])
+    return targets[:, 0], ((start_values - targets[:, 1]) ** 2).mean()
+
+
+def value_losses(
+    value_net: th.nn.Module, start_states: th.Tensor, target: th.Tensor, terminal: TerminalSamples | None
+) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
+    """
+    Martingale loss ``L_M = mean (V(x_k) - target)^2`` (eq. 4.3) and terminal value constraint
+    ``L_C = mean (V(x_T) - g(x_T))^2``, with one pass of the value network over both batches.
+
+    :return: ``(L_M, L_C, residuals)``; ``L_C`` is 0 while no episode has ended; the ``(B,)`` residuals
+        ``V(x_k) - target`` come with their gradient
+    """
+    if terminal is None:
+        start_values, terminal_loss = value_net(start_states), th.zeros((), device=target.device)
+    else:
+        values = value_net(th.cat([start_states, terminal.observations]))
+        start_values, terminal_values = values.split([len(start_states), len(terminal.observations)])
+        terminal_loss = ((terminal_values - terminal.terminal_rewards) ** 2).mean()
+    residuals = start_values - target
+    return (residuals**2).mean(), terminal_loss, residuals

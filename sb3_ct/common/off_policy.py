@@ -3,158 +3,41 @@
 from __future__ import annotations
 
 import io
-import json
 import math
 import pathlib
-import sys
-import warnings
-import zipfile
 from collections import deque
 from typing import Any, TypeVar
 
 import numpy as np
 import torch as th
 from gymnasium import spaces
-from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.policies import BasePolicy
-from stable_baselines3.common.save_util import json_to_data
-from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule, TrainFreq, TrainFrequencyUnit
+from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
 from stable_baselines3.common.utils import safe_mean
-from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_ct.common.buffers import SequenceReplayBuffer, TerminalSamples, WindowSamples
+from sb3_ct.common.checks import check_arguments, check_saved_algorithm, check_spaces, warn_if_actor_untrained
 from sb3_ct.common.integral_return import INTEGRAL_EPISODE_KEY, with_integral_return
-from sb3_ct.common.martingale import (
-    ADVANTAGE_GRADIENTS,
-    first_step_martingale_targets,
-    restrict_advantage_gradient,
-    windowed_martingale_target,
-)
 from sb3_ct.common.noise import vectorize_action_noise
+from sb3_ct.common.policies import polyak_update_
+from sb3_ct.common.timing import (
+    FollowsEnvTiming,
+    WindowLength,
+    check_discount_rate,
+    env_attribute,
+    gamma_hint,
+    resolve_discount_rate,
+    resolve_dt,
+    window_range,
+)
 
-WindowLength = int | tuple[int, int]
 SelfContinuousTimeAlgorithm = TypeVar("SelfContinuousTimeAlgorithm", bound="ContinuousTimeAlgorithm")
 
 
-def env_attribute(env: VecEnv, name: str) -> Any:
-    """
-    The first env's attribute ``name`` (looked up through its wrappers), or ``None`` where it has none.
-
-    It asks ``has_attr`` first: in a ``SubprocVecEnv`` a ``get_attr`` of a missing attribute raises in the
-    worker process, which then dies and takes the vector env with it.
-    """
-    return env.get_attr(name, indices=0)[0] if env.has_attr(name) else None
-
-
-def resolve_dt(env: VecEnv | None, dt: float | None, algorithm: str) -> float | None:
-    """
-    The step size ``h`` in seconds: ``dt`` if given, else the env's ``dt`` attribute.
-
-    :param env: the (vectorized) training env, or ``None`` when loading without one
-    :param dt: explicit step size, overrides the env's
-    :param algorithm: name used in error messages
-    :return: the step size, or ``None`` when neither is known yet (loading)
-    """
-    env_dt = env_attribute(env, "dt") if env is not None else None
-    if dt is None and env is not None:
-        dt = env_dt
-        if dt is None:
-            raise ValueError(
-                f"{algorithm} needs the env's step size h in seconds, but the env has no `dt` attribute "
-                f"(env.unwrapped.dt). Pass it explicitly, e.g. {algorithm}('MlpPolicy', env, dt=0.05), "
-                "or use an env of sb3_ct.envs."
-            )
-    if dt is None:
-        return None
-    dt = float(dt)
-    if not math.isfinite(dt) or dt <= 0:
-        raise ValueError(f"{algorithm} needs a positive, finite step size dt (seconds per env step), got {dt}.")
-    if isinstance(env_dt, (int, float)) and not math.isclose(float(env_dt), dt, rel_tol=1e-9):
-        warnings.warn(
-            f"{algorithm} was given dt={dt}, but the env's step size is dt={env_dt} s: the discount, the window "
-            f"lengths in seconds and the integral returns use dt={dt}. Leave dt out to follow the env.",
-            stacklevel=3,
-        )
-    return dt
-
-
-# the attribute through which an env states its own discount rate beta (per second), as ``dt`` states its step
-DISCOUNT_RATE_ATTRIBUTE = "discount_rate"
-# the discount rate of an env that states none: the paper's
-DEFAULT_DISCOUNT_RATE = 0.8
-
-
-def check_discount_rate(discount_rate: Any) -> float:
-    """``discount_rate`` as a float, or a clear error where it is not a rate >= 0 per second."""
-    if not (isinstance(discount_rate, (int, float)) and math.isfinite(discount_rate) and discount_rate >= 0):
-        raise ValueError(
-            f"discount_rate is the discount rate beta per second and must be >= 0 (paper: 0.8), got {discount_rate}."
-        )
-    return float(discount_rate)
-
-
-def resolve_discount_rate(env: VecEnv | None, discount_rate: float | None, algorithm: str) -> float:
-    """
-    The discount rate ``beta`` per second: the env's own (its ``discount_rate`` attribute, as the LQ envs'
-    ``beta``) where it states one, else ``discount_rate``, else 0.8 (the paper's).
-
-    :param env: the (vectorized) training env, or ``None``
-    :param discount_rate: the rate given to the algorithm, or ``None`` to follow the env
-    :param algorithm: name used in error messages
-    :raises ValueError: if ``discount_rate`` is given and differs from the env's: the env's exact values and
-        scores use its own rate, so training with another would optimize another objective
-    """
-    env_rate = env_attribute(env, DISCOUNT_RATE_ATTRIBUTE) if env is not None else None
-    if env_rate is not None:
-        env_rate = check_discount_rate(env_rate)
-    if discount_rate is None:
-        return DEFAULT_DISCOUNT_RATE if env_rate is None else env_rate
-    discount_rate = check_discount_rate(discount_rate)
-    if env_rate is not None and not math.isclose(discount_rate, env_rate, rel_tol=1e-9, abs_tol=1e-12):
-        raise ValueError(
-            f"{algorithm} was given discount_rate={discount_rate:g}, but the env states its own discount rate "
-            f"{env_rate:g} per second (env.unwrapped.discount_rate), which its exact values and scores use. Leave "
-            f"discount_rate out to follow the env, or make the env with the rate you want (for the LQ envs "
-            f"beta={discount_rate:g})."
-        )
-    return discount_rate
-
-
-def outside_package_stacklevel() -> int:
-    """The ``stacklevel`` that makes a warning issued by this package's caller name the first line outside it."""
-    package = str(pathlib.Path(__file__).resolve().parent.parent)
-    frame, level = sys._getframe(1), 1
-    while frame.f_back is not None and str(pathlib.Path(frame.f_code.co_filename).resolve()).startswith(package):
-        frame, level = frame.f_back, level + 1
-    return level
-
-
-def is_duration(seconds: Any) -> bool:
-    """Whether ``seconds`` is a finite number of seconds > 0 (the ``*_time`` arguments)."""
-    return isinstance(seconds, (int, float)) and math.isfinite(seconds) and seconds > 0
-
-
-def steps_of_duration(seconds: float, dt: float) -> int:
-    """The number of steps of ``dt`` seconds closest to ``seconds``, at least one."""
-    return max(1, round(seconds / dt))
-
-
-def gamma_hint(algorithm: str, gamma: Any, dt: float | None = None) -> str:
-    """The message for a per-step ``gamma`` given to a continuous-time algorithm: the discount here is a rate."""
-    message = (
-        f"{algorithm} takes no gamma: its discount is the rate discount_rate (beta, per second), and the per-step "
-        "factor follows the env's step size h as gamma = exp(-discount_rate * h)."
-    )
-    if isinstance(gamma, (int, float)) and 0 < gamma <= 1:
-        h, which = (dt, "") if dt else (0.05, " (with your env's h in place of 0.05)")
-        message += f" gamma={gamma} at h={h:g} s is discount_rate={-math.log(gamma) / h:.4g}{which}; the paper uses 0.8."
-    return message
-
-
-class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
+class ContinuousTimeAlgorithm(FollowsEnvTiming, OffPolicyAlgorithm):
     """
     Shared machinery of the continuous-time algorithms on top of SB3's ``OffPolicyAlgorithm``.
 
@@ -212,26 +95,7 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
         if not isinstance(env, str) and env is not None:
             # before SB3's own checks, whose messages do not say what to do
             self.check_spaces(env.observation_space, env.action_space)
-        if discount_rate is not None:
-            check_discount_rate(discount_rate)  # before SB3 builds anything
-        if advantage_gradient not in ADVANTAGE_GRADIENTS:
-            raise ValueError(f"advantage_gradient must be one of {ADVANTAGE_GRADIENTS}, got {advantage_gradient!r}.")
-        if terminal_weight < 0:
-            raise ValueError(f"terminal_weight (alpha) must be >= 0 (paper: 0.002), got {terminal_weight}.")
-        if not (isinstance(critic_warmup_steps, int) and critic_warmup_steps >= 0):
-            raise ValueError(
-                f"critic_warmup_steps is a number of gradient steps (an int >= 0, 0 for none), got {critic_warmup_steps!r}."
-            )
-        if train_time is not None and not is_duration(train_time):
-            raise ValueError(
-                f"train_time is the physical time in seconds between updates and must be > 0 (or None to use "
-                f"train_freq in steps), got {train_time!r}."
-            )
-        if buffer_time is not None and not is_duration(buffer_time):
-            raise ValueError(
-                f"buffer_time is the replay buffer's capacity in seconds of experience (over all envs) and must be > 0 "
-                f"(or None to use buffer_size in transitions), got {buffer_time!r}."
-            )
+        check_arguments(discount_rate, advantage_gradient, terminal_weight, critic_warmup_steps, train_time, buffer_time)
         super().__init__(
             policy,
             env,
@@ -275,7 +139,7 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
         self.buffer_time = buffer_time
         self._window_range: tuple[int, int] | None = None
         if self.dt is not None:
-            self._window_range = self._resolve_window_range()
+            self._window_range = window_range(window_length, window_time, self.dt)
         # integral returns of the last finished episodes, and how many episodes finished in all
         self.ep_integral_buffer: deque[dict[str, float]] = deque(maxlen=stats_window_size)
         self.n_integral_episodes = 0
@@ -283,70 +147,14 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
     @classmethod
     def check_spaces(cls, observation_space: spaces.Space | None, action_space: spaces.Space | None) -> None:
         """Fail with a message that says what to use instead where the algorithm cannot take these spaces."""
-        name = cls.__name__
-        if action_space is not None and not isinstance(action_space, spaces.Box):
-            raise ValueError(
-                f"{name} needs a continuous (Box) action space, got {action_space}. "
-                "For discrete actions use an algorithm such as DQN or PPO."
-            )
-        if isinstance(action_space, spaces.Box) and not (
-            np.all(np.isfinite(action_space.low)) and np.all(np.isfinite(action_space.high))
-        ):
-            raise ValueError(
-                f"{name} needs a bounded action space (the actor is tanh-squashed into it), got {action_space}. "
-                "Give the env finite action bounds that contain the actions you expect, e.g. [-5, 5] for LQ problems."
-            )
-        if observation_space is not None and not isinstance(observation_space, spaces.Box):
-            raise ValueError(
-                f"{name} supports Box observation spaces only, got {observation_space}. "
-                "Wrap a Dict observation space in gymnasium.wrappers.FlattenObservation."
-            )
-
-    def _resolve_window_range(self) -> tuple[int, int]:
-        """The inclusive range ``(low, high)`` from which each gradient step draws its window length."""
-        assert self.dt is not None
-        if self.window_time is not None:
-            return self._window_range_in_time(self.window_time, self.dt)
-        window = self.window_length
-        if isinstance(window, (list, tuple)):
-            if len(window) != 2:
-                raise ValueError(f"window_length must be an int or a (low, high) pair, got {window!r}.")
-            low, high = int(window[0]), int(window[1])
-        else:
-            low = high = int(window)
-        if low < 1 or high < low:
-            raise ValueError(
-                f"window_length must be >= 1 (an int, or a (low, high) pair with 1 <= low <= high), got {window!r}."
-            )
-        return low, high
-
-    @staticmethod
-    def _window_range_in_time(window_time: float | tuple[float, float], dt: float) -> tuple[int, int]:
-        """``L = round(delta / h)``, or the range of ``round(low / h) .. round(high / h)``, never below one step."""
-        durations = tuple(window_time) if isinstance(window_time, (list, tuple)) else (window_time, window_time)
-        if (
-            len(durations) != 2
-            or not all(isinstance(d, (int, float)) and d > 0 for d in durations)
-            or durations[1] < durations[0]
-        ):
-            raise ValueError(
-                "window_time must be a duration in seconds > 0, or a (low, high) pair with 0 < low <= high, "
-                f"got {window_time!r}."
-            )
-        if durations[1] < dt / 2:
-            raise ValueError(
-                f"window_time={window_time} s is shorter than one step h={dt} s: "
-                f"use window_time >= h, or set window_length instead."
-            )
-        low, high = (steps_of_duration(duration, dt) for duration in durations)
-        return low, high
+        check_spaces(cls.__name__, observation_space, action_space)
 
     def _setup_model(self) -> None:
         name = type(self).__name__
         if self.dt is None:
             raise ValueError(f"{name} has no step size: pass dt=... or an env with a `dt` attribute.")
         # re-derived on every set-up, so that overrides given to load() (window_length=...) take effect
-        self._window_range = self._resolve_window_range()
+        self._window_range = window_range(self.window_length, self.window_time, self.dt)
         self.gamma = math.exp(-self.discount_rate * self.dt)
         if self.replay_buffer_class is None:
             self.replay_buffer_class = SequenceReplayBuffer
@@ -355,27 +163,15 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
                 f"{name} samples windows of transitions and needs replay_buffer_class=SequenceReplayBuffer "
                 f"(or a subclass), got {self.replay_buffer_class.__name__}."
             )
-        self._resolve_buffer_size()
+        self._apply_buffer_time()
         super()._setup_model()
-        self._resolve_train_freq()
+        self._apply_train_time()
         # every policy of the package has an actor, a critic (advantage or q, and value) and a target value
         self.actor = self.policy.actor  # type: ignore[assignment]
         self.critic = self.policy.critic  # type: ignore[assignment]
         self.value_target = self.policy.value_target  # type: ignore[assignment]
 
-    # --- the step size follows the env ----------------------------------------------------
-
-    def set_env(self, env: GymEnv, force_reset: bool = True) -> None:
-        """
-        Set the env to learn on, as SB3's ``set_env``; the step size ``dt`` follows the new env's (unless ``dt``
-        was given explicitly), and with it ``gamma = exp(-beta h)``, a ``window_time`` window length and a
-        ``train_time`` update frequency; so does ``discount_rate`` where the new env states one.
-
-        :raises ValueError: if the step size changes while the replay buffer holds transitions of the old one, or
-            the new env states another discount rate than one given explicitly
-        """
-        super().set_env(env, force_reset)
-        self._follow_env_step_size()
+    # --- saving and loading ----------------------------------------------------------------
 
     @classmethod
     def load(  # type: ignore[override]
@@ -405,78 +201,8 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
         if "dt" in kwargs:
             model.dt_is_explicit = True
         if env is not None:
-            model._follow_env_step_size()
+            model._follow_env_timing()
         return model
-
-    def _follow_env_discount_rate(self) -> None:
-        """Take the current env's discount rate where it states one and the model's rate was not given explicitly."""
-        assert self.env is not None
-        env_rate = env_attribute(self.env, DISCOUNT_RATE_ATTRIBUTE)
-        if env_rate is None or math.isclose(float(env_rate), self.discount_rate, rel_tol=1e-9, abs_tol=1e-12):
-            return
-        name = type(self).__name__
-        if self.discount_rate_is_explicit:
-            resolve_discount_rate(self.env, self.discount_rate, name)  # raises, naming both rates
-        if self.verbose >= 1:
-            print(f"{name}: the env's discount rate is {float(env_rate):g} per second (was {self.discount_rate:g})")
-        self.discount_rate = check_discount_rate(env_rate)
-
-    def _follow_env_step_size(self) -> None:
-        """
-        Re-derive ``discount_rate``, ``dt``, ``gamma``, the window range and a ``train_time`` update frequency from
-        the current env.
-        """
-        assert self.env is not None and self.dt is not None
-        name = type(self).__name__
-        self._follow_env_discount_rate()
-        env_dt = env_attribute(self.env, "dt")
-        if getattr(self, "dt_is_explicit", False) or not isinstance(env_dt, (int, float)):
-            if isinstance(env_dt, (int, float)) and not math.isclose(float(env_dt), self.dt, rel_tol=1e-9):
-                warnings.warn(f"{name} keeps its explicit dt={self.dt}, but the new env's step size is dt={env_dt} s.")
-            self.gamma = math.exp(-self.discount_rate * self.dt)
-            return
-        env_dt = resolve_dt(None, env_dt, name)
-        assert env_dt is not None and self.dt is not None
-        if not math.isclose(env_dt, self.dt, rel_tol=1e-9):
-            buffer = getattr(self, "replay_buffer", None)
-            if buffer is not None and buffer.size() > 0:
-                raise ValueError(
-                    f"The new env's step size is h={env_dt} s, but {name}'s replay buffer holds {buffer.size()} "
-                    f"transitions of h={self.dt} s, whose windows would mix two step sizes. Empty it first "
-                    "(model.replay_buffer.reset()), or keep the env's step size."
-                )
-            if self.verbose >= 1:
-                print(f"{name}: the env's step size is h={env_dt} s (was {self.dt} s)")
-            self.dt = env_dt
-            if self._resolve_buffer_size() and buffer is not None:
-                # empty (checked above): the same seconds of experience at the new h
-                self.replay_buffer = type(buffer)(
-                    self.buffer_size,
-                    self.observation_space,
-                    self.action_space,
-                    device=self.device,
-                    n_envs=self.n_envs,
-                    optimize_memory_usage=self.optimize_memory_usage,
-                    **self.replay_buffer_kwargs,
-                )
-        self.gamma = math.exp(-self.discount_rate * self.dt)
-        self._window_range = self._resolve_window_range()
-        self._resolve_train_freq()
-
-    def _resolve_buffer_size(self) -> bool:
-        """With ``buffer_time``, hold ``round(buffer_time / h)`` transitions (over all envs); whether it applies."""
-        if getattr(self, "buffer_time", None) is None:
-            return False
-        assert self.dt is not None and self.buffer_time is not None
-        self.buffer_size = steps_of_duration(self.buffer_time, self.dt)
-        return True
-
-    def _resolve_train_freq(self) -> None:
-        """With ``train_time``, update every ``round(train_time / h)`` steps (at least one): the same time at any ``h``."""
-        if self.train_time is None:
-            return
-        assert self.dt is not None
-        self.train_freq = TrainFreq(steps_of_duration(self.train_time, self.dt), TrainFrequencyUnit.STEP)  # type: ignore[assignment]
 
     def draw_window_length(self) -> int:
         """Window length ``L`` for one gradient step, uniform on the configured range."""
@@ -486,7 +212,7 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
 
     # --- pieces of every train step ---------------------------------------------------------
 
-    def _sample_windows_and_terminals(
+    def sample_windows_and_terminals(
         self, batch_size: int, window_length: int | None = None
     ) -> tuple[int, WindowSamples, TerminalSamples | None]:
         """Draw ``L`` (unless given) and sample ``batch_size`` windows of ``L`` steps and ``batch_size`` episode ends."""
@@ -512,39 +238,6 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
         """The actor's gradient steps so far: one with each critic step after the first ``critic_warmup_steps``."""
         return max(0, self._n_updates - self.critic_warmup_steps)
 
-    def _timesteps_for_updates(self, n_updates: int) -> int | None:
-        """About how many timesteps from the start a run needs for ``n_updates`` gradient steps (``None``: per episode)."""
-        if self.train_freq.unit != TrainFrequencyUnit.STEP or self.gradient_steps == 0:  # type: ignore[union-attr]
-            return None
-        steps_per_call = self.train_freq.frequency * self.n_envs  # type: ignore[union-attr]
-        updates_per_call = self.gradient_steps if self.gradient_steps > 0 else steps_per_call
-        return self.learning_starts + math.ceil(n_updates / updates_per_call) * steps_per_call
-
-    def _warn_if_actor_untrained(self) -> None:
-        """Say so where ``learn()`` ended before the actor's first update: the policy is still the initial one."""
-        if self.actor_updates > 0:
-            return
-        name = type(self).__name__
-        first_actor_step = self.critic_warmup_steps + 1
-        if self._n_updates > 0:
-            ran = f"ran {self._n_updates} gradient steps"
-        else:
-            ran = (
-                f"ran no gradient step in {self.num_timesteps} timesteps (learning_starts={self.learning_starts}, "
-                f"train_freq={self.train_freq.frequency} {self.train_freq.unit.value}s)"  # type: ignore[union-attr]
-            )
-        needed = self._timesteps_for_updates(first_actor_step)
-        more = f" (its first step comes at about timestep {needed})" if needed is not None else ""
-        if self.gradient_steps == 0:
-            more = " with gradient_steps >= 1 (0 makes no update)"
-        warnings.warn(
-            f"{name}.learn() ended before the actor's first update, so the policy is still the initial one: it {ran}, "
-            f"and the actor's first step is gradient step {first_actor_step} (critic_warmup_steps="
-            f"{self.critic_warmup_steps}). Train for more timesteps{more}, or lower "
-            "critic_warmup_steps or learning_starts.",
-            stacklevel=outside_package_stacklevel(),
-        )
-
     def learn(  # type: ignore[override]
         self: SelfContinuousTimeAlgorithm,
         total_timesteps: int,
@@ -566,114 +259,16 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
             reset_num_timesteps=reset_num_timesteps,
             progress_bar=progress_bar,
         )
-        self._warn_if_actor_untrained()
+        warn_if_actor_untrained(self)
         return self
 
     def _advantage_loss_key(self) -> str | None:
         """The log key (under ``train/``) of the advantage's loss beyond ``L_M`` (the first step's), if any."""
         return "first_step_loss" if self.advantage_gradient == "first_step" else None
 
-    def _window_targets(self, windows: WindowSamples, advantage_rates: th.Tensor) -> th.Tensor:
-        """
-        The martingale targets of ``advantage_gradient``'s estimator from the windows' advantage rates of the taken
-        actions (with their gradients): ``(B,)`` window targets (``"window_start"``, ``"window"``, and
-        ``"first_step"`` on one-step windows) or ``(B, 2)`` window and first-step targets (``"first_step"``), for
-        :meth:`_split_targets`. Every bootstrap is the target value network.
-
-        :param windows: the sampled windows
-        :param advantage_rates: ``(B, L)`` advantage rates ``q`` of the windows' steps
-        """
-        assert self.dt is not None
-        estimator = self._window_estimator(windows.mask.shape[1])
-        batch = len(windows.mask)
-        states = [windows.next_observations]
-        if estimator == "first_step":
-            states.append(windows.observations[:, 1])
-        with th.no_grad():  # one pass of the target network over every state it bootstraps from
-            values = self.value_target(th.cat(states))
-        bootstrap_values = values[:batch]
-        data = (
-            windows.rewards,
-            restrict_advantage_gradient(advantage_rates, estimator),
-            windows.mask,
-            bootstrap_values,
-        )
-        ends = (windows.terminated, windows.terminal_rewards)
-        if estimator == "first_step":
-            return first_step_martingale_targets(
-                *data, values[batch:], *ends, dt=self.dt, discount_rate=self.discount_rate
-            )
-        return windowed_martingale_target(*data, *ends, dt=self.dt, discount_rate=self.discount_rate)
-
-    def _window_estimator(self, window_length: int) -> str:
-        """``advantage_gradient`` for windows of ``window_length`` steps: ``"first_step"`` fits one-step windows as
-        ``"window_start"`` does (to their whole residual)."""
-        if self.advantage_gradient == "first_step" and window_length <= 1:
-            return "window_start"
-        return self.advantage_gradient
-
-    def _split_targets(self, windows: WindowSamples, targets: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
-        """
-        The window-start target of ``L_M`` and the advantage's loss beyond it: for ``"first_step"``
-        ``mean_batch (V'(x_k) - G_1)^2`` with ``G_1`` of
-        :func:`~sb3_ct.common.martingale.first_step_martingale_targets` and ``V'`` the target value network (no
-        gradient), the same network as the bootstraps; ``theta`` learns from the full window (in ``L_M``) alone.
-
-        :param windows: the sampled windows
-        :param targets: the targets of :meth:`_window_targets`
-        :return: ``(B,)`` targets of ``V(x_k)`` and the advantage's extra loss (0 but for ``"first_step"`` on
-            windows of more than one step)
-        """
-        if targets.ndim == 1:
-            return targets, th.zeros((), device=self.device)
-        with th.no_grad():
-            start_values = self._tail_baseline(windows.observations[:, 0])
-        return targets[:, 0], ((start_values - targets[:, 1]) ** 2).mean()
-
-    def _tail_baseline(self, states: th.Tensor) -> th.Tensor:
-        """The value the first step's target is compared with: the target value network (see ``_split_targets``)."""
-        return self.value_target(states)
-
-    def _value_losses(
-        self,
-        value_net: th.nn.Module,
-        start_states: th.Tensor,
-        target: th.Tensor,
-        terminal: TerminalSamples | None,
-        weights: th.Tensor | None = None,
-    ) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
-        """
-        Martingale loss ``L_M = mean (V(x_k) - target)^2`` (eq. 4.3) and terminal value constraint
-        ``L_C = mean (V(x_T) - g(x_T))^2``, with one pass of the value network over both batches.
-
-        :param weights: ``(B,)`` weights of the windows' squared residuals in ``L_M`` (a weighted
-            least-squares fit), or ``None`` for the paper's equal weights
-        :return: ``(L_M, L_C, residuals)``; ``L_C`` is 0 while no episode has ended; the ``(B,)`` residuals
-            ``V(x_k) - target`` come without gradient
-        """
-        if terminal is None:
-            start_values, terminal_loss = value_net(start_states), th.zeros((), device=self.device)
-        else:
-            values = value_net(th.cat([start_states, terminal.observations]))
-            start_values, terminal_values = values.split([len(start_states), len(terminal.observations)])
-            terminal_loss = ((terminal_values - terminal.terminal_rewards) ** 2).mean()
-        residuals = start_values - target
-        squared = residuals**2 if weights is None else weights * residuals**2
-        return squared.mean(), terminal_loss, residuals.detach()
-
-    @staticmethod
-    def _polyak_update(average: th.nn.Module, source: th.nn.Module, weight: float) -> None:
-        """
-        ``average <- (1 - weight) average + weight source`` over all parameters: SB3's ``polyak_update`` as one
-        fused ``lerp`` (an eighth of its cost for a ``[64, 64]`` network, which matters at one gradient step per
-        few env steps).
-        """
-        with th.no_grad():
-            th._foreach_lerp_(list(average.parameters()), list(source.parameters()), weight)
-
     def _update_value_target(self, value_net: th.nn.Module, value_target: th.nn.Module) -> None:
         """Polyak averaging of the target value network, ``theta' <- (1 - tau) theta' + tau theta``."""
-        self._polyak_update(value_target, value_net, self.tau)
+        polyak_update_(value_target, value_net, self.tau)
 
     def _check_finite(self, loss: th.Tensor, name: str) -> None:
         """Stop training on a non-finite loss, before it reaches the networks' weights."""
@@ -767,49 +362,3 @@ class ContinuousTimeAlgorithm(OffPolicyAlgorithm):
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         return ["policy", "actor.optimizer", "critic.optimizer"], []
-
-
-def check_saved_algorithm(
-    path: str | pathlib.Path | io.BufferedIOBase, algorithm: type[BaseAlgorithm], custom_objects: dict[str, Any] | None
-) -> None:
-    """
-    Refuse, naming both, a saved model of another algorithm than ``algorithm`` (which SB3's ``load`` would
-    accept and break on later, or fail on with an unrelated message).
-
-    :param path: the saved model (a ``.zip`` path or file object)
-    :param algorithm: the class whose ``load`` was called
-    :param custom_objects: as for ``load``
-    """
-    if isinstance(path, (str, pathlib.Path)):
-        path = pathlib.Path(path)
-        if not path.exists() and pathlib.Path(f"{path}.zip").exists():  # as SB3's load, which adds .zip
-            path = pathlib.Path(f"{path}.zip")
-        if not path.is_file():
-            return  # SB3's load says what is missing
-    position = path.tell() if isinstance(path, io.IOBase) else None
-    try:
-        with zipfile.ZipFile(path) as archive:
-            data = json_to_data(archive.read("data").decode(), custom_objects)
-    except (zipfile.BadZipFile, KeyError, json.JSONDecodeError):
-        return  # not a model archive: SB3's load says so
-    finally:
-        if position is not None:
-            path.seek(position)  # type: ignore[union-attr]
-    saved_by = data.get("saved_by")
-    policy_class = data.get("policy_class")
-    if saved_by is None and isinstance(policy_class, type):
-        if any(issubclass(policy_class, known) for known in algorithm.policy_aliases.values()):
-            return  # saved by an older version of this package
-        module = policy_class.__module__
-        sb3_names = {"td3": "TD3 or DDPG"}  # DDPG uses TD3's policy
-        if module.startswith("stable_baselines3."):
-            package = module.split(".")[1]
-            saved_by = f"SB3's {sb3_names.get(package, package.upper())}"
-        else:
-            saved_by = "another algorithm"
-        saved_by += f" (its policy is {policy_class.__name__})"
-    if saved_by is not None and saved_by != algorithm.__name__:
-        raise ValueError(
-            f"{path} holds a model saved by {saved_by}, not by {algorithm.__name__}: load it with that algorithm's "
-            f"load(), or train a {algorithm.__name__} model."
-        )

@@ -1,4 +1,4 @@
-"""Network pieces shared by the continuous-time algorithms: the value and residual-variance networks, net_arch, optimizers."""
+"""Network pieces shared by the continuous-time algorithms: the value network, net_arch, optimizers, target updates."""
 
 from __future__ import annotations
 
@@ -9,7 +9,6 @@ from typing import Any
 import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.policies import BaseModel
-from stable_baselines3.common.preprocessing import get_action_dim
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, create_mlp
 from torch import nn
 
@@ -31,6 +30,16 @@ def frozen(module: nn.Module) -> Iterator[None]:
     finally:
         for parameter in trainable:
             parameter.requires_grad_(True)
+
+
+def polyak_update_(average: nn.Module, source: nn.Module, weight: float) -> None:
+    """
+    ``average <- (1 - weight) average + weight source`` over all parameters, in place: SB3's ``polyak_update`` as one
+    fused ``lerp`` (an eighth of its cost for a ``[64, 64]`` network, which matters at one gradient step per few env
+    steps).
+    """
+    with th.no_grad():
+        th._foreach_lerp_(list(average.parameters()), list(source.parameters()), weight)
 
 
 def make_optimizer(
@@ -162,28 +171,3 @@ class ValueNetwork(FeaturesMlpModel):
         assert self.features_extractor is not None
         features = self.extract_features(obs, self.features_extractor)
         return self.value_net(features).squeeze(-1)
-
-
-class ResidualVarianceNetwork(FeaturesMlpModel):
-    """
-    ``log s^2(x~, a)``: the log of the martingale residual's conditional variance given a window's start state and
-    action, for the inverse-variance weights of :func:`~sb3_ct.common.martingale.inverse_variance_weights`: an MLP
-    of the features and the action. The parameters are :class:`FeaturesMlpModel`'s.
-    """
-
-    optimizer: th.optim.Optimizer
-
-    def _build_networks(self) -> None:
-        action_dim = get_action_dim(self.action_space)
-        self.log_variance_net = nn.Sequential(
-            *create_mlp(self.features_dim + action_dim, 1, self.net_arch, self.activation_fn)
-        )
-
-    def forward(self, obs: th.Tensor, actions: th.Tensor) -> th.Tensor:
-        """:return: ``(B,)`` log-variances"""
-        assert self.features_extractor is not None
-        features = self.extract_features(obs, self.features_extractor)
-        return self.log_variance_net(th.cat([features, actions], dim=1)).squeeze(-1)
-
-    def set_training_mode(self, mode: bool) -> None:
-        self.train(mode)

@@ -18,11 +18,18 @@ from stable_baselines3.common.preprocessing import get_action_dim
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
 from stable_baselines3.td3.policies import Actor
 
-from sb3_ct.common.buffers import WindowSamples
-from sb3_ct.common.martingale import sample_later_steps
+from sb3_ct.common.buffers import TerminalSamples, WindowSamples
+from sb3_ct.common.martingale import (
+    advantage_gradient_for,
+    sample_later_steps,
+    target_and_first_step_loss,
+    value_losses,
+    window_targets,
+)
 from sb3_ct.common.noise import GaussianActionNoise, bind_action_noise, set_noise_step_size
-from sb3_ct.common.off_policy import ContinuousTimeAlgorithm, WindowLength
-from sb3_ct.common.policies import ValueNetwork, frozen
+from sb3_ct.common.off_policy import ContinuousTimeAlgorithm
+from sb3_ct.common.policies import ValueNetwork, frozen, polyak_update_
+from sb3_ct.common.timing import WindowLength
 from sb3_ct.ctddpg.lq_policies import LinearQuadraticPolicy
 from sb3_ct.ctddpg.policies import AdvantageValueCritic, CTDDPGPolicy, MlpPolicy
 
@@ -218,8 +225,8 @@ class CTDDPG(ContinuousTimeAlgorithm):
             return action_noise  # loading: the saved noise is restored
         return bind_action_noise(action_noise, get_action_dim(self.action_space), self.dt)
 
-    def _follow_env_step_size(self) -> None:
-        super()._follow_env_step_size()
+    def _follow_env_timing(self) -> None:
+        super()._follow_env_timing()
         assert self.dt is not None
         set_noise_step_size(self.action_noise, self.dt)  # the noises given per second step with the new h
 
@@ -236,7 +243,7 @@ class CTDDPG(ContinuousTimeAlgorithm):
         :param start_policy_actions: ``mu_phi`` at the window starts, already computed for the actor step
         """
         batch, length = windows.mask.shape
-        if self._window_estimator(length) in ("window_start", "first_step") and length > 1:
+        if advantage_gradient_for(self.advantage_gradient, length) in ("window_start", "first_step") and length > 1:
             start_rates = self._recentred_advantage_rates(
                 windows.observations[:, 0], windows.actions[:, 0], start_policy_actions.detach()
             )
@@ -323,7 +330,9 @@ class CTDDPG(ContinuousTimeAlgorithm):
         :param start_policy_actions: ``mu_phi`` at the window starts
         :return: ``(B,)`` targets, or ``(B, 2)`` first-step targets whose column 0 is the window's target
         """
-        return self._window_targets(windows, self._advantage_rates(windows, start_policy_actions))
+        assert self.dt is not None
+        rates = self._advantage_rates(windows, start_policy_actions)
+        return window_targets(windows, rates, self.value_target, self.advantage_gradient, self.dt, self.discount_rate)
 
     def window_start_target(self, windows: WindowSamples) -> th.Tensor:
         target = self.martingale_target(windows, self.actor(windows.observations[:, 0]))
@@ -357,17 +366,16 @@ class CTDDPG(ContinuousTimeAlgorithm):
 
         for _ in range(gradient_steps):
             self._n_updates += 1
-            window_length, windows, terminal = self._sample_windows_and_terminals(batch_size)
+            window_length, windows, terminal = self.sample_windows_and_terminals(batch_size)
             states = windows.observations[:, 0]
             # mu_phi(x_k) serves the critic's re-centring (detached) and the actor step: the critic
             # update does not change phi
             policy_actions, pre_tanh = self._policy_actions(states)
 
             # Critic: L_M + alpha L_C on (psi, theta)                        (Algorithm 1)
-            target, advantage_loss = self._split_targets(windows, self.martingale_target(windows, policy_actions))
-            martingale_loss, terminal_loss, residuals = self._value_losses(
-                self.critic.value, states, target, terminal, weights=self._window_weights(windows, logs)
-            )
+            targets = self.martingale_target(windows, policy_actions)
+            target, advantage_loss = target_and_first_step_loss(windows, targets, self.value_target)
+            martingale_loss, terminal_loss = self._critic_losses(windows, target, terminal, logs)
             critic_loss = martingale_loss + advantage_loss + self.terminal_weight * terminal_loss
             if advantage_loss_key is not None:
                 logs[advantage_loss_key].append(advantage_loss.item())
@@ -375,15 +383,9 @@ class CTDDPG(ContinuousTimeAlgorithm):
             self.critic.optimizer.zero_grad()
             critic_loss.backward()
             self.critic.optimizer.step()
-            self._after_critic_step(residuals, logs)
 
-            with th.no_grad():
-                at_bound = policy_actions.abs() > SATURATION_THRESHOLD
-                logs["actions_at_bound"].append(at_bound.float().mean().item())
-                if pre_tanh is not None:
-                    logs["pre_tanh_abs_mean"].append(pre_tanh.abs().mean().item())
-
-            if self._actor_step_due():
+            actor_step = self._actor_step_due()
+            if actor_step:
                 # Actor: maximize h * mean qbar_psi(x, mu_phi(x)) with the critic frozen; freezing its
                 # parameters also skips their gradients in this backward pass
                 policy_actions.retain_grad()
@@ -396,12 +398,7 @@ class CTDDPG(ContinuousTimeAlgorithm):
                     actor_loss.backward()
                     self.actor.optimizer.step()
                 logs["actor_loss"].append(actor_loss.item())
-                if at_bound.any():
-                    # the critic's action slope d qbar / d a is -grad / h up to a positive factor: does it
-                    # point back into the box where the actor is stuck at the bound?
-                    assert policy_actions.grad is not None
-                    inward = (policy_actions.grad * policy_actions.sign() > 0)[at_bound]
-                    logs["inward_slope_at_bound"].append(inward.float().mean().item())
+            log_saturation(policy_actions, pre_tanh, actor_step, logs)
 
             self._update_value_target(self.critic.value, self.value_target)
 
@@ -419,15 +416,37 @@ class CTDDPG(ContinuousTimeAlgorithm):
         if average is None or gradient_steps <= 0:
             return
         assert self.actor_average_rate is not None
-        self._polyak_update(average, self.actor, 1.0 - (1.0 - self.actor_average_rate) ** gradient_steps)
+        polyak_update_(average, self.actor, 1.0 - (1.0 - self.actor_average_rate) ** gradient_steps)
 
     def _optimizers(self) -> list[th.optim.Optimizer]:
         """The optimizers whose learning rate follows the schedule."""
         return [self.actor.optimizer, self.critic.optimizer]
 
-    def _window_weights(self, windows: WindowSamples, logs: dict[str, list[float]]) -> th.Tensor | None:
-        """``(B,)`` weights of the windows' squared residuals in ``L_M``; ``None``: equal weights (the paper's)."""
-        return None
+    def _critic_losses(
+        self, windows: WindowSamples, target: th.Tensor, terminal: TerminalSamples | None, logs: dict[str, list[float]]
+    ) -> tuple[th.Tensor, th.Tensor]:
+        """
+        ``L_M`` and ``L_C`` on a batch (:func:`~sb3_ct.common.martingale.value_losses`), the paper's equal weights.
+        The train step's one extension point: :mod:`sb3_ct.experimental` weights the windows' residuals here.
+        """
+        martingale_loss, terminal_loss, _ = value_losses(self.critic.value, windows.observations[:, 0], target, terminal)
+        return martingale_loss, terminal_loss
 
-    def _after_critic_step(self, residuals: th.Tensor, logs: dict[str, list[float]]) -> None:
-        """Called after each critic step with the ``(B,)`` residuals (detached) of the batch it stepped on."""
+
+def log_saturation(
+    policy_actions: th.Tensor, pre_tanh: th.Tensor | None, actor_step: bool, logs: dict[str, list[float]]
+) -> None:
+    """
+    The saturation diagnostics of a train step: ``actions_at_bound`` (share of ``|mu(x)| > 0.99``), ``pre_tanh_abs_mean``
+    and, after an actor step, ``inward_slope_at_bound``: among the saturated actions, the share whose critic slope
+    ``d qbar / d a`` (``-grad / h`` up to a positive factor) points back into the box.
+    """
+    with th.no_grad():
+        at_bound = policy_actions.abs() > SATURATION_THRESHOLD
+        logs["actions_at_bound"].append(at_bound.float().mean().item())
+        if pre_tanh is not None:
+            logs["pre_tanh_abs_mean"].append(pre_tanh.abs().mean().item())
+        if actor_step and at_bound.any():
+            assert policy_actions.grad is not None
+            inward = (policy_actions.grad * policy_actions.sign() > 0)[at_bound]
+            logs["inward_slope_at_bound"].append(inward.float().mean().item())

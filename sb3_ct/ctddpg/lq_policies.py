@@ -122,9 +122,6 @@ class LinearQuadraticPolicy(CTDDPGPolicy):
     :param gain_init: initial gain of the actor
     :param optimizer_class: The optimizer to use
     :param optimizer_kwargs: Additional keyword arguments, excluding the learning rate
-    :param residual_variance: also build the residual-variance network (an MLP of the observation and the action;
-        :class:`~sb3_ct.experimental.ResidualWeightedCTDDPG` sets it)
-    :param residual_variance_net_arch: its hidden layer sizes (default ``[64, 64]``)
     :param actor_average: also keep a moving average of the actor (the algorithm sets it for
         ``actor_average_rate``)
     """
@@ -140,8 +137,6 @@ class LinearQuadraticPolicy(CTDDPGPolicy):
         gain_init: float = 0.0,
         optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
         optimizer_kwargs: dict[str, Any] | None = None,
-        residual_variance: bool = False,
-        residual_variance_net_arch: list[int] | None = None,
         actor_average: bool = False,
     ):
         if action_space.shape != (1,):
@@ -160,8 +155,6 @@ class LinearQuadraticPolicy(CTDDPGPolicy):
             net_arch=[],
             optimizer_class=optimizer_class,
             optimizer_kwargs=optimizer_kwargs,
-            residual_variance=residual_variance,
-            residual_variance_net_arch=residual_variance_net_arch,
             actor_average=actor_average,
         )
 

@@ -15,12 +15,7 @@ from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from stable_baselines3.td3.policies import Actor
 from torch import nn
 
-from sb3_ct.common.policies import (
-    ResidualVarianceNetwork,
-    ValueNetwork,
-    make_optimizer,
-    split_net_arch,
-)
+from sb3_ct.common.policies import ValueNetwork, make_optimizer, split_net_arch
 
 
 class AdvantageValueCritic(nn.Module):
@@ -100,10 +95,6 @@ class CTDDPGPolicy(BasePolicy):
     :param optimizer_class: The optimizer to use, ``th.optim.Adam`` by default
     :param optimizer_kwargs: Additional keyword arguments, excluding the learning rate,
         to pass to the optimizer
-    :param residual_variance: also build the residual-variance network ``log s^2(x~, a)``
-        (:class:`~sb3_ct.common.policies.ResidualVarianceNetwork`, with its own optimizer), which
-        :class:`~sb3_ct.experimental.ResidualWeightedCTDDPG` sets
-    :param residual_variance_net_arch: hidden layer sizes of the residual-variance network (default ``[64, 64]``)
     :param actor_average: also keep ``actor_average``, a moving average of the actor's weights (never trained
         directly) that deterministic predictions use: the algorithm sets it for ``actor_average_rate``
     :param shared_critic_layers: hidden layers that the value and advantage-rate networks share (default 0: two
@@ -115,7 +106,6 @@ class CTDDPGPolicy(BasePolicy):
     actor: Actor
     critic: AdvantageValueCritic
     value_target: ValueNetwork
-    residual_variance: ResidualVarianceNetwork | None
     actor_average: Actor | None
 
     def __init__(
@@ -130,17 +120,13 @@ class CTDDPGPolicy(BasePolicy):
         normalize_images: bool = True,
         optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
         optimizer_kwargs: dict[str, Any] | None = None,
-        residual_variance: bool = False,
-        residual_variance_net_arch: list[int] | None = None,
         actor_average: bool = False,
         shared_critic_layers: int = 0,
         critic_layer_norm: bool = False,
     ):
         self.shared_critic_layers = int(shared_critic_layers)
         self.critic_layer_norm = bool(critic_layer_norm)
-        self.use_residual_variance = bool(residual_variance)
         self.use_actor_average = bool(actor_average)
-        self.residual_variance_net_arch = [64, 64] if residual_variance_net_arch is None else list(residual_variance_net_arch)
         super().__init__(
             observation_space,
             action_space,
@@ -165,9 +151,8 @@ class CTDDPGPolicy(BasePolicy):
         self.actor_kwargs = {**base_kwargs, "net_arch": actor_arch}
         self.advantage_kwargs = {**base_kwargs, "net_arch": advantage_arch, "n_critics": 1}
         self.value_kwargs = {**base_kwargs, "net_arch": value_arch}
-        self.residual_variance_kwargs = {**base_kwargs, "net_arch": self.residual_variance_net_arch}
         shared = self.shared_critic_layers
-        if shared < 0 or shared >= len(value_arch) or advantage_arch[:shared] != value_arch[:shared]:
+        if shared < 0 or (shared and (shared >= len(value_arch) or advantage_arch[:shared] != value_arch[:shared])):
             raise ValueError(
                 f"shared_critic_layers={shared_critic_layers} must be an int from 0 to one less than the critic's hidden "
                 f"layers, which the value and advantage networks must have alike (net_arch vf={value_arch}, "
@@ -192,12 +177,6 @@ class CTDDPGPolicy(BasePolicy):
         # Target networks are never trained directly
         self.value_target.set_training_mode(False)
         self.value_target.requires_grad_(False)
-        self.residual_variance = None
-        if self.use_residual_variance:
-            self.residual_variance = self.make_residual_variance()
-            self.residual_variance.optimizer = make_optimizer(
-                self.optimizer_class, self.residual_variance.parameters(), lr, self.optimizer_kwargs
-            )
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
@@ -210,8 +189,6 @@ class CTDDPGPolicy(BasePolicy):
                 optimizer_kwargs=self.optimizer_kwargs,
                 features_extractor_class=self.features_extractor_class,
                 features_extractor_kwargs=self.features_extractor_kwargs,
-                residual_variance=self.use_residual_variance,
-                residual_variance_net_arch=self.residual_variance_net_arch,
                 actor_average=self.use_actor_average,
                 shared_critic_layers=self.shared_critic_layers,
                 critic_layer_norm=self.critic_layer_norm,
@@ -261,10 +238,6 @@ class CTDDPGPolicy(BasePolicy):
             SharedTrunkValue(trunk, value_head).to(self.device),
         )
 
-    def make_residual_variance(self) -> ResidualVarianceNetwork:
-        kwargs = self._update_features_extractor(self.residual_variance_kwargs)
-        return ResidualVarianceNetwork(**kwargs).to(self.device)
-
     def forward(self, observation: PyTorchObs, deterministic: bool = False) -> th.Tensor:
         return self._predict(observation, deterministic=deterministic)
 
@@ -283,8 +256,6 @@ class CTDDPGPolicy(BasePolicy):
             return
         self.actor.set_training_mode(mode)
         self.critic.set_training_mode(mode)
-        if self.residual_variance is not None:
-            self.residual_variance.set_training_mode(mode)
         self.training = mode
 
 

@@ -11,8 +11,10 @@ from stable_baselines3.common.type_aliases import GymEnv, Schedule
 from stable_baselines3.sac.policies import Actor as GaussianActor
 
 from sb3_ct.common.buffers import WindowSamples
-from sb3_ct.common.off_policy import ContinuousTimeAlgorithm, WindowLength
+from sb3_ct.common.martingale import target_and_first_step_loss, value_losses, window_targets
+from sb3_ct.common.off_policy import ContinuousTimeAlgorithm
 from sb3_ct.common.policies import ValueNetwork, frozen
+from sb3_ct.common.timing import WindowLength
 from sb3_ct.ctddpg.policies import AdvantageValueCritic
 from sb3_ct.ctspg.policies import CTSPGPolicy, MlpPolicy
 
@@ -140,7 +142,8 @@ class CTSPG(ContinuousTimeAlgorithm):
         batch, length = windows.mask.shape
         obs = windows.observations.reshape(batch * length, *windows.observations.shape[2:])
         q_taken = self.critic.advantage_rate(obs, windows.actions.reshape(batch * length, -1)).reshape(batch, length)
-        return self._window_targets(windows, q_taken)
+        assert self.dt is not None
+        return window_targets(windows, q_taken, self.value_target, self.advantage_gradient, self.dt, self.discount_rate)
 
     def window_start_target(self, windows: WindowSamples) -> th.Tensor:
         target = self.martingale_target(windows)
@@ -177,12 +180,12 @@ class CTSPG(ContinuousTimeAlgorithm):
             logs[advantage_loss_key] = []
         for _ in range(gradient_steps):
             self._n_updates += 1
-            window_length, windows, terminal = self._sample_windows_and_terminals(batch_size)
+            window_length, windows, terminal = self.sample_windows_and_terminals(batch_size)
             states = windows.observations[:, 0]
 
             # Critic: L_M + alpha L_C + consistency penalty on (psi, theta)
-            target, advantage_loss = self._split_targets(windows, self.martingale_target(windows))
-            martingale_loss, terminal_loss, _ = self._value_losses(self.critic.value, states, target, terminal)
+            target, advantage_loss = target_and_first_step_loss(windows, self.martingale_target(windows), self.value_target)
+            martingale_loss, terminal_loss, _ = value_losses(self.critic.value, states, target, terminal)
             penalty = self.consistency_penalty(states)
             critic_loss = (
                 martingale_loss + advantage_loss + self.terminal_weight * terminal_loss + self.consistency_weight * penalty

@@ -5,6 +5,7 @@ Adam for critics of few parameters, and the inverse-variance weighted martingale
 
 from sb3_ct.experimental.optimizers import NaturalAdam
 from sb3_ct.experimental.residual_weighting import (
+    ResidualVarianceNetwork,
     ResidualWeightedCTDDPG,
     ResidualWeightedDAU,
     inverse_variance_weights,
@@ -13,6 +14,7 @@ from sb3_ct.experimental.residual_weighting import (
 
 __all__ = [
     "NaturalAdam",
+    "ResidualVarianceNetwork",
     "ResidualWeightedCTDDPG",
     "ResidualWeightedDAU",
     "inverse_variance_weights",

@@ -10,12 +10,43 @@ from __future__ import annotations
 from typing import Any
 
 import torch as th
+from stable_baselines3.common.preprocessing import get_action_dim
+from stable_baselines3.common.torch_layers import create_mlp
+from torch import nn
 
-from sb3_ct.common.buffers import WindowSamples
+from sb3_ct.common.buffers import TerminalSamples, WindowSamples
+from sb3_ct.common.martingale import value_losses
+from sb3_ct.common.policies import FeaturesMlpModel, make_optimizer
 from sb3_ct.ctddpg.ctddpg import CTDDPG
 from sb3_ct.dau.dau import DAU
 
 DEFAULT_RESIDUAL_VARIANCE_FLOOR = 0.1
+RESIDUAL_VARIANCE_NET_ARCH = [64, 64]
+
+
+class ResidualVarianceNetwork(FeaturesMlpModel):
+    """
+    ``log s^2(x~, a)``: the log of the martingale residual's conditional variance given a window's start state and
+    action, for the inverse-variance weights of :func:`inverse_variance_weights`: an MLP
+    of the features and the action. The parameters are :class:`FeaturesMlpModel`'s.
+    """
+
+    optimizer: th.optim.Optimizer
+
+    def _build_networks(self) -> None:
+        action_dim = get_action_dim(self.action_space)
+        self.log_variance_net = nn.Sequential(
+            *create_mlp(self.features_dim + action_dim, 1, self.net_arch, self.activation_fn)
+        )
+
+    def forward(self, obs: th.Tensor, actions: th.Tensor) -> th.Tensor:
+        """:return: ``(B,)`` log-variances"""
+        assert self.features_extractor is not None
+        features = self.extract_features(obs, self.features_extractor)
+        return self.log_variance_net(th.cat([features, actions], dim=1)).squeeze(-1)
+
+    def set_training_mode(self, mode: bool) -> None:
+        self.train(mode)
 
 
 def inverse_variance_weights(log_variances: th.Tensor, variance_floor: float) -> th.Tensor:
@@ -62,12 +93,15 @@ class ResidualWeighting:
     """
     Mixin of :class:`ResidualWeightedCTDDPG` and :class:`ResidualWeightedDAU`: the algorithm's martingale loss with
     each window's squared residual weighted by ``1 / (s^2 + c m)`` (:func:`inverse_variance_weights`), ``s^2`` the
-    residual's variance learned from the window's start state and action by the policy's residual-variance network
-    (``policy_kwargs["residual_variance"]``, set here), fitted after each critic step (:func:`residual_variance_loss`).
+    residual's variance learned from the window's start state and action by ``residual_variance`` (a
+    :class:`ResidualVarianceNetwork` of ``[64, 64]`` units beside the policy's networks, with its own optimizer of the
+    policy's class), fitted to each batch's residuals (:func:`residual_variance_loss`).
 
     :param residual_variance_floor: ``c``, the floor under the learned variance as a fraction of the batch's median
         (default 0.1: no window weighs more than 11 median windows)
     """
+
+    residual_variance: ResidualVarianceNetwork
 
     def __init__(self, *args: Any, residual_variance_floor: float = DEFAULT_RESIDUAL_VARIANCE_FLOOR, **kwargs: Any):
         if not (isinstance(residual_variance_floor, (int, float)) and residual_variance_floor > 0):
@@ -82,40 +116,54 @@ class ResidualWeighting:
                 "advantage to a second residual: use 'window_start' (or 'window') with it."
             )
         self.residual_variance_floor = float(residual_variance_floor)
-        self._log_variances: th.Tensor | None = None
-        kwargs["policy_kwargs"] = {**(kwargs.get("policy_kwargs") or {}), "residual_variance": True}
         super().__init__(*args, **kwargs)
 
-    def _optimizers(self) -> list[th.optim.Optimizer]:
-        return [*super()._optimizers(), self.policy.residual_variance.optimizer]  # type: ignore[misc, attr-defined]
+    def _setup_model(self) -> None:
+        super()._setup_model()  # type: ignore[misc]
+        policy = self.policy  # type: ignore[attr-defined]
+        kwargs = policy._update_features_extractor(
+            dict(
+                observation_space=policy.observation_space,
+                action_space=policy.action_space,
+                net_arch=RESIDUAL_VARIANCE_NET_ARCH,
+                activation_fn=getattr(policy, "activation_fn", nn.ReLU),
+                normalize_images=policy.normalize_images,
+            )
+        )
+        self.residual_variance = ResidualVarianceNetwork(**kwargs).to(policy.device)
+        self.residual_variance.optimizer = make_optimizer(
+            policy.optimizer_class, self.residual_variance.parameters(), self.lr_schedule(1), policy.optimizer_kwargs  # type: ignore[attr-defined]
+        )
 
-    def _window_weights(self, windows: WindowSamples, logs: dict[str, list[float]]) -> th.Tensor:
-        network = self.policy.residual_variance  # type: ignore[attr-defined]
-        # one pass serves the weights (detached) and, after the critic's step, the variance's own fit
-        self._log_variances = network(windows.observations[:, 0], windows.actions[:, 0])
+    def _optimizers(self) -> list[th.optim.Optimizer]:
+        return [*super()._optimizers(), self.residual_variance.optimizer]  # type: ignore[misc]
+
+    def _critic_losses(
+        self, windows: WindowSamples, target: th.Tensor, terminal: TerminalSamples | None, logs: dict[str, list[float]]
+    ) -> tuple[th.Tensor, th.Tensor]:
+        states = windows.observations[:, 0]
+        # one pass serves the weights (detached) and the variance's own fit
+        log_variances = self.residual_variance(states, windows.actions[:, 0])
         with th.no_grad():
-            weights = inverse_variance_weights(self._log_variances, self.residual_variance_floor)
+            weights = inverse_variance_weights(log_variances, self.residual_variance_floor)
         # the share of the batch the weighted fit effectively uses: 1 for equal weights
         logs.setdefault("residual_weight_ess", []).append((weights.sum() ** 2 / (weights**2).sum() / len(weights)).item())
-        return weights
-
-    def _after_critic_step(self, residuals: th.Tensor, logs: dict[str, list[float]]) -> None:
-        network = self.policy.residual_variance  # type: ignore[attr-defined]
-        assert self._log_variances is not None
-        loss = residual_variance_loss(self._log_variances, residuals)
-        self._check_finite(loss, "residual-variance loss")  # type: ignore[attr-defined]
-        network.optimizer.zero_grad()
-        loss.backward()
-        network.optimizer.step()
-        self._log_variances = None
-        logs.setdefault("residual_variance_loss", []).append(loss.item())
+        _, terminal_loss, residuals = value_losses(self.critic.value, states, target, terminal)  # type: ignore[attr-defined]
+        # the variance's fit to this batch's residuals (its parameters are not the critic's)
+        variance_loss = residual_variance_loss(log_variances, residuals)
+        self._check_finite(variance_loss, "residual-variance loss")  # type: ignore[attr-defined]
+        self.residual_variance.optimizer.zero_grad()
+        variance_loss.backward()
+        self.residual_variance.optimizer.step()
+        logs.setdefault("residual_variance_loss", []).append(variance_loss.item())
+        return (weights * residuals**2).mean(), terminal_loss
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         state_dicts, tensors = super()._get_torch_save_params()  # type: ignore[misc]
-        return [*state_dicts, "policy.residual_variance.optimizer"], tensors
+        return [*state_dicts, "residual_variance", "residual_variance.optimizer"], tensors
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "_log_variances"]  # type: ignore[misc]
+        return [*super()._excluded_save_params(), "residual_variance"]  # type: ignore[misc]
 
 
 class ResidualWeightedCTDDPG(ResidualWeighting, CTDDPG):

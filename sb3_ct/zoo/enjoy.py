@@ -26,7 +26,7 @@ from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_ct.common.evaluation import integral_return_rates
 from sb3_ct.common.integral_return import VecIntegralReturn
-from sb3_ct.common.off_policy import env_attribute
+from sb3_ct.common.timing import env_attribute
 from sb3_ct.zoo.experiment_manager import register
 from sb3_ct.zoo.registration import ALGORITHMS
 from sb3_ct.zoo.train import StoreDict, option_value

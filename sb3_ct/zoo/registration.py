@@ -15,7 +15,7 @@ from typing import Any
 from stable_baselines3.common.base_class import BaseAlgorithm
 
 import sb3_ct.envs  # noqa: F401  (registers the sb3_ct/... envs)
-from sb3_ct.common.off_policy import DISCOUNT_RATE_ATTRIBUTE, gamma_hint, steps_of_duration
+from sb3_ct.common.timing import DISCOUNT_RATE_ATTRIBUTE, gamma_hint, steps_of_duration
 from sb3_ct.ctddpg import CTDDPG
 from sb3_ct.ctspg import CTSPG
 from sb3_ct.dau import DAU
