@@ -1,6 +1,5 @@
 """sb3_ct.experimental's residual weighting: inverse-variance weights of the martingale residuals, with a learned variance."""
 
-import numpy as np
 import pytest
 import torch as th
 from gymnasium import spaces
