@@ -49,6 +49,7 @@ from sb3_ct.envs import NAMESPACE
 from sb3_ct.envs.robotics import native_step_size
 from sb3_ct.zoo.hyperparams_opt import HYPERPARAMS_CONVERTER as OWN_CONVERTERS
 from sb3_ct.zoo.hyperparams_opt import HYPERPARAMS_SAMPLER as OWN_SAMPLERS
+from sb3_ct.zoo.hyperparams_opt import TrialIntegralReturnEvalCallback
 from sb3_ct.zoo.registration import (
     ALGORITHMS,
     ZOO_CONFIGS,
@@ -59,7 +60,7 @@ from sb3_ct.zoo.registration import (
     per_step_gamma,
     stated_discount_rate,
 )
-from sb3_ct.zoo.storage import WORKER, fail_dead_trials, open_storage
+from sb3_ct.zoo.storage import WORKER, best_trial_hint, fail_dead_trials, find_trial, load_study, open_storage
 
 
 def keep_entry_policy_kwargs(entry: dict[str, Any], sampled: dict[str, Any]) -> dict[str, Any]:
@@ -103,89 +104,6 @@ def replace_entry_noise(hyperparams: dict[str, Any], action_noise: Any, keep: Co
     removed = {key: hyperparams.pop(key) for key in dropped if key in hyperparams and key not in keep}
     hyperparams["action_noise"] = action_noise
     return removed
-
-
-class TrialIntegralReturnEvalCallback(IntegralReturnEvalCallback):
-    """
-    rl_zoo3's ``TrialEvalCallback`` scored by the integral return: reports each evaluation's mean integral
-    return to the Optuna trial and stops training when the pruner says so.
-
-    :param eval_env: the evaluation env
-    :param trial: the Optuna trial
-    :param n_eval_episodes: episodes per evaluation
-    :param eval_freq: evaluate every ``eval_freq`` calls (vector env steps)
-    :param deterministic: use the deterministic action
-    :param best_model_save_path: folder for the trial's ``best_model.zip``
-    :param log_path: folder for the trial's ``evaluations.npz``
-    :param verbose: Verbosity level
-    """
-
-    def __init__(
-        self,
-        eval_env: VecEnv,
-        trial: optuna.Trial,
-        n_eval_episodes: int = 5,
-        eval_freq: int = 10000,
-        deterministic: bool = True,
-        best_model_save_path: str | None = None,
-        log_path: str | None = None,
-        verbose: int = 0,
-    ):
-        super().__init__(
-            eval_env,
-            n_eval_episodes=n_eval_episodes,
-            eval_freq=eval_freq,
-            deterministic=deterministic,
-            best_model_save_path=best_model_save_path,
-            log_path=log_path,
-            verbose=verbose,
-        )
-        self.trial = trial
-        self.eval_idx = 0
-        self.is_pruned = False
-
-    def _on_step(self) -> bool:
-        if self.eval_freq > 0 and self.n_calls % self.eval_freq == 0:
-            super()._on_step()
-            self.eval_idx += 1
-            self.trial.report(self.last_mean_reward, self.eval_idx)
-            if self.trial.should_prune():
-                self.is_pruned = True
-                return False
-        return True
-
-
-def load_study(storage: str, study_name: str) -> optuna.Study:
-    """The study ``study_name`` of ``storage``; a clear error, listing the studies there, when it does not exist."""
-    optuna_storage = open_storage(storage)
-    names = optuna.get_all_study_names(storage=optuna_storage)
-    if study_name not in names:
-        raise ValueError(
-            f"No study {study_name!r} in {storage}: its studies are {', '.join(map(repr, names)) or 'none'}. "
-            "Pass one of them to --study-name."
-        )
-    return optuna.load_study(study_name=study_name, storage=optuna_storage)
-
-
-def best_trial_hint(study: optuna.Study) -> str:
-    """How to retrain the study's best trial (or that none has finished)."""
-    try:
-        best = study.best_trial
-    except ValueError:
-        return f"Study {study.study_name!r} has no finished trial yet."
-    return f"Its best trial is {best.number} (score {best.value:.6g}): retrain it with --trial-id {best.number}."
-
-
-def find_trial(storage: str, study_name: str, trial_id: int) -> tuple[optuna.trial.FrozenTrial, str]:
-    """Trial ``trial_id`` of the study and the hint naming the best trial; clear errors for a bad id."""
-    study = load_study(storage, study_name)
-    trials = study.trials
-    if not 0 <= trial_id < len(trials):
-        raise ValueError(
-            f"Study {study_name!r} has no trial {trial_id}: its trials are numbered 0 to {len(trials) - 1}. "
-            + best_trial_hint(study)
-        )
-    return trials[trial_id], best_trial_hint(study)
 
 
 class ContinuousTimeExperimentManager(ExperimentManager):

@@ -1,5 +1,6 @@
 """
-Optuna samplers and converters of this package's algorithms, in rl_zoo3's conventions.
+Optuna samplers and converters of this package's algorithms, in rl_zoo3's conventions, and the trials' pruning
+evaluation (:class:`TrialIntegralReturnEvalCallback`).
 
 A sampler draws a trial's parameters and returns the algorithm's keyword arguments (action noise
 included, as an object); a converter turns a finished trial's raw parameters back into
@@ -13,7 +14,9 @@ from __future__ import annotations
 from typing import Any
 
 import optuna
+from stable_baselines3.common.vec_env import VecEnv
 
+from sb3_ct.common.evaluation import IntegralReturnEvalCallback
 from sb3_ct.common.noise import make_action_noise
 
 NET_WIDTHS = (32, 64, 256, 400)
@@ -111,3 +114,53 @@ def sample_ctspg_params(trial: optuna.Trial, n_actions: int, n_envs: int, additi
 
 HYPERPARAMS_SAMPLER = {"ctddpg": sample_ctddpg_params, "dau": sample_dau_params, "ctspg": sample_ctspg_params}
 HYPERPARAMS_CONVERTER = {"ctddpg": convert_ct_params, "dau": convert_ct_params, "ctspg": convert_ct_params}
+
+
+class TrialIntegralReturnEvalCallback(IntegralReturnEvalCallback):
+    """
+    rl_zoo3's ``TrialEvalCallback`` scored by the integral return: reports each evaluation's mean integral
+    return to the Optuna trial and stops training when the pruner says so.
+
+    :param eval_env: the evaluation env
+    :param trial: the Optuna trial
+    :param n_eval_episodes: episodes per evaluation
+    :param eval_freq: evaluate every ``eval_freq`` calls (vector env steps)
+    :param deterministic: use the deterministic action
+    :param best_model_save_path: folder for the trial's ``best_model.zip``
+    :param log_path: folder for the trial's ``evaluations.npz``
+    :param verbose: Verbosity level
+    """
+
+    def __init__(
+        self,
+        eval_env: VecEnv,
+        trial: optuna.Trial,
+        n_eval_episodes: int = 5,
+        eval_freq: int = 10000,
+        deterministic: bool = True,
+        best_model_save_path: str | None = None,
+        log_path: str | None = None,
+        verbose: int = 0,
+    ):
+        super().__init__(
+            eval_env,
+            n_eval_episodes=n_eval_episodes,
+            eval_freq=eval_freq,
+            deterministic=deterministic,
+            best_model_save_path=best_model_save_path,
+            log_path=log_path,
+            verbose=verbose,
+        )
+        self.trial = trial
+        self.eval_idx = 0
+        self.is_pruned = False
+
+    def _on_step(self) -> bool:
+        if self.eval_freq > 0 and self.n_calls % self.eval_freq == 0:
+            super()._on_step()
+            self.eval_idx += 1
+            self.trial.report(self.last_mean_reward, self.eval_idx)
+            if self.trial.should_prune():
+                self.is_pruned = True
+                return False
+        return True

@@ -79,3 +79,36 @@ def fail_dead_trials(study: optuna.Study) -> int:
             except (RuntimeError, ValueError):  # another worker failed it first
                 pass
     return failed
+
+
+def load_study(storage: str, study_name: str) -> optuna.Study:
+    """The study ``study_name`` of ``storage``; a clear error, listing the studies there, when it does not exist."""
+    optuna_storage = open_storage(storage)
+    names = optuna.get_all_study_names(storage=optuna_storage)
+    if study_name not in names:
+        raise ValueError(
+            f"No study {study_name!r} in {storage}: its studies are {', '.join(map(repr, names)) or 'none'}. "
+            "Pass one of them to --study-name."
+        )
+    return optuna.load_study(study_name=study_name, storage=optuna_storage)
+
+
+def best_trial_hint(study: optuna.Study) -> str:
+    """How to retrain the study's best trial (or that none has finished)."""
+    try:
+        best = study.best_trial
+    except ValueError:
+        return f"Study {study.study_name!r} has no finished trial yet."
+    return f"Its best trial is {best.number} (score {best.value:.6g}): retrain it with --trial-id {best.number}."
+
+
+def find_trial(storage: str, study_name: str, trial_id: int) -> tuple[optuna.trial.FrozenTrial, str]:
+    """Trial ``trial_id`` of the study and the hint naming the best trial; clear errors for a bad id."""
+    study = load_study(storage, study_name)
+    trials = study.trials
+    if not 0 <= trial_id < len(trials):
+        raise ValueError(
+            f"Study {study_name!r} has no trial {trial_id}: its trials are numbered 0 to {len(trials) - 1}. "
+            + best_trial_hint(study)
+        )
+    return trials[trial_id], best_trial_hint(study)
