@@ -42,8 +42,6 @@ def test_dau_exploration_options(tiny_kwargs):
     noise = DAU("MlpPolicy", env, action_noise=OrnsteinUhlenbeckTimeNoise(), **tiny_kwargs).action_noise
     assert isinstance(noise, OrnsteinUhlenbeckActionNoise)
     assert noise._dt == 0.01 and noise._theta == 7.5 and noise._sigma.shape == (1,)
-    with pytest.raises(ValueError, match="lr_scaling"):
-        DAU("MlpPolicy", env, lr_scaling="sqrt", **tiny_kwargs)
 
 
 class UnsquashedGaussianActor(th.nn.Module):

@@ -2,6 +2,7 @@ import numpy as np
 import pytest
 import torch as th
 from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.noise import OrnsteinUhlenbeckActionNoise
 
 from sb3_ct import CTDDPG, CTSPG, DAU
 from sb3_ct.common.noise import OrnsteinUhlenbeckTimeNoise
@@ -55,15 +56,13 @@ def test_load_without_env(algorithm, tmp_path, tiny_kwargs):
 
 def test_dau_options_survive_save_load(tmp_path, tiny_kwargs):
     env = make_vec_env("sb3_ct/ModelAgnosticLQ-v0", n_envs=4, env_kwargs=dict(h=0.05))
-    model = DAU("MlpPolicy", env, lr_scaling="dt", action_noise=OrnsteinUhlenbeckTimeNoise(), **tiny_kwargs)
+    model = DAU("MlpPolicy", env, action_noise=OrnsteinUhlenbeckTimeNoise(), **tiny_kwargs)
     model.learn(200)
     model.save(tmp_path / "dau")
     loaded = DAU.load(tmp_path / "dau", env=env)
-    assert loaded.lr_scaling == "dt"
-    assert loaded.lr_schedule(1.0) == pytest.approx(3e-4 * 0.05)
+    assert isinstance(loaded.action_noise.base_noise, OrnsteinUhlenbeckActionNoise)
     assert loaded.draw_window_length() == 1
     loaded.learn(100, reset_num_timesteps=False)
-    assert loaded.actor.optimizer.param_groups[0]["lr"] == pytest.approx(3e-4 * 0.05)
 
 
 def pendulum(h: float, n_envs: int = 1):

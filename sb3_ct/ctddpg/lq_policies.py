@@ -176,7 +176,8 @@ class LinearQuadraticPolicy(CTDDPGPolicy):
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
         # the fixed forms take no network architecture, features extractor or image normalization
-        for key in ("net_arch", "activation_fn", "features_extractor_class", "features_extractor_kwargs", "normalize_images"):
+        networks = ("net_arch", "activation_fn", "features_extractor_class", "features_extractor_kwargs", "normalize_images")
+        for key in (*networks, "shared_critic_layers", "critic_layer_norm"):
             data.pop(key, None)
         data.update(target=self.target, gain_init=self.gain_init)
         return data

@@ -48,7 +48,6 @@ class CTSPG(ContinuousTimeAlgorithm):
         (default 0 here: the entropy term keeps the Gaussian policy from saturating; see CT-DDPG's)
     :param temperature: entropy temperature ``gamma`` (paper: 0.1)
     :param n_action_samples: actions per state ``n`` in the consistency penalty (paper: 20)
-    :param consistency_weight: weight of the consistency penalty in the critic loss
     :param window_length: ``1`` (default, the original one-step target), an int ``L > 1``, or a
         ``(low, high)`` pair drawn per gradient step
     """
@@ -82,7 +81,6 @@ class CTSPG(ContinuousTimeAlgorithm):
         critic_warmup_steps: int = 0,
         temperature: float = 0.1,
         n_action_samples: int = 20,
-        consistency_weight: float = 1.0,
         dt: float | None = None,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
@@ -96,8 +94,6 @@ class CTSPG(ContinuousTimeAlgorithm):
             raise ValueError(f"temperature (gamma) must be positive (paper: 0.1), got {temperature}.")
         if int(n_action_samples) < 1:
             raise ValueError(f"n_action_samples must be >= 1 (paper: 20), got {n_action_samples}.")
-        if consistency_weight < 0:
-            raise ValueError(f"consistency_weight must be >= 0, got {consistency_weight}.")
         super().__init__(
             policy,
             env,
@@ -129,7 +125,6 @@ class CTSPG(ContinuousTimeAlgorithm):
         )
         self.temperature = float(temperature)
         self.n_action_samples = int(n_action_samples)
-        self.consistency_weight = float(consistency_weight)
         if _init_setup_model:
             self._setup_model()
 
@@ -188,7 +183,7 @@ class CTSPG(ContinuousTimeAlgorithm):
             martingale_loss, terminal_loss, _ = value_losses(self.critic.value, states, target, terminal)
             penalty = self.consistency_penalty(states)
             critic_loss = (
-                martingale_loss + advantage_loss + self.terminal_weight * terminal_loss + self.consistency_weight * penalty
+                martingale_loss + advantage_loss + self.terminal_weight * terminal_loss + penalty
             )
             if advantage_loss_key is not None:
                 logs[advantage_loss_key].append(advantage_loss.item())

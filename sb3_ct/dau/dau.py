@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-from typing import Any, Literal
+from typing import Any
 
 import torch as th
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
 
-from sb3_ct.common.schedules import StepScaledSchedule
 from sb3_ct.ctddpg.ctddpg import (
     CTDDPG,
     DEFAULT_CRITIC_WARMUP_STEPS,
@@ -29,18 +28,12 @@ class DAU(CTDDPG):
     ``L = 1``), and Theorem 4.2 is about it: its value-gradient variance grows like ``1/h``.
 
     The original (Tallec, Blier, Ollivier 2019, "Making Deep Q-learning methods robust to time
-    discretization") differs in two options offered here:
+    discretization") scales its RMSprop rate by ``h`` (``learning_rate=lambda p: rate * h`` and
+    ``policy_kwargs=dict(optimizer_class=th.optim.RMSprop, optimizer_kwargs=dict(alpha=1 - h))``) and explores
+    with ``action_noise=OrnsteinUhlenbeckTimeNoise()`` (:mod:`sb3_ct.common.noise`): Ornstein-Uhlenbeck noise in
+    physical time (``theta = 7.5``, ``sigma = 1.5``, increments ``sigma sqrt(h)``).
 
-    - ``lr_scaling="dt"`` multiplies every learning rate by ``h`` (the original's scaling, which is
-      why the paper says DAU's policy learning rate vanishes as ``h -> 0``); the original also uses
-      RMSprop with ``alpha = 1 - h``: pass
-      ``policy_kwargs=dict(optimizer_class=th.optim.RMSprop, optimizer_kwargs=dict(alpha=1 - h))``;
-    - ``action_noise=OrnsteinUhlenbeckTimeNoise()`` (:mod:`sb3_ct.common.noise`): Ornstein-Uhlenbeck
-      exploration in physical time (``theta = 7.5``, ``sigma = 1.5``, increments ``sigma sqrt(h)``).
-
-    Parameters are CT-DDPG's (see :class:`~sb3_ct.ctddpg.CTDDPG`) without the window options, plus:
-
-    :param lr_scaling: ``None`` (default, the paper's baseline) or ``"dt"`` (the original's scaling)
+    Parameters are CT-DDPG's (see :class:`~sb3_ct.ctddpg.CTDDPG`) without the window options.
     """
 
     def __init__(
@@ -59,7 +52,6 @@ class DAU(CTDDPG):
         replay_buffer_kwargs: dict[str, Any] | None = None,
         train_time: float | None = None,
         buffer_time: float | None = None,
-        lr_scaling: Literal["dt"] | None = None,
         discount_rate: float | None = None,
         terminal_weight: float = 0.002,
         critic_warmup_steps: int = DEFAULT_CRITIC_WARMUP_STEPS,
@@ -74,9 +66,6 @@ class DAU(CTDDPG):
         device: th.device | str = "auto",
         _init_setup_model: bool = True,
     ):
-        if lr_scaling not in (None, "dt"):
-            raise ValueError(f"lr_scaling must be None or 'dt' (learning rates times h), got {lr_scaling!r}.")
-        self.lr_scaling = lr_scaling
         super().__init__(
             policy,
             env,
@@ -108,9 +97,3 @@ class DAU(CTDDPG):
             device=device,
             _init_setup_model=_init_setup_model,
         )
-
-    def _setup_lr_schedule(self) -> None:
-        super()._setup_lr_schedule()
-        if self.lr_scaling == "dt":
-            assert self.dt is not None
-            self.lr_schedule = StepScaledSchedule(self.lr_schedule, self.dt)
