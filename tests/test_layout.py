@@ -115,3 +115,22 @@ def test_the_commands_in_the_readme_name_what_exists():
         shown = subprocess.run([sys.executable, str(ROOT / script), "--help"], capture_output=True, text=True, timeout=120)
         assert shown.returncode == 0, shown.stderr[-2000:]
         assert all(flag in shown.stdout for flag in flags), (script, flags)
+
+
+CORE = ("common", "ctddpg", "dau", "ctspg", "qlearning", "envs", "zoo")
+
+
+@pytest.mark.parametrize("layer", CORE)
+def test_the_core_neither_imports_nor_mentions_the_experimental_options(layer):
+    # sb3_ct.experimental builds on the core through its public classes and the one extension point
+    # (CTDDPG._critic_losses); the core keeps no argument, hook or network that only it uses
+    for path in sorted((PACKAGE / layer).glob("*.py")):
+        assert not any(m.startswith("sb3_ct.experimental") for m in imported_modules(path)), path.name
+        assert "sb3_ct.experimental" not in path.read_text(), f"{path.relative_to(PACKAGE.parent)} mentions it"
+
+
+def test_modules_are_short_enough_to_read_in_one_sitting():
+    sizes = {path.relative_to(PACKAGE).as_posix(): len(path.read_text().splitlines()) for path in PACKAGE.rglob("*.py")}
+    assert sizes["common/off_policy.py"] < 400, sizes["common/off_policy.py"]
+    long = {name: lines for name, lines in sizes.items() if lines > 500}
+    assert not long, f"split these modules: {long}"

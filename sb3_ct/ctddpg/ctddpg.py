@@ -427,7 +427,7 @@ class CTDDPG(ContinuousTimeAlgorithm):
     ) -> tuple[th.Tensor, th.Tensor]:
         """
         ``L_M`` and ``L_C`` on a batch (:func:`~sb3_ct.common.martingale.value_losses`), the paper's equal weights.
-        The train step's one extension point: :mod:`sb3_ct.experimental` weights the windows' residuals here.
+        The train step's one extension point: a subclass may weight the windows' residuals here.
         """
         martingale_loss, terminal_loss, _ = value_losses(self.critic.value, windows.observations[:, 0], target, terminal)
         return martingale_loss, terminal_loss
