@@ -290,7 +290,12 @@ def test_demo_writes_its_model_table_and_curve(tmp_path, capsys):
 
     demo.main(["--output-dir", str(tmp_path), "--timesteps", "2000", "--no-progress-bar"])
     assert {"ctddpg_lq.zip", "episodes.csv", "learning_curve.png"} <= {path.name for path in tmp_path.iterdir()}
-    assert "exact optimum J* = 0.0000" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "exact optimum J* = 0.0000" in out
+    # pinned: a change of a default, of the noise's draws or of the optimizer moves it (the discount's following the
+    # env's stated rate moved the full demo from -0.0017 to -0.0110, and this run from -1.93 to -3.09)
+    learned = float(out.split("learned policy: ")[1].split()[0])
+    assert learned == pytest.approx(-3.0885, abs=0.005)
     assert isinstance(CTDDPG.load(tmp_path / "ctddpg_lq.zip").actor.mu[1], th.nn.SiLU)
 
 
