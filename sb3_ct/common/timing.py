@@ -182,7 +182,7 @@ class FollowsEnvTiming:
     train_time: float | None
     buffer_time: float | None
     buffer_size: int
-    train_freq: TrainFreq
+    train_freq: Any  # SB3's TrainFreq once the model is set up
     replay_buffer: ReplayBuffer | None
     observation_space: Any
     action_space: Any
@@ -271,4 +271,4 @@ class FollowsEnvTiming:
         if self.train_time is None:
             return
         assert self.dt is not None
-        self.train_freq = TrainFreq(steps_of_duration(self.train_time, self.dt), TrainFrequencyUnit.STEP)  # type: ignore[assignment]
+        self.train_freq = TrainFreq(steps_of_duration(self.train_time, self.dt), TrainFrequencyUnit.STEP)

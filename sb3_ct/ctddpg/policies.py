@@ -142,6 +142,7 @@ class CTDDPGPolicy(BasePolicy):
         self.net_arch = net_arch
         self.activation_fn = activation_fn
         actor_arch, advantage_arch, value_arch = split_net_arch(net_arch)
+        self.advantage_arch, self.value_arch = advantage_arch, value_arch
         base_kwargs = {
             "observation_space": self.observation_space,
             "action_space": self.action_space,
@@ -205,7 +206,7 @@ class CTDDPGPolicy(BasePolicy):
         advantage = ContinuousCritic(**kwargs)
         if self.critic_layer_norm:
             n_inputs = kwargs["features_dim"] + get_action_dim(self.action_space)
-            network = self._critic_mlp(n_inputs, 1, self.advantage_kwargs["net_arch"])
+            network = self._critic_mlp(n_inputs, 1, self.advantage_arch)
             advantage.q_networks[0] = network
             advantage.add_module("qf0", network)
         return advantage.to(self.device)
@@ -214,23 +215,23 @@ class CTDDPGPolicy(BasePolicy):
         kwargs = self._update_features_extractor(self.value_kwargs)
         value = ValueNetwork(**kwargs)
         if self.critic_layer_norm:
-            value.value_net = self._critic_mlp(value.features_dim, 1, self.value_kwargs["net_arch"])
+            value.value_net = self._critic_mlp(value.features_dim, 1, self.value_arch)
         return value.to(self.device)
 
     def _critic_mlp(self, n_inputs: int, n_outputs: int, net_arch: list[int]) -> nn.Sequential:
         """An MLP of the critic, with ``critic_layer_norm``'s LayerNorms where they are asked for."""
-        norm = [nn.LayerNorm] if self.critic_layer_norm else None
+        norm: list[type[nn.Module]] | None = [nn.LayerNorm] if self.critic_layer_norm else None
         return nn.Sequential(*create_mlp(n_inputs, n_outputs, net_arch, self.activation_fn, post_linear_modules=norm))
 
-    def make_critic_networks(self) -> tuple[nn.Module, nn.Module]:
+    def make_critic_networks(self) -> tuple[Any, Any]:
         """The advantage-rate and value networks: separate, or over ``shared_critic_layers`` common hidden layers."""
         if not self.shared_critic_layers:
             return self.make_advantage(), self.make_value()
-        shared, arch = self.shared_critic_layers, self.value_kwargs["net_arch"]
+        shared, arch = self.shared_critic_layers, self.value_arch
         n_inputs = int(np.prod(self.observation_space.shape))  # type: ignore[arg-type]
         trunk = self._critic_mlp(n_inputs, -1, arch[:shared]).to(self.device)
         value_head = self._critic_mlp(arch[shared - 1], 1, arch[shared:])
-        advantage_arch = self.advantage_kwargs["net_arch"]
+        advantage_arch = self.advantage_arch
         action_dim = get_action_dim(self.action_space)
         advantage_head = self._critic_mlp(arch[shared - 1] + action_dim, 1, advantage_arch[shared:])
         return (

@@ -166,9 +166,9 @@ class ResidualWeighting:
         return [*super()._excluded_save_params(), "residual_variance"]  # type: ignore[misc]
 
 
-class ResidualWeightedCTDDPG(ResidualWeighting, CTDDPG):
+class ResidualWeightedCTDDPG(ResidualWeighting, CTDDPG):  # type: ignore[misc]
     """CT-DDPG with the inverse-variance weighted martingale loss (:class:`ResidualWeighting`)."""
 
 
-class ResidualWeightedDAU(ResidualWeighting, DAU):
+class ResidualWeightedDAU(ResidualWeighting, DAU):  # type: ignore[misc]
     """DAU with the inverse-variance weighted martingale loss (:class:`ResidualWeighting`)."""
