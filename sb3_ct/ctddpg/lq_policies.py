@@ -177,7 +177,7 @@ class LinearQuadraticPolicy(CTDDPGPolicy):
         data = super()._get_constructor_parameters()
         # the fixed forms take no network architecture, features extractor or image normalization
         networks = ("net_arch", "activation_fn", "features_extractor_class", "features_extractor_kwargs", "normalize_images")
-        for key in (*networks, "shared_critic_layers", "critic_layer_norm"):
+        for key in (*networks, "critic_layer_norm"):
             data.pop(key, None)
         data.update(target=self.target, gain_init=self.gain_init)
         return data

@@ -5,7 +5,6 @@ from __future__ import annotations
 import copy
 from typing import Any
 
-import numpy as np
 import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.policies import BasePolicy, ContinuousCritic
@@ -45,38 +44,6 @@ class AdvantageValueCritic(nn.Module):
         self.training = mode
 
 
-class SharedTrunkValue(nn.Module):
-    """``V_theta(x~) = head(trunk(x~))``: the value head of a critic whose first layers the advantage rate shares."""
-
-    def __init__(self, trunk: nn.Module, head: nn.Module):
-        super().__init__()
-        self.trunk = trunk
-        self.head = head
-
-    def forward(self, obs: th.Tensor) -> th.Tensor:
-        """:return: ``(B,)`` values"""
-        return self.head(self.trunk(obs.flatten(1).float())).squeeze(-1)
-
-    def set_training_mode(self, mode: bool) -> None:
-        self.train(mode)
-
-
-class SharedTrunkAdvantage(nn.Module):
-    """``qbar_psi(x~, a) = head([trunk(x~), a])``: the advantage-rate head over the value's first layers."""
-
-    def __init__(self, trunk: nn.Module, head: nn.Module):
-        super().__init__()
-        self.trunk = trunk
-        self.head = head
-
-    def q1_forward(self, obs: th.Tensor, actions: th.Tensor) -> th.Tensor:
-        """:return: ``(B, 1)`` raw advantage rates, as SB3's ``ContinuousCritic.q1_forward``"""
-        return self.head(th.cat([self.trunk(obs.flatten(1).float()), actions], dim=1))
-
-    def set_training_mode(self, mode: bool) -> None:
-        self.train(mode)
-
-
 class CTDDPGPolicy(BasePolicy):
     """
     Policy class for CT-DDPG (and DAU): actor ``mu_phi``, advantage rate ``qbar_psi``,
@@ -97,8 +64,6 @@ class CTDDPGPolicy(BasePolicy):
         to pass to the optimizer
     :param actor_average: also keep ``actor_average``, a moving average of the actor's weights (never trained
         directly) that deterministic predictions use: the algorithm sets it for ``actor_average_rate``
-    :param shared_critic_layers: hidden layers that the value and advantage-rate networks share (default 0: two
-        separate networks); the action joins the advantage's head after them, and both losses train them
     :param critic_layer_norm: a LayerNorm after every hidden layer of the value and advantage-rate networks
         (default ``False``)
     """
@@ -121,10 +86,8 @@ class CTDDPGPolicy(BasePolicy):
         optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
         optimizer_kwargs: dict[str, Any] | None = None,
         actor_average: bool = False,
-        shared_critic_layers: int = 0,
         critic_layer_norm: bool = False,
     ):
-        self.shared_critic_layers = int(shared_critic_layers)
         self.critic_layer_norm = bool(critic_layer_norm)
         self.use_actor_average = bool(actor_average)
         super().__init__(
@@ -152,13 +115,6 @@ class CTDDPGPolicy(BasePolicy):
         self.actor_kwargs = {**base_kwargs, "net_arch": actor_arch}
         self.advantage_kwargs = {**base_kwargs, "net_arch": advantage_arch, "n_critics": 1}
         self.value_kwargs = {**base_kwargs, "net_arch": value_arch}
-        shared = self.shared_critic_layers
-        if shared < 0 or (shared and (shared >= len(value_arch) or advantage_arch[:shared] != value_arch[:shared])):
-            raise ValueError(
-                f"shared_critic_layers={shared_critic_layers} must be an int from 0 to one less than the critic's hidden "
-                f"layers, which the value and advantage networks must have alike (net_arch vf={value_arch}, "
-                f"qf={advantage_arch})."
-            )
         self._build(lr_schedule)
 
     def _build(self, lr_schedule: Schedule) -> None:
@@ -171,9 +127,9 @@ class CTDDPGPolicy(BasePolicy):
             self.actor_average.requires_grad_(False)
         lr = lr_schedule(1)
         self.actor.optimizer = make_optimizer(self.optimizer_class, self.actor.parameters(), lr, self.optimizer_kwargs)
-        self.critic = AdvantageValueCritic(*self.make_critic_networks())
+        self.critic = AdvantageValueCritic(self.make_advantage(), self.make_value())
         self.critic.optimizer = make_optimizer(self.optimizer_class, self.critic.parameters(), lr, self.optimizer_kwargs)
-        self.value_target = copy.deepcopy(self.critic.value) if self.shared_critic_layers else self.make_value()
+        self.value_target = self.make_value()
         self.value_target.load_state_dict(self.critic.value.state_dict())
         # Target networks are never trained directly
         self.value_target.set_training_mode(False)
@@ -191,7 +147,6 @@ class CTDDPGPolicy(BasePolicy):
                 features_extractor_class=self.features_extractor_class,
                 features_extractor_kwargs=self.features_extractor_kwargs,
                 actor_average=self.use_actor_average,
-                shared_critic_layers=self.shared_critic_layers,
                 critic_layer_norm=self.critic_layer_norm,
             )
         )
@@ -222,22 +177,6 @@ class CTDDPGPolicy(BasePolicy):
         """An MLP of the critic, with ``critic_layer_norm``'s LayerNorms where they are asked for."""
         norm: list[type[nn.Module]] | None = [nn.LayerNorm] if self.critic_layer_norm else None
         return nn.Sequential(*create_mlp(n_inputs, n_outputs, net_arch, self.activation_fn, post_linear_modules=norm))
-
-    def make_critic_networks(self) -> tuple[Any, Any]:
-        """The advantage-rate and value networks: separate, or over ``shared_critic_layers`` common hidden layers."""
-        if not self.shared_critic_layers:
-            return self.make_advantage(), self.make_value()
-        shared, arch = self.shared_critic_layers, self.value_arch
-        n_inputs = int(np.prod(self.observation_space.shape))  # type: ignore[arg-type]
-        trunk = self._critic_mlp(n_inputs, -1, arch[:shared]).to(self.device)
-        value_head = self._critic_mlp(arch[shared - 1], 1, arch[shared:])
-        advantage_arch = self.advantage_arch
-        action_dim = get_action_dim(self.action_space)
-        advantage_head = self._critic_mlp(arch[shared - 1] + action_dim, 1, advantage_arch[shared:])
-        return (
-            SharedTrunkAdvantage(trunk, advantage_head).to(self.device),
-            SharedTrunkValue(trunk, value_head).to(self.device),
-        )
 
     def forward(self, observation: PyTorchObs, deterministic: bool = False) -> th.Tensor:
         return self._predict(observation, deterministic=deterministic)

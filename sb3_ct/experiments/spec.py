@@ -36,7 +36,6 @@ PACKAGE_ALGORITHMS = (
     "ctddpg_later_2",
     "ctddpg_all_later_steps",
     "ctddpg_window_gradient",
-    "ctddpg_shared_trunk",
     "ctddpg_obs_norm",
     "ctddpg_layer_norm",
     "dau",
@@ -62,11 +61,9 @@ VARIANTS: dict[str, tuple[str, Callable[[SweepSpec, float], dict[str, Any]]]] = 
     "ctddpg_all_later_steps": ("ctddpg", lambda spec, h: {"later_step_samples": None}),
     # the gradient of L_M through every advantage rate of the window: Algorithm 1 read literally
     "ctddpg_window_gradient": ("ctddpg", lambda spec, h: {"advantage_gradient": "window", "later_step_samples": None}),
-    # the value and advantage-rate networks over one shared hidden layer (a sweep's policy_kwargs replace these)
-    "ctddpg_shared_trunk": ("ctddpg", lambda spec, h: {"policy_kwargs": "dict(net_arch=[400, 400], shared_critic_layers=1)"}),
     # observations normalized by running statistics (SB3's VecNormalize, rewards as they are)
     "ctddpg_obs_norm": ("ctddpg", lambda spec, h: {"normalize": "{'norm_obs': True, 'norm_reward': False}"}),
-    # a LayerNorm after every hidden layer of the value and advantage-rate networks (policy_kwargs as above)
+    # a LayerNorm after every hidden layer of the value and advantage-rate networks (a sweep's policy_kwargs replace these)
     "ctddpg_layer_norm": ("ctddpg", lambda spec, h: {"policy_kwargs": "dict(net_arch=[400, 400], critic_layer_norm=True)"}),
 }
 SWEEP_KEYS = {
