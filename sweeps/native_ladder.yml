@@ -4,7 +4,7 @@
 #   sb3-ct-sweep sweeps/native_ladder.yml --n-jobs 2
 name: native_ladder
 tasks: [sb3_ct/HalfCheetah-v5]
-settings: [[native, 0.0], [x0.2, 2.0]]  # x0.2: the rung that wins, checked where CT-DDPG leads (--only h=0.01)
+settings: [[native, 0.0]]
 noise_scaling: brownian
 algorithms: [ctddpg_obs_norm, ctddpg_layer_norm]
 seeds: [0, 1, 2]
@@ -12,7 +12,6 @@ budget: {seconds: 3000}
 evaluation: {every_seconds: 150, episodes: 2}
 step_size_hyperparams:
   native: {learning_starts: 10000}
-  x0.2: {learning_starts: 50000, train_freq: 5}
 hyperparams:
   ctddpg_obs_norm: {n_envs: 1, policy_kwargs: "dict(net_arch=[256, 256])", learning_rate: !!float 1e-3}
   ctddpg_layer_norm: {n_envs: 1, policy_kwargs: "dict(net_arch=[256, 256], critic_layer_norm=True)", learning_rate: !!float 1e-3}
