@@ -15,7 +15,9 @@ advantage rate and the norm of its gradient in the action at the policy's action
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -31,38 +33,30 @@ def load(path: Path):
     """The model saved at ``path``, by whichever of the package's or SB3's algorithms saved it."""
     import stable_baselines3
 
-    for algorithm in [*ALGORITHMS.values(), stable_baselines3.TD3, stable_baselines3.DDPG]:
+    candidates: list[Any] = [*ALGORITHMS.values(), stable_baselines3.TD3, stable_baselines3.DDPG]
+    for algorithm in candidates:
         try:
-            return algorithm.load(path, buffer_size=1) if issubclass(algorithm, ContinuousTimeAlgorithm) else algorithm.load(path)
+            if issubclass(algorithm, ContinuousTimeAlgorithm):
+                return algorithm.load(path, buffer_size=1)
+            return algorithm.load(path)
         except (ValueError, KeyError, TypeError):
             continue
     raise SystemExit(f"{path}: not a model of CT-DDPG, DAU, CT-SPG, TD3 or DDPG")
 
 
-def critic_functions(model, h: float):
+def critic_functions(model: Any, h: float) -> tuple[Callable, Callable]:
     """``(value(obs), advantage_rate(obs, actions))`` in the package's units (per second, rewards times ``h``)."""
+    critic: Any = model.critic
+    actor: Any = model.actor
     if isinstance(model, ContinuousTimeAlgorithm):
-        critic, actor = model.critic, model.actor
-
-        def value(obs: th.Tensor) -> th.Tensor:
-            return critic.value(obs)
-
-        def advantage(obs: th.Tensor, actions: th.Tensor) -> th.Tensor:
-            return critic.advantage_rate(obs, actions) - critic.advantage_rate(obs, actor(obs))
-
-        return value, advantage
-    q, actor = model.critic, model.actor
-
-    def value(obs: th.Tensor) -> th.Tensor:
-        return h * q.q1_forward(obs, actor(obs)).squeeze(-1)
-
-    def advantage(obs: th.Tensor, actions: th.Tensor) -> th.Tensor:
-        return (q.q1_forward(obs, actions) - q.q1_forward(obs, actor(obs))).squeeze(-1)
-
-    return value, advantage
+        return critic.value, lambda obs, actions: critic.advantage_rate(obs, actions) - critic.advantage_rate(obs, actor(obs))
+    return (
+        lambda obs: h * critic.q1_forward(obs, actor(obs)).squeeze(-1),
+        lambda obs, actions: (critic.q1_forward(obs, actions) - critic.q1_forward(obs, actor(obs))).squeeze(-1),
+    )
 
 
-def measure(path: Path, env_id: str, episodes: int, discount_rate: float, seed: int) -> dict[str, float]:
+def measure(path: Path, env_id: str, episodes: int, discount_rate: float, seed: int) -> dict[str, Any]:
     model = load(path)
     env = gym.make(env_id)
     h = float(env.unwrapped.dt)  # type: ignore[attr-defined]
@@ -87,15 +81,14 @@ def measure(path: Path, env_id: str, episodes: int, discount_rate: float, seed: 
         returns_to_go.append(to_go)
     obs = th.as_tensor(np.array(states), dtype=th.float32)
     target = np.concatenate(returns_to_go)
-    low, high = (th.as_tensor(bound, dtype=th.float32) for bound in (model.action_space.low, model.action_space.high))
+    n_actions = int(model.action_space.shape[0])
     with th.no_grad():
         values = value(obs).numpy()
-        scaled = th.rand(16, *obs.shape[:1], len(low)) * 2 - 1  # the policies' actions are scaled to [-1, 1]
+        scaled = th.rand(16, len(obs), n_actions) * 2 - 1  # the policies' actions are scaled to [-1, 1]
         spreads = th.stack([advantage(obs, a) for a in scaled]).std(dim=0).numpy()
     policy_actions = model.actor(obs).detach().requires_grad_(True)
     advantage(obs, policy_actions).sum().backward()
     slope = policy_actions.grad.norm(dim=1).numpy()  # type: ignore[union-attr]
-    del low, high
     return dict(
         model=str(path.parent.name),
         return_per_episode=float(np.sum(rewards) / episodes),
