@@ -26,7 +26,9 @@ pre_tanh_penalty=0``), ``ctddpg_no_penalty`` with the critic warm-up alone, ``ct
 penalty alone, ``ctddpg_step_window`` with the paper's windows of 2-10 steps at every ``h`` (where the entry has a
 window in seconds, as Pendulum's ``window_time=(0.02, 0.1)``), ``ctddpg_later_1`` and ``ctddpg_later_2`` with
 ``later_step_samples`` of 1 and 2 (2 is Pendulum's entry), ``ctddpg_all_later_steps`` with every later step of the
-window evaluated (``None``, CT-DDPG's default), ``ctddpg_window_gradient`` with ``advantage_gradient="window"``.
+window evaluated (``None``, CT-DDPG's default), ``ctddpg_window_gradient`` with ``advantage_gradient="window"``,
+``ctddpg_obs_norm`` with its observations normalized (rl_zoo3's ``normalize``, rewards as they are) and
+``ctddpg_layer_norm`` with a LayerNorm after every hidden layer of ``V`` and ``q``.
 ``--only FIELD=VALUES`` runs a part of a sweep (a later run of the whole sweep skips what that part
 wrote), and ``--resume-from TABLE`` counts the cells of a saved ``results.csv`` as done. Each cell
 (task, h, sigma, algorithm, seed) trains with the hyperparameters of ``zoo_configs/<algo>.yml`` for its
