@@ -8,9 +8,7 @@ model of a sweep file's CT-DDPG cell:
   ``Q'(x~, mu'(x~))`` has DDPG's target actor and target ``Q`` (Polyak rate ``tau``).
 - ``one_network_ddpg_scale``: the same network in DDPG's units, ``Q = h Q_net``: the network's output is
   ``Q / h``, as SB3's DDPG critic's (rewards not times ``h``); the loss is DDPG's times ``h^2``, which Adam ignores.
-- ``value_ddpg_scale``: CT-DDPG's own two networks, the value's output in those units, ``V = h V_net``;
-- ``reward_times_h`` (of the file's DDPG cell): SB3's DDPG trained on the rewards times ``h``, CT-DDPG's scale of
-  values (its integral returns are recorded from the env's own rewards).
+- ``value_ddpg_scale``: CT-DDPG's own two networks, the value's output in those units, ``V = h V_net``.
 
 Everything else is the cell's CT-DDPG: windows, warm-up, pre-tanh penalty, terminal loss, exploration.
 
@@ -32,7 +30,6 @@ from typing import Any
 import torch as th
 import yaml
 from stable_baselines3.common.policies import ContinuousCritic
-from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 from torch import nn
 
 import sb3_ct  # noqa: F401  (registers the envs)
@@ -108,34 +105,11 @@ def value_in_ddpg_units(model: CTDDPG) -> None:
     policy.value_target = model.value_target = ScaledValue(policy.value_target, model.dt)  # type: ignore[assignment]
 
 
-class ScaledRewards(VecEnvWrapper):
-    """The rewards of ``venv`` times ``scale``."""
-
-    def __init__(self, venv: VecEnv, scale: float):
-        super().__init__(venv)
-        self.scale = scale
-
-    def reset(self) -> Any:
-        return self.venv.reset()
-
-    def step_wait(self) -> Any:
-        obs, rewards, dones, infos = self.venv.step_wait()
-        return obs, rewards * self.scale, dones, infos
-
-
-def rewards_times_h(model: Any) -> None:
-    """Train SB3's DDPG on the rewards times ``h`` (outside the recorder, which keeps the env's own)."""
-    env = model.get_env()
-    model.set_env(ScaledRewards(env, float(env.get_attr("dt", indices=0)[0])))
-
-
 VARIANTS_OF_THE_CRITIC = {
     "one_network": one_network_critic,
     "one_network_ddpg_scale": lambda model: one_network_critic(model, scale=model.dt),
     "value_ddpg_scale": value_in_ddpg_units,
-    "reward_times_h": rewards_times_h,
 }
-ALGORITHM_OF = {"reward_times_h": "ddpg"}
 
 
 def main() -> None:
@@ -156,7 +130,7 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--output", type=Path, default=Path("results/native_ladder"))
     args = parser.parse_args()
-    algorithm = ALGORITHM_OF.get(args.variant, "ctddpg")
+    algorithm = "ctddpg"
     spec = select_cells(
         SweepSpec.from_file(args.spec), [f"algorithm={algorithm}", f"h={args.h}", f"sigma={args.sigma}", f"seed={args.seed}"]
     )

@@ -161,7 +161,7 @@ class CTDDPGPolicy(BasePolicy):
         advantage = ContinuousCritic(**kwargs)
         if self.critic_layer_norm:
             n_inputs = kwargs["features_dim"] + get_action_dim(self.action_space)
-            network = self._critic_mlp(n_inputs, 1, self.advantage_arch)
+            network = self._layer_norm_mlp(n_inputs, self.advantage_arch)
             advantage.q_networks[0] = network
             advantage.add_module("qf0", network)
         return advantage.to(self.device)
@@ -170,13 +170,13 @@ class CTDDPGPolicy(BasePolicy):
         kwargs = self._update_features_extractor(self.value_kwargs)
         value = ValueNetwork(**kwargs)
         if self.critic_layer_norm:
-            value.value_net = self._critic_mlp(value.features_dim, 1, self.value_arch)
+            value.value_net = self._layer_norm_mlp(value.features_dim, self.value_arch)
         return value.to(self.device)
 
-    def _critic_mlp(self, n_inputs: int, n_outputs: int, net_arch: list[int]) -> nn.Sequential:
-        """An MLP of the critic, with ``critic_layer_norm``'s LayerNorms where they are asked for."""
-        norm: list[type[nn.Module]] | None = [nn.LayerNorm] if self.critic_layer_norm else None
-        return nn.Sequential(*create_mlp(n_inputs, n_outputs, net_arch, self.activation_fn, post_linear_modules=norm))
+    def _layer_norm_mlp(self, n_inputs: int, net_arch: list[int]) -> nn.Sequential:
+        """A critic MLP of one output with a LayerNorm after every hidden layer (``critic_layer_norm``)."""
+        norm: list[type[nn.Module]] = [nn.LayerNorm]
+        return nn.Sequential(*create_mlp(n_inputs, 1, net_arch, self.activation_fn, post_linear_modules=norm))
 
     def forward(self, observation: PyTorchObs, deterministic: bool = False) -> th.Tensor:
         return self._predict(observation, deterministic=deterministic)
